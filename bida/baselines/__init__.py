@@ -1,0 +1,1 @@
+"""Baseline decision-makers that need no training."""

@@ -1,0 +1,215 @@
+"""The unsignalized T-intersection of the paper (Table I): a left turn from the side road.
+
+The ego leaves the side road, crosses the eastbound lane, and joins the westbound lane past a
+crosswalk. Surrounding vehicles drive IDM on routes straight through both ways and into / out of
+the side road; conflicts are resolved by lane priority (main road over side road), and every
+vehicle stops for pedestrians on the crosswalks of its route. The number of surrounding
+vehicles stays at ``vehicles_count``: one that leaves the map is replaced at an entry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bida.envs.pedestrians import Pedestrian
+from bida.envs.roads import JunctionRoad, TJunction
+from bida.envs.scenario import KMH, Scenario, ScenarioConfig, _pair
+from bida.envs.traffic import YieldingVehicle
+from bida.errors import require
+
+
+@dataclass
+class RouteWeights:
+    """Relative frequency of each surrounding-vehicle route (see ``TJunction.routes``)."""
+
+    eastbound: float = 0.35
+    westbound: float = 0.35
+    east_right_into_side: float = 0.1
+    west_left_into_side: float = 0.1
+    side_right_out: float = 0.1
+
+
+@dataclass
+class IntersectionConfig(ScenarioConfig):
+    """T-intersection keys; Table I values by default (``conf/env/intersection.yaml``)."""
+
+    vehicles_count: int = 8
+    lanes: int = 2
+    speed_limit_kmh: float = 60.0
+    sv_speed_kmh: list[float] = field(default_factory=lambda: [30.0, 60.0])
+    sv_model: str = "idm"
+    duration: float = 30.0
+    ego_speed_kmh: float = 20.0
+    ego_target_speeds_kmh: list[float] = field(
+        default_factory=lambda: [0.0, 15.0, 30.0, 45.0, 60.0]
+    )
+    sensing_range: float = 60.0
+    corner_radius: float = 6.0
+    arm_length: float = 200.0
+    side_length: float = 60.0
+    ego_start_distance: float = 25.0
+    exit_distance: float = 20.0
+    spawn_range: list[float] = field(default_factory=lambda: [5.0, 120.0])
+    routes: RouteWeights = field(default_factory=RouteWeights)
+    pedestrians_per_crosswalk: int = 1
+    pedestrian_speed: list[float] = field(default_factory=lambda: [1.0, 1.5])
+    pedestrian_wait: list[float] = field(default_factory=lambda: [8.0, 25.0])
+    crosswalk_width: float = 3.0
+    kerb_width: float = 2.0
+
+    SV_MODELS = ("idm",)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.lanes == 2, "lanes", f"the T has one lane each way (2), got {self.lanes}")
+        near, far = _pair(self.spawn_range, "spawn_range")
+        require(0 <= near < far <= self.arm_length, "spawn_range", "must lie within arm_length")
+        slow, fast = _pair(self.pedestrian_speed, "pedestrian_speed")
+        require(0 < slow <= fast, "pedestrian_speed", "must be positive and ordered")
+        _pair(self.pedestrian_wait, "pedestrian_wait")
+        require(self.pedestrians_per_crosswalk >= 0, "pedestrians_per_crosswalk", "must be >= 0")
+        require(
+            0 < self.ego_start_distance < self.side_length,
+            "ego_start_distance",
+            "must lie on the side road",
+        )
+        weights = [getattr(self.routes, k) for k in RouteWeights.__dataclass_fields__]
+        require(min(weights) >= 0 and sum(weights) > 0, "routes", "weights must be >= 0, not all 0")
+
+
+class TIntersectionScenario(Scenario):
+    """Left turn at an unsignalized T with crossing pedestrians; longitudinal meta-actions only.
+
+    Success when the ego is ``exit_distance`` metres into the westbound lane past the junction:
+    ``task_time`` is the intersection-passing time. Task features in the observation: the
+    remaining route length to the exit point and the signed distance to the junction mouth
+    (negative once inside), both divided by the sensing range.
+    """
+
+    params_class = IntersectionConfig
+    lateral_actions = False
+    params: IntersectionConfig
+
+    def _build_scene(self) -> None:
+        p = self.params
+        self.junction = TJunction(
+            p.lane_width, p.lane_width + p.corner_radius, p.arm_length, p.side_length
+        )
+        self.road = JunctionRoad(
+            network=self.junction.network(p.speed_limit),
+            np_random=self.np_random,
+            record_history=self.config["show_trajectories"],
+        )
+        self.crosswalks = self.junction.crosswalks(p.crosswalk_width, p.kerb_width)
+        self.road.setup_crosswalks(self.crosswalks)
+        self._make_ego()
+        for _ in range(p.vehicles_count):
+            self._spawn()
+        self._make_pedestrians()
+
+    def _make_ego(self) -> None:
+        p = self.params
+        lane = self.road.network.get_lane(self.junction.ego_route[0])
+        s = lane.length - p.ego_start_distance
+        ego = self.action_type.vehicle_class(
+            self.road,
+            lane.position(s, 0.0),
+            lane.heading_at(s),
+            p.ego_speed_kmh * KMH,
+            route=list(self.junction.ego_route),
+        )
+        self.road.vehicles.append(ego)
+        self.controlled_vehicles = [ego]
+
+    def _spawn(self) -> bool:
+        """Put one surrounding vehicle on an approach, `spawn_range` metres before the junction."""
+        p, rng = self.params, self.np_random
+        names = list(RouteWeights.__dataclass_fields__)
+        weights = np.array([getattr(p.routes, k) for k in names])
+        for _ in range(20):
+            name = names[rng.choice(len(names), p=weights / weights.sum())]
+            route = self.junction.routes[name]
+            lane = self.road.network.get_lane(route[0])
+            s = lane.length - float(rng.uniform(*p.spawn_range))
+            if name == "side_right_out":  # behind the ego
+                s = min(s, lane.length - p.ego_start_distance - 2 * p.spawn_gap)
+                if s < 0:
+                    continue
+            if not self._clear(route[0], s):
+                continue
+            speed = float(rng.uniform(*p.sv_speed_kmh)) * KMH
+            vehicle = YieldingVehicle(
+                self.road, lane.position(s, 0.0), lane.heading_at(s), speed, route=list(route)
+            )
+            vehicle.enable_lane_change = False
+            vehicle.destination_lane = route[-1]
+            vehicle.randomize_behavior()
+            self.road.vehicles.append(vehicle)
+            return True
+        return False
+
+    def _clear(self, lane_index, s: float) -> bool:
+        lane = self.road.network.get_lane(lane_index)
+        for v in self.road.vehicles:
+            if (
+                v.lane_index == lane_index
+                and abs(lane.local_coordinates(v.position)[0] - s) < self.params.spawn_gap
+            ):
+                return False
+        return True
+
+    def _make_pedestrians(self) -> None:
+        p, rng = self.params, self.np_random
+        for cw in self.crosswalks:
+            for _ in range(p.pedestrians_per_crosswalk):
+                self.road.pedestrians.append(
+                    Pedestrian(
+                        self.road,
+                        cw,
+                        along=float(rng.uniform(0.0, cw.length)),
+                        speed=float(rng.uniform(*p.pedestrian_speed)),
+                        forward=bool(rng.integers(2)),
+                        wait_range=tuple(p.pedestrian_wait),
+                    )
+                )
+
+    def step(self, action):
+        result = super().step(action)
+        self._remove_departed()
+        return result
+
+    def _remove_departed(self) -> None:
+        """Vehicles at the end of their route leave the scene."""
+        self.road.vehicles = [
+            v
+            for v in self.road.vehicles
+            if v is self.vehicle
+            or v.lane_index != v.destination_lane
+            or v.lane.local_coordinates(v.position)[0] < v.lane.length - v.LENGTH
+        ]
+
+    # --- task ----------------------------------------------------------------------------
+    def route_progress(self) -> tuple[float, float]:
+        """(distance travelled along the ego route, distance of the junction mouth along it)."""
+        ego, route = self.vehicle, self.junction.ego_route
+        net = self.road.network
+        index = ego.lane_index if ego.lane_index in route else route[0]
+        k = route.index(index)
+        before = sum(net.get_lane(r).length for r in route[:k])
+        s = net.get_lane(index).local_coordinates(ego.position)[0]
+        return before + s, net.get_lane(route[0]).length
+
+    def task_complete(self) -> bool:
+        ego, route = self.vehicle, self.junction.ego_route
+        if ego.lane_index != route[-1]:
+            return False
+        return ego.lane.local_coordinates(ego.position)[0] >= self.params.exit_distance
+
+    def task_features(self) -> np.ndarray:
+        net, route = self.road.network, self.junction.ego_route
+        travelled, mouth = self.route_progress()
+        exit_at = sum(net.get_lane(r).length for r in route[:-1]) + self.params.exit_distance
+        scale = self.params.sensing_range
+        return np.array([(exit_at - travelled) / scale, (mouth - travelled) / scale])

@@ -1,0 +1,87 @@
+"""The partially observable kinematic view every agent gets (both scenarios, both backends).
+
+Shape ``[K + 1, 8]``, one row per road user, columns :data:`FEATURES`:
+
+* row 0 is the ego: ``presence=1``, then two task features (``x``, ``y`` columns: see each
+  scenario), its velocity in the frame of its lane / path divided by the speed scale, and its
+  heading relative to that lane / path;
+* rows 1..K are the K nearest other road users (vehicles and pedestrians) within the sensing
+  range, nearest first: position and velocity relative to the ego, in the ego's frame, divided by
+  the sensing range and the speed scale; heading relative to the ego; ``pedestrian`` 1 or 0.
+  Missing rows are all zero (``presence=0``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+FEATURES = ("presence", "x", "y", "vx", "vy", "cos_h", "sin_h", "pedestrian")
+
+
+def ego_row(task: Tensor, speed: Tensor, relative_heading: Tensor, speed_scale: float) -> Tensor:
+    """Row 0: the ego in the frame of its lane / path, with two task features `task` [..., 2]."""
+    v = speed / speed_scale
+    return torch.stack(
+        [
+            torch.ones_like(v),
+            task[..., 0],
+            task[..., 1],
+            v * torch.cos(relative_heading),
+            v * torch.sin(relative_heading),
+            torch.cos(relative_heading),
+            torch.sin(relative_heading),
+            torch.zeros_like(v),
+        ],
+        dim=-1,
+    )
+
+
+def kinematic_observation(
+    ego: Tensor,
+    others: Tensor,
+    present: Tensor,
+    ego_features: Tensor,
+    *,
+    sensing_range: float,
+    count: int,
+    speed_scale: float,
+) -> Tensor:
+    """Observation ``[..., count + 1, 8]`` from the ego ``[..., 4]`` (x, y, heading, speed) and
+    the others ``[..., N, 5]`` (x, y, heading, speed, is_pedestrian), mask `present` ``[..., N]``.
+    """
+    heading = ego[..., 2:3]
+    cos, sin = torch.cos(heading), torch.sin(heading)
+    dx = others[..., 0] - ego[..., 0:1]
+    dy = others[..., 1] - ego[..., 1:2]
+    distance = torch.hypot(dx, dy)
+    visible = present & (distance <= sensing_range)
+    ego_vx = ego[..., 3:4] * cos
+    ego_vy = ego[..., 3:4] * sin
+    vx = others[..., 3] * torch.cos(others[..., 2]) - ego_vx
+    vy = others[..., 3] * torch.sin(others[..., 2]) - ego_vy
+    rel_heading = others[..., 2] - heading
+    rows = torch.stack(
+        [
+            visible.to(others.dtype),
+            (dx * cos + dy * sin) / sensing_range,
+            (-dx * sin + dy * cos) / sensing_range,
+            (vx * cos + vy * sin) / speed_scale,
+            (-vx * sin + vy * cos) / speed_scale,
+            torch.cos(rel_heading),
+            torch.sin(rel_heading),
+            others[..., 4],
+        ],
+        dim=-1,
+    )
+    rows = rows * visible.unsqueeze(-1)
+    n = others.shape[-2]
+    if n < count:
+        pad = rows.new_zeros(*rows.shape[:-2], count - n, rows.shape[-1])
+        rows = torch.cat([rows, pad], dim=-2)
+        distance = torch.cat([distance, distance.new_full(pad.shape[:-1], float("inf"))], -1)
+        visible = torch.cat([visible, visible.new_zeros(pad.shape[:-1])], -1)
+    key = torch.where(visible, distance, torch.full_like(distance, float("inf")))
+    nearest = key.topk(count, dim=-1, largest=False, sorted=True).indices
+    chosen = rows.gather(-2, nearest.unsqueeze(-1).expand(*nearest.shape, rows.shape[-1]))
+    return torch.cat([ego_features.unsqueeze(-2), chosen], dim=-2)

@@ -1,0 +1,384 @@
+"""What both scenarios share: configuration, meta-actions, observation, reward, metrics.
+
+A scenario is a highway-env ``AbstractEnv`` that simulates at ``simulation_frequency`` and
+decides at ``policy_frequency``. Between two decisions it watches every simulation step: the
+closest clearance to any road user, the surrounding vehicles the ego makes brake, collisions,
+and the moment the task is complete (so ``task_time`` has the simulation's resolution).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.envs.common.observation import ObservationType
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from bida.envs.metrics import box_clearance
+from bida.envs.observation import FEATURES, ego_row, kinematic_observation
+from bida.envs.reward import RewardConfig, reward_terms, total_reward
+from bida.envs.traffic import MetaActions
+from bida.errors import ConfigError, require
+
+KMH = 1 / 3.6
+
+
+@dataclass
+class ScenarioConfig:
+    """Keys common to both scenarios (see ``conf/env/*.yaml`` for what each one means)."""
+
+    vehicles_count: int = 20
+    lanes: int = 5
+    lane_width: float = 3.5
+    speed_limit_kmh: float = 120.0
+    sv_speed_kmh: list[float] = field(default_factory=lambda: [80.0, 120.0])
+    sv_model: str = "idm_mobil"
+    simulation_frequency: int = 20
+    policy_frequency: int = 2
+    duration: float = 20.0
+    ego_speed_kmh: float = 100.0
+    ego_target_speeds_kmh: list[float] = field(
+        default_factory=lambda: [60.0, 75.0, 90.0, 105.0, 120.0]
+    )
+    ego_accel_limits: list[float] = field(default_factory=lambda: [-6.0, 3.0])
+    sensing_range: float = 100.0
+    observed_objects: int = 10
+    interaction_radius: float = 60.0
+    invasive_decel: float = -2.0
+    spawn_gap: float = 15.0
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    SV_MODELS: ClassVar[tuple[str, ...]] = ("idm_mobil", "idm")
+
+    def __post_init__(self) -> None:
+        require(
+            self.vehicles_count >= 0, "vehicles_count", f"must be >= 0, got {self.vehicles_count}"
+        )
+        require(self.lanes >= 1, "lanes", f"must be >= 1, got {self.lanes}")
+        require(self.lane_width > 0, "lane_width", f"must be > 0, got {self.lane_width}")
+        require(self.speed_limit_kmh > 0, "speed_limit_kmh", "must be > 0")
+        low, high = _pair(self.sv_speed_kmh, "sv_speed_kmh")
+        require(
+            0 <= low <= high <= self.speed_limit_kmh,
+            "sv_speed_kmh",
+            f"must satisfy 0 <= low <= high <= speed_limit_kmh, got {list(self.sv_speed_kmh)}",
+        )
+        require(
+            self.sv_model in self.SV_MODELS,
+            "sv_model",
+            f"must be one of {', '.join(self.SV_MODELS)}, got {self.sv_model!r}",
+        )
+        require(self.simulation_frequency > 0, "simulation_frequency", "must be > 0")
+        require(
+            self.policy_frequency > 0 and self.simulation_frequency % self.policy_frequency == 0,
+            "policy_frequency",
+            f"must divide simulation_frequency ({self.simulation_frequency}), "
+            f"got {self.policy_frequency}",
+        )
+        require(self.duration > 0, "duration", "must be > 0")
+        require(len(self.ego_target_speeds_kmh) >= 2, "ego_target_speeds_kmh", "needs >= 2 speeds")
+        require(
+            list(self.ego_target_speeds_kmh) == sorted(self.ego_target_speeds_kmh),
+            "ego_target_speeds_kmh",
+            "must be increasing",
+        )
+        a_min, a_max = _pair(self.ego_accel_limits, "ego_accel_limits")
+        require(a_min < 0 < a_max, "ego_accel_limits", "must be [negative, positive]")
+        require(self.sensing_range > 0, "sensing_range", "must be > 0")
+        require(self.observed_objects >= 1, "observed_objects", "must be >= 1")
+        require(self.invasive_decel < 0, "invasive_decel", "must be < 0")
+
+    @property
+    def speed_limit(self) -> float:
+        return self.speed_limit_kmh * KMH
+
+
+def _pair(values: list[float], key: str) -> tuple[float, float]:
+    require(len(values) == 2, key, f"must have two values, got {list(values)}")
+    return float(values[0]), float(values[1])
+
+
+def build_config(cls: type[ScenarioConfig], mapping: dict[str, Any]) -> ScenarioConfig:
+    """Typed, validated scenario config from a plain mapping; errors name the key."""
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(cls), mapping)
+        return OmegaConf.to_object(merged)
+    except OmegaConfBaseException as error:
+        key = error.full_key or "?"
+        raise ConfigError(str(key), str(error.msg).splitlines()[0]) from None
+
+
+class ScenarioObservation(ObservationType):
+    """The kinematic view of :mod:`bida.envs.observation`, read off the highway-env scene."""
+
+    def space(self) -> spaces.Space:
+        shape = (self.env.params.observed_objects + 1, len(FEATURES))
+        return spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+
+    def observe(self) -> np.ndarray:
+        env = self.env
+        p = env.params
+        ego, others, present = env.road_user_tensors()
+        row = ego_row(
+            torch.as_tensor(env.task_features(), dtype=torch.float64),
+            ego[3],
+            torch.tensor(env.heading_to_path(), dtype=torch.float64),
+            p.speed_limit,
+        )
+        obs = kinematic_observation(
+            ego,
+            others,
+            present,
+            row,
+            sensing_range=p.sensing_range,
+            count=p.observed_objects,
+            speed_scale=p.speed_limit,
+        )
+        return obs.to(torch.float32).numpy()
+
+
+class Scenario(AbstractEnv):
+    """Base of bida's scenarios. Subclasses build the scene and define the task."""
+
+    params_class: ClassVar[type[ScenarioConfig]] = ScenarioConfig
+    lateral_actions: ClassVar[bool] = True
+    params: ScenarioConfig
+
+    @classmethod
+    def default_config(cls) -> dict:
+        config = super().default_config()
+        config.update(dataclasses.asdict(cls.params_class()))
+        return config
+
+    def configure(self, config: dict | None) -> None:
+        if config:
+            known = self.default_config()
+            unknown = sorted(set(config) - set(known))
+            if unknown:
+                ours = ", ".join(f.name for f in dataclasses.fields(self.params_class))
+                raise ConfigError(
+                    unknown[0], f"unknown key for {type(self).__name__} (keys: {ours})"
+                )
+        super().configure(config)
+        names = [f.name for f in dataclasses.fields(self.params_class)]
+        self.params = build_config(self.params_class, {k: self.config[k] for k in names})
+        self.config.update(dataclasses.asdict(self.params))
+
+    # --- spaces --------------------------------------------------------------------------
+    def define_spaces(self) -> None:
+        p = self.params
+        self.observation_type = ScenarioObservation(self)
+        self.action_type = MetaActions(
+            self,
+            accel_limits=tuple(p.ego_accel_limits),
+            longitudinal=True,
+            lateral=self.lateral_actions,
+            target_speeds=np.asarray(p.ego_target_speeds_kmh) * KMH,
+        )
+        self.observation_space = self.observation_type.space()
+        self.action_space = self.action_type.space()
+
+    @property
+    def action_names(self) -> dict[int, str]:
+        return dict(self.action_type.actions)
+
+    # --- scene, to be built by subclasses ------------------------------------------------
+    def _reset(self) -> None:
+        self._build_scene()
+        self.sim_time = 0.0
+        self.episode = EpisodeMetrics()
+        self._last_controls = (0.0, 0.0)
+        self._decision = DecisionAccumulator()
+        self._hard_braking: set[int] = set()
+
+    def _build_scene(self) -> None:
+        raise NotImplementedError
+
+    def task_complete(self) -> bool:
+        raise NotImplementedError
+
+    def task_features(self) -> np.ndarray:
+        """Two numbers that tell the policy where the task stands (row 0 of the observation)."""
+        raise NotImplementedError
+
+    def heading_to_path(self) -> float:
+        """The ego's heading relative to the lane or path it follows [rad]."""
+        ego = self.vehicle
+        return float(ego.lane.local_angle(ego.heading, ego.lane.local_coordinates(ego.position)[0]))
+
+    def offroad(self) -> bool:
+        return not self.vehicle.on_road
+
+    @property
+    def pedestrians(self) -> list:
+        return getattr(self.road, "pedestrians", [])
+
+    def road_users(self) -> list:
+        """Every road user but the ego: vehicles, then pedestrians."""
+        return [v for v in self.road.vehicles if v is not self.vehicle] + list(self.pedestrians)
+
+    def road_user_tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        ego = self.vehicle
+        users = self.road_users()
+        ego_t = torch.tensor([*ego.position, ego.heading, ego.speed], dtype=torch.float64)
+        rows = [[*u.position, u.heading, u.speed, float(u.LENGTH < 1.0)] for u in users]
+        others = torch.tensor(rows, dtype=torch.float64).reshape(len(users), 5)
+        return ego_t, others, torch.ones(len(users), dtype=torch.bool)
+
+    # --- simulation ----------------------------------------------------------------------
+    def _simulate(self, action=None) -> None:
+        frames = self.params.simulation_frequency // self.params.policy_frequency
+        dt = 1.0 / self.params.simulation_frequency
+        self._decision = DecisionAccumulator()
+        if action is not None:
+            self.action_type.act(action)
+        for _ in range(frames):
+            self.road.act()
+            self.road.step(dt)
+            self.steps += 1
+            self.sim_time += dt
+            self._watch_step()
+            if self.episode.crashed or self.episode.success:
+                break
+
+    def _watch_step(self) -> None:
+        ego, p, ep, dec = self.vehicle, self.params, self.episode, self._decision
+        users = self.road_users()
+        if users:
+            ego_box = torch.tensor([*ego.position, ego.heading], dtype=torch.float64)
+            boxes = torch.tensor([[*u.position, u.heading] for u in users], dtype=torch.float64)
+            sizes = torch.tensor([[u.LENGTH, u.WIDTH] for u in users], dtype=torch.float64)
+            ego_size = torch.tensor([ego.LENGTH, ego.WIDTH], dtype=torch.float64)
+            distance = float(box_clearance(ego_box, ego_size, boxes, sizes).min())
+        else:
+            distance = p.sensing_range
+        dec.min_distance = min(dec.min_distance, distance)
+        ep.min_distance = min(ep.min_distance, distance)
+
+        braking = 0.0
+        hard_now: set[int] = set()
+        for v in self.road.vehicles:
+            if v is ego or v.crashed:
+                continue
+            a = float(v.action.get("acceleration", 0.0))
+            if a >= 0.0 or np.linalg.norm(v.position - ego.position) > p.interaction_radius:
+                continue
+            if self._caused_by_ego(v):
+                braking += a
+                if a < p.invasive_decel:
+                    hard_now.add(id(v))
+        ep.invasive_actions += len(hard_now - self._hard_braking)
+        self._hard_braking = hard_now
+        dec.interaction_sum += braking
+        dec.accel_sum += float(ego.action["acceleration"])
+        dec.steering_sum += float(ego.action["steering"])
+        dec.speed_sum += float(ego.speed)
+        dec.substeps += 1
+
+        offroad = self.offroad()
+        dec.offroad |= offroad
+        if (ego.crashed or offroad) and not ep.crashed:
+            ep.crashed = True
+        elif not ep.success and not ep.crashed and self.task_complete():
+            ep.success = True
+            ep.task_time = self.sim_time
+
+    def _caused_by_ego(self, vehicle) -> bool:
+        """Is `vehicle` braking because of the ego: it follows the ego, or yields to it?"""
+        ego = self.vehicle
+        if getattr(vehicle, "is_yielding", False) and getattr(vehicle, "yield_to", None) is ego:
+            return True
+        lanes = {vehicle.lane_index, getattr(vehicle, "target_lane_index", vehicle.lane_index)}
+        return any(self.road.neighbour_vehicles(vehicle, lane)[0] is ego for lane in lanes)
+
+    # --- reward, termination, info -------------------------------------------------------
+    def _rewards(self, action=None) -> dict[str, float]:
+        dec, ep, p = self._decision, self.episode, self.params
+        n = max(dec.substeps, 1)
+        accel, steering = dec.accel_sum / n, dec.steering_sum / n
+        last_accel, last_steering = self._last_controls
+        t = torch.tensor
+        terms = reward_terms(
+            p.reward,
+            collided=t(ep.crashed and not dec.rewarded_terminal),
+            completed=t(ep.success and not dec.rewarded_terminal),
+            no_feasible_plan=t(False),
+            min_distance=t(min(dec.min_distance, p.sensing_range), dtype=torch.float64),
+            offroad=t(dec.offroad),
+            speed=t(dec.speed_sum / n, dtype=torch.float64),
+            target_speed=p.speed_limit,
+            delta_accel=t(accel - last_accel, dtype=torch.float64),
+            delta_steering=t(steering - last_steering, dtype=torch.float64),
+            interaction_accel=t(dec.interaction_sum / n, dtype=torch.float64),
+        )
+        terms["total"] = total_reward(p.reward, terms)
+        return {k: float(v) for k, v in terms.items()}
+
+    def _reward(self, action) -> float:
+        if self._decision.reward is None:
+            self._decision.terms = self._rewards(action)
+            self._decision.reward = self._decision.terms["total"]
+            dec = self._decision
+            n = max(dec.substeps, 1)
+            self._last_controls = (dec.accel_sum / n, dec.steering_sum / n)
+        return self._decision.reward
+
+    def _is_terminated(self) -> bool:
+        return self.episode.crashed or self.episode.success
+
+    def _is_truncated(self) -> bool:
+        return self.time >= self.params.duration and not self._is_terminated()
+
+    def _info(self, obs, action=None) -> dict:
+        ep = self.episode
+        terms = self._decision.terms or dict.fromkeys((*_TERMS, "total"), 0.0)
+        info = {
+            "crashed": np.bool_(ep.crashed),
+            "success": np.bool_(ep.success),
+            "timeout": np.bool_(self._is_truncated()),
+            "no_feasible_plan": np.bool_(False),
+            "task_time": np.float32(ep.task_time),
+            "invasive_actions": np.int64(ep.invasive_actions),
+            "min_distance": np.float32(self._decision.min_distance),
+            "episode_min_distance": np.float32(ep.min_distance),
+            "speed": np.float32(self.vehicle.speed),
+            "sim_time": np.float32(self.sim_time),
+        }
+        info.update({f"reward_{k}": np.float32(v) for k, v in terms.items()})
+        return info
+
+
+_TERMS = ("success", "safety", "comfort", "efficiency", "interaction")
+
+
+@dataclass
+class EpisodeMetrics:
+    """Per-episode outcome, as the paper's tables count it."""
+
+    crashed: bool = False
+    success: bool = False
+    task_time: float = float("nan")
+    invasive_actions: int = 0
+    min_distance: float = float("inf")
+
+
+@dataclass
+class DecisionAccumulator:
+    """What the simulation steps of one decision add up to (inputs of the reward)."""
+
+    min_distance: float = float("inf")
+    interaction_sum: float = 0.0
+    accel_sum: float = 0.0
+    steering_sum: float = 0.0
+    speed_sum: float = 0.0
+    substeps: int = 0
+    offroad: bool = False
+    rewarded_terminal: bool = False
+    reward: float | None = None
+    terms: dict[str, float] | None = None

@@ -1,0 +1,89 @@
+"""The vehicles of our scenarios, built on highway-env's models.
+
+highway-env's ``IntersectionEnv._make_vehicles`` rewrites ``IDMVehicle`` *class* attributes, so
+every scenario that ran before could change our traffic. :class:`SurroundingVehicle` takes its own
+copy of the IDM / MOBIL parameters from highway-env when this module is imported.
+"""
+
+from __future__ import annotations
+
+import functools
+from types import SimpleNamespace
+
+import numpy as np
+from highway_env.envs.common.action import DiscreteMetaAction
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.controller import MDPVehicle
+
+IDM_PARAMETERS = (
+    "ACC_MAX",
+    "COMFORT_ACC_MAX",
+    "COMFORT_ACC_MIN",
+    "DISTANCE_WANTED",
+    "TIME_WANTED",
+    "DELTA",
+    "DELTA_RANGE",
+    "POLITENESS",
+    "LANE_CHANGE_MIN_ACC_GAIN",
+    "LANE_CHANGE_MAX_BRAKING_IMPOSED",
+    "LANE_CHANGE_DELAY",
+)
+
+_STANDING = SimpleNamespace(velocity=np.zeros(2))
+
+
+class SurroundingVehicle(IDMVehicle):
+    """highway-env's IDM + MOBIL vehicle with its parameters frozen at import time."""
+
+    def idm_acceleration_to_stop(self, distance: float) -> float:
+        """IDM acceleration towards a stop line `distance` metres ahead of the vehicle's centre,
+        as if a vehicle stood just beyond it (so the front bumper stops short of the line)."""
+        free = self.acceleration(self, None)
+        gap = max(distance + self.LENGTH, 1e-2)
+        return free - self.COMFORT_ACC_MAX * (self.desired_gap(self, _STANDING) / gap) ** 2
+
+
+for _name in IDM_PARAMETERS:
+    setattr(SurroundingVehicle, _name, getattr(IDMVehicle, _name))
+
+
+class YieldingVehicle(SurroundingVehicle):
+    """An IDM vehicle that also stops for pedestrians on the crosswalks of its route."""
+
+    def act(self, action: dict | str | None = None) -> None:
+        super().act(action)
+        if self.crashed:
+            return
+        distance = self.road.distance_to_occupied_crosswalk(self)
+        if distance is not None:
+            stop = self.idm_acceleration_to_stop(distance)
+            self.action["acceleration"] = float(
+                np.clip(min(self.action["acceleration"], stop), -self.ACC_MAX, self.ACC_MAX)
+            )
+
+
+class EgoVehicle(MDPVehicle):
+    """highway-env's meta-action vehicle with acceleration limited to `accel_limits` [m/s^2]."""
+
+    def __init__(self, *args, accel_limits: tuple[float, float] = (-6.0, 3.0), **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.accel_limits = accel_limits
+
+    def clip_actions(self) -> None:
+        super().clip_actions()
+        low, high = self.accel_limits
+        self.action["acceleration"] = float(np.clip(self.action["acceleration"], low, high))
+
+
+class MetaActions(DiscreteMetaAction):
+    """highway-env's discrete meta-actions, driving an :class:`EgoVehicle`."""
+
+    def __init__(self, env, accel_limits: tuple[float, float], **kwargs) -> None:
+        super().__init__(env, **kwargs)
+        self.accel_limits = accel_limits
+
+    @property
+    def vehicle_class(self):
+        return functools.partial(
+            EgoVehicle, target_speeds=self.target_speeds, accel_limits=self.accel_limits
+        )

@@ -1,0 +1,22 @@
+"""The one error type for bad configuration, shared by every layer."""
+
+from __future__ import annotations
+
+
+class ConfigError(ValueError):
+    """A configuration value is wrong; `key` is its dotted path (e.g. ``env.vehicles_count``)."""
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        self.message = message
+        super().__init__(f"{key}: {message}")
+
+    def under(self, prefix: str) -> ConfigError:
+        """The same error with its key placed below `prefix` (``vehicles_count`` -> ``env.…``)."""
+        return ConfigError(f"{prefix}.{self.key}", self.message)
+
+
+def require(condition: bool, key: str, message: str) -> None:
+    """Raise a :class:`ConfigError` for `key` unless `condition` holds."""
+    if not condition:
+        raise ConfigError(key, message)

@@ -1,0 +1,186 @@
+"""``python -m bida.evaluate``: seeded test episodes of a decision-maker, with the paper's metrics.
+
+Episode ``i`` is seeded ``eval.seed + i`` for every method, so comparisons are paired. Writes
+``episodes.csv`` (one row per episode) and ``results.json`` (one summary per scenario, density
+and method) into the run directory, and prints the summary.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from bida.baselines.rule import RuleConfig, RuleDriver
+from bida.config import hydra_main
+from bida.envs import SCENARIOS
+from bida.envs.torchrl_env import scenario_config
+
+
+@dataclass
+class EpisodeResult:
+    """One test episode, as a row of ``episodes.csv``."""
+
+    method: str
+    scenario: str
+    vehicles_count: int
+    seed: int
+    outcome: str  # success | collision | timeout | error
+    task_time: float
+    invasive_actions: int
+    min_distance: float
+    mean_speed: float
+    decisions: int
+    mean_decision_ms: float
+    error: str = ""
+
+
+def make_decider(cfg: DictConfig) -> Callable:
+    """The decision-maker named by ``cfg.method``: scene -> meta-action index."""
+    if cfg.method == "rule":
+        return RuleDriver(RuleConfig(**OmegaConf.to_container(cfg.rule)))
+    raise NotImplementedError(cfg.method)
+
+
+def run_episode(
+    env: gym.Env, decide: Callable, seed: int, method: str, scenario: str
+) -> EpisodeResult:
+    """Drive one seeded episode; a failure inside it is recorded, not raised."""
+    vehicles = int(env.unwrapped.params.vehicles_count)
+    decisions, decision_time, speed_sum = 0, 0.0, 0.0
+    try:
+        env.reset(seed=seed)
+        done, info = False, {}
+        while not done:
+            start = time.perf_counter()
+            action = decide(env)
+            decision_time += time.perf_counter() - start
+            _, _, terminated, truncated, info = env.step(action)
+            decisions += 1
+            speed_sum += float(info["speed"])
+            done = terminated or truncated
+        outcome = "collision" if info["crashed"] else "success" if info["success"] else "timeout"
+        return EpisodeResult(
+            method,
+            scenario,
+            vehicles,
+            seed,
+            outcome,
+            float(info["task_time"]),
+            int(info["invasive_actions"]),
+            float(info["episode_min_distance"]),
+            speed_sum / max(decisions, 1),
+            decisions,
+            1e3 * decision_time / max(decisions, 1),
+        )
+    except Exception as error:  # noqa: BLE001 - an episode's failure is data, the sweep goes on
+        message = f"{type(error).__name__}: {error}"
+        traceback.print_exc()
+        return EpisodeResult(
+            method,
+            scenario,
+            vehicles,
+            seed,
+            "error",
+            math.nan,
+            0,
+            math.nan,
+            math.nan,
+            decisions,
+            math.nan,
+            message,
+        )
+
+
+def summarize(results: list[EpisodeResult]) -> list[dict]:
+    """One summary per (scenario, vehicles_count, method)."""
+    groups: dict[tuple, list[EpisodeResult]] = {}
+    for r in results:
+        groups.setdefault((r.scenario, r.vehicles_count, r.method), []).append(r)
+    summaries = []
+    for (scenario, vehicles, method), rows in groups.items():
+        times = [r.task_time for r in rows if r.outcome == "success"]
+        summaries.append(
+            {
+                "scenario": scenario,
+                "vehicles_count": vehicles,
+                "method": method,
+                "episodes": len(rows),
+                "collisions": sum(r.outcome == "collision" for r in rows),
+                "successes": sum(r.outcome == "success" for r in rows),
+                "timeouts": sum(r.outcome == "timeout" for r in rows),
+                "errors": sum(r.outcome == "error" for r in rows),
+                "mean_task_time_s": sum(times) / len(times) if times else None,
+                "invasive_actions": sum(r.invasive_actions for r in rows),
+                "mean_decision_ms": _mean([r.mean_decision_ms for r in rows]),
+            }
+        )
+    return summaries
+
+
+def _mean(values: list[float]) -> float | None:
+    finite = [v for v in values if not math.isnan(v)]
+    return sum(finite) / len(finite) if finite else None
+
+
+def write_results(out_dir: Path, results: list[EpisodeResult]) -> list[dict]:
+    """``episodes.csv`` and ``results.json``, each written to a temporary file then renamed."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fields = [f.name for f in dataclasses.fields(EpisodeResult)]
+    tmp = out_dir / "episodes.csv.tmp"
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(dataclasses.asdict(r) for r in results)
+    os.replace(tmp, out_dir / "episodes.csv")
+    summaries = summarize(results)
+    tmp = out_dir / "results.json.tmp"
+    tmp.write_text(json.dumps(summaries, indent=2))
+    os.replace(tmp, out_dir / "results.json")
+    return summaries
+
+
+def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
+    """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results."""
+    decide = make_decider(cfg)
+    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    results = []
+    for i in range(cfg.eval.episodes):
+        results.append(run_episode(env, decide, cfg.eval.seed + i, cfg.method, cfg.env.name))
+    env.close()
+    return write_results(out_dir, results)
+
+
+def format_summary(summary: dict) -> str:
+    n = summary["episodes"]
+    time_s = summary["mean_task_time_s"]
+    return (
+        f"{summary['scenario']} ({summary['vehicles_count']} SVs) {summary['method']}: "
+        f"success {summary['successes']}/{n}, collisions {summary['collisions']}/{n}, "
+        f"timeouts {summary['timeouts']}/{n}, errors {summary['errors']}, "
+        f"mean task time {'-' if time_s is None else f'{time_s:.2f} s'}, "
+        f"invasive actions {summary['invasive_actions']}"
+    )
+
+
+@hydra_main()
+def main(cfg: DictConfig) -> None:
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    for summary in evaluate(cfg, out_dir):
+        print(format_summary(summary))
+    print(f"results in {out_dir}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Figures: scene renderings (and, with training, reward curves)."""

@@ -1,0 +1,1 @@
+"""Reinforcement learning: algorithm configurations (training lands here)."""

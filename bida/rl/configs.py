@@ -1,0 +1,81 @@
+"""Hyper-parameters of the three actor-critic algorithms (``conf/algo/*.yaml``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from bida.errors import require
+
+
+@dataclass
+class AlgoConfig:
+    """What every algorithm has: the networks' size and the optimiser."""
+
+    name: str = "sac"
+    hidden_sizes: list[int] = field(default_factory=lambda: [256, 256])
+    lr: float = 3e-4
+    gamma: float = 0.99
+
+    def __post_init__(self) -> None:
+        require(all(h > 0 for h in self.hidden_sizes), "hidden_sizes", "must be positive")
+        require(self.lr > 0, "lr", f"must be > 0, got {self.lr}")
+        require(0.0 <= self.gamma <= 1.0, "gamma", f"must be in [0, 1], got {self.gamma}")
+
+
+@dataclass
+class SACConfig(AlgoConfig):
+    """Discrete SAC (TorchRL ``DiscreteSACLoss``), as in TorchRL's discrete_sac example."""
+
+    name: str = "sac"
+    batch_size: int = 256
+    buffer_size: int = 100_000
+    tau: float = 0.005
+    target_entropy_weight: float = 0.2
+    init_random_frames: int = 1000
+    frames_per_batch: int = 1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.batch_size > 0, "batch_size", "must be > 0")
+        require(0.0 < self.tau <= 1.0, "tau", f"must be in (0, 1], got {self.tau}")
+
+
+@dataclass
+class PPOConfig(AlgoConfig):
+    """Clipped PPO with GAE (TorchRL ``ClipPPOLoss``)."""
+
+    name: str = "ppo"
+    frames_per_batch: int = 1024
+    epochs: int = 4
+    minibatch_size: int = 256
+    clip_epsilon: float = 0.2
+    gae_lambda: float = 0.95
+    entropy_coef: float = 0.01
+    critic_coef: float = 0.5
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(0.0 < self.clip_epsilon < 1.0, "clip_epsilon", "must be in (0, 1)")
+        require(0.0 <= self.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]")
+
+
+@dataclass
+class TRPOConfig(AlgoConfig):
+    """TRPO: natural-gradient step by conjugate gradient under a KL limit, line search."""
+
+    name: str = "trpo"
+    frames_per_batch: int = 1024
+    max_kl: float = 0.01
+    cg_iterations: int = 10
+    cg_damping: float = 0.1
+    line_search_steps: int = 10
+    line_search_decay: float = 0.5
+    gae_lambda: float = 0.95
+    critic_epochs: int = 5
+    minibatch_size: int = 256
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(self.max_kl > 0, "max_kl", f"must be > 0, got {self.max_kl}")
+        require(self.cg_iterations > 0, "cg_iterations", "must be > 0")
+        require(0.0 < self.line_search_decay < 1.0, "line_search_decay", "must be in (0, 1)")

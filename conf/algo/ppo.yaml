@@ -1,0 +1,5 @@
+defaults:
+  - ppo_schema
+  - _self_
+
+name: ppo

@@ -1,0 +1,5 @@
+defaults:
+  - sac_schema
+  - _self_
+
+name: sac

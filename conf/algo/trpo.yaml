@@ -1,0 +1,5 @@
+defaults:
+  - trpo_schema
+  - _self_
+
+name: trpo

@@ -1,0 +1,30 @@
+# bida's root config: `python -m bida.train algo=sac env=intersection`,
+# `python -m bida.evaluate method=rule env=highway eval.episodes=20`.
+defaults:
+  - config_schema
+  - algo: sac
+  - env: highway
+  - reward: default
+  - _self_
+
+seed: 0
+method: rule          # decision-maker for bida.evaluate: rule (bida, mcts, sac come with the search)
+eval:
+  episodes: 20
+  seed: 0
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}
+  job:
+    chdir: false
+rule:                 # the rule-based drivers (MOBIL on the highway, IDM + gap acceptance at the T)
+  brake_below: -0.5          # IDM acceleration below which the driver picks SLOWER [m/s^2]
+  accelerate_above: 0.5      # ... above which it picks FASTER
+  critical_gap_s: 4.0        # T: accepted time gap to the conflict point [s]
+  conflict_range: 80.0       # T: vehicles farther than this are ignored [m]
+  stop_margin: 1.0           # T: wait this far before the junction mouth [m]
+  max_braking_imposed: null  # highway: MOBIL's b_safe [m/s^2]; null = highway-env's value
