@@ -22,7 +22,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from bida.envs.metrics import box_clearance
 from bida.envs.observation import FEATURES, ego_row, kinematic_observation
-from bida.envs.reward import RewardConfig, reward_terms, total_reward
+from bida.envs.reward import TERMS, RewardConfig, reward_terms, total_reward
 from bida.envs.traffic import MetaActions
 from bida.errors import ConfigError, require
 
@@ -306,8 +306,8 @@ class Scenario(AbstractEnv):
         t = torch.tensor
         terms = reward_terms(
             p.reward,
-            collided=t(ep.crashed and not dec.rewarded_terminal),
-            completed=t(ep.success and not dec.rewarded_terminal),
+            collided=t(ep.crashed),
+            completed=t(ep.success),
             no_feasible_plan=t(False),
             min_distance=t(min(dec.min_distance, p.sensing_range), dtype=torch.float64),
             offroad=t(dec.offroad),
@@ -321,13 +321,12 @@ class Scenario(AbstractEnv):
         return {k: float(v) for k, v in terms.items()}
 
     def _reward(self, action) -> float:
-        if self._decision.reward is None:
-            self._decision.terms = self._rewards(action)
-            self._decision.reward = self._decision.terms["total"]
-            dec = self._decision
-            n = max(dec.substeps, 1)
-            self._last_controls = (dec.accel_sum / n, dec.steering_sum / n)
-        return self._decision.reward
+        """Eq. 3 for the decision just simulated (its terms go into ``info``)."""
+        dec = self._decision
+        dec.terms = self._rewards(action)
+        n = max(dec.substeps, 1)
+        self._last_controls = (dec.accel_sum / n, dec.steering_sum / n)
+        return dec.terms["total"]
 
     def _is_terminated(self) -> bool:
         return self.episode.crashed or self.episode.success
@@ -337,7 +336,7 @@ class Scenario(AbstractEnv):
 
     def _info(self, obs, action=None) -> dict:
         ep = self.episode
-        terms = self._decision.terms or dict.fromkeys((*_TERMS, "total"), 0.0)
+        terms = self._decision.terms or dict.fromkeys((*TERMS, "total"), 0.0)
         info = {
             "crashed": np.bool_(ep.crashed),
             "success": np.bool_(ep.success),
@@ -352,9 +351,6 @@ class Scenario(AbstractEnv):
         }
         info.update({f"reward_{k}": np.float32(v) for k, v in terms.items()})
         return info
-
-
-_TERMS = ("success", "safety", "comfort", "efficiency", "interaction")
 
 
 @dataclass
@@ -379,6 +375,4 @@ class DecisionAccumulator:
     speed_sum: float = 0.0
     substeps: int = 0
     offroad: bool = False
-    rewarded_terminal: bool = False
-    reward: float | None = None
     terms: dict[str, float] | None = None

@@ -1,0 +1,46 @@
+"""Shared helpers: real scenarios, built small."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bida.envs.highway import HighwayScenario
+from bida.envs.intersection import TIntersectionScenario
+from bida.envs.traffic import SurroundingVehicle, YieldingVehicle
+
+
+@pytest.fixture
+def empty_highway() -> HighwayScenario:
+    """The highway with no traffic, ego on lane 2 at 90 km/h (a target speed), target lane 3."""
+    env = HighwayScenario(config={"vehicles_count": 0, "ego_speed_kmh": 90.0})
+    env.reset(seed=0)
+    return env
+
+
+@pytest.fixture
+def empty_intersection() -> TIntersectionScenario:
+    env = TIntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+    env.reset(seed=0)
+    return env
+
+
+def put_on_lane(env, lane_index, s: float, speed: float, cls=SurroundingVehicle, **kwargs):
+    """Add a surrounding vehicle at longitudinal position `s` of a lane, cruising at `speed`."""
+    lane = env.road.network.get_lane(lane_index)
+    vehicle = cls(env.road, lane.position(s, 0.0), lane.heading_at(s), speed, **kwargs)
+    vehicle.target_speed = speed
+    vehicle.enable_lane_change = False
+    if cls is YieldingVehicle:
+        vehicle.destination_lane = kwargs["route"][-1]
+    env.road.vehicles.append(vehicle)
+    return vehicle
+
+
+def place_ego(env, lane_index, s: float) -> None:
+    lane = env.road.network.get_lane(lane_index)
+    ego = env.vehicle
+    ego.position = np.array(lane.position(s, 0.0))
+    ego.heading = lane.heading_at(s)
+    ego.lane_index, ego.lane = lane_index, lane
+    ego.target_lane_index = lane_index

@@ -1,0 +1,67 @@
+"""Composition, validation and one-line errors of the Hydra configuration."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from bida.config import compose
+from bida.errors import ConfigError
+
+
+def test_compose_matches_the_cli_defaults():
+    cfg = compose([])
+    assert cfg.env.name == "highway" and cfg.algo.name == "sac"
+    assert cfg.env.vehicles_count == 20 and cfg.env.lanes == 5 and cfg.env.lane_width == 3.5
+    assert cfg.env.speed_limit_kmh == 120 and list(cfg.env.sv_speed_kmh) == [80, 120]
+    assert cfg.env.simulation_frequency == 20
+    t = compose(["env=intersection", "algo=ppo", "env.vehicles_count=10"])
+    assert t.env.name == "intersection" and t.algo.name == "ppo" and t.env.vehicles_count == 10
+    assert t.env.speed_limit_kmh == 60 and list(t.env.sv_speed_kmh) == [30, 60]
+    assert set(t.reward) >= {"success", "safety", "comfort", "efficiency", "interaction"}
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        (["env.vehicles_count=-3"], "env.vehicles_count"),
+        (["env.lanes=abc"], "env.lanes"),
+        (["algo=nope"], "algo"),
+        (["env=nope"], "env"),
+        (["env.vehicle_count=3"], "env.vehicle_count"),
+        (["env=intersection", "env.lanes=3"], "env.lanes"),
+        (["reward.safety=-1"], "reward.safety"),
+        (["algo.lr=0"], "algo.lr"),
+        (["method=nope"], "method"),
+        (["env.policy_frequency=3"], "env.policy_frequency"),
+    ],
+)
+def test_bad_values_name_their_key(overrides, key):
+    with pytest.raises(ConfigError) as error:
+        compose(overrides)
+    assert error.value.key == key
+    assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize(
+    ("args", "key"),
+    [
+        (["env.vehicles_count=-3"], "env.vehicles_count"),
+        (["env.lanes=abc"], "env.lanes"),
+        (["algo=nope"], "algo"),
+        (["-m", "seed=0,1", "env.vehicles_count=1,-3"], "env.vehicles_count"),
+    ],
+)
+def test_cli_fails_at_start_with_one_line(args, key, tmp_path):
+    run = subprocess.run(
+        [sys.executable, "-m", "bida.evaluate", *args, f"hydra.run.dir={tmp_path}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {key}:")
+    assert not list(tmp_path.glob("*.csv"))

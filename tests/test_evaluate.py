@@ -1,0 +1,80 @@
+"""``bida.evaluate`` end to end, and the rule-based drivers."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bida.baselines.rule import RuleDriver
+from bida.envs.pedestrians import Pedestrian
+
+
+def test_evaluate_cli_writes_episodes_and_results(tmp_path):
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bida.evaluate",
+            "method=rule",
+            "env=intersection",
+            "env.vehicles_count=6",
+            "eval.episodes=2",
+            "eval.seed=5",
+            f"hydra.run.dir={tmp_path}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    assert [int(r["seed"]) for r in rows] == [5, 6]
+    assert {r["outcome"] for r in rows} <= {"success", "collision", "timeout"}
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results[0]["episodes"] == 2 and results[0]["method"] == "rule"
+    assert results[0]["vehicles_count"] == 6
+    assert {"collisions", "successes", "mean_task_time_s", "invasive_actions"} <= set(results[0])
+    assert "intersection (6 SVs) rule" in run.stdout
+
+
+def test_rule_driver_waits_for_a_pedestrian(empty_intersection):
+    env = empty_intersection
+    crosswalk = env.crosswalks[0]  # across the side road, in front of the ego
+    walker = Pedestrian(
+        env.road,
+        crosswalk,
+        along=crosswalk.road_from + 2.0,
+        speed=0.0,
+        forward=True,
+        wait_range=(100.0, 100.0),
+    )
+    walker.wait = 100.0
+    env.road.pedestrians.append(walker)
+    driver = RuleDriver()
+    for _ in range(20):
+        _, _, terminated, _, info = env.step(driver(env))
+        assert not terminated
+    assert env.vehicle.speed < 0.5 and not walker.hit
+    walker.wait = 0.0
+    walker.walking_speed = 3.0  # walks off; the ego goes on
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(driver(env))
+        done = terminated or truncated
+    assert info["success"]
+
+
+@pytest.mark.parametrize("scenario", ["empty_highway", "empty_intersection"])
+def test_rule_driver_completes_an_empty_scene(scenario, request):
+    env = request.getfixturevalue(scenario)
+    driver = RuleDriver()
+    done, info = False, {}
+    while not done:
+        _, _, terminated, truncated, info = env.step(driver(env))
+        done = terminated or truncated
+    assert info["success"] and np.isfinite(info["task_time"])
