@@ -24,7 +24,7 @@ hydra:
 rule:                 # the rule-based drivers (MOBIL on the highway, IDM + gap acceptance at the T)
   brake_below: -0.5          # IDM acceleration below which the driver picks SLOWER [m/s^2]
   accelerate_above: 0.5      # ... above which it picks FASTER
-  critical_gap_s: 4.0        # T: accepted time gap to the conflict point [s]
+  critical_gap_s: 5.0        # T: accepted time gap to the conflict point [s]
   conflict_range: 80.0       # T: vehicles farther than this are ignored [m]
-  stop_margin: 1.0           # T: wait this far before the junction mouth [m]
+  stop_margin: 1.0           # T: wait this far before the side road's crosswalk [m]
   max_braking_imposed: null  # highway: MOBIL's b_safe [m/s^2]; null = highway-env's value

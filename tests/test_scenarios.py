@@ -42,7 +42,7 @@ def test_highway_matches_table_one(count):
     assert all(lane.speed_limit == pytest.approx(120 * KMH) for _, lane in lanes)
     svs = surrounding(u)
     assert len(svs) == count
-    speeds = np.array([v.speed for v in svs])
+    speeds = np.array([v.target_speed for v in svs])  # desired speeds
     assert speeds.min() >= 80 * KMH and speeds.max() <= 120 * KMH
     assert all(v.enable_lane_change for v in svs)  # IDM + MOBIL
     assert u.config["simulation_frequency"] == 20
@@ -65,7 +65,7 @@ def test_intersection_matches_table_one(count):
     assert all(lane.speed_limit == pytest.approx(60 * KMH) for _, lane in lanes_of(u))
     svs = surrounding(u)
     assert len(svs) == count
-    speeds = np.array([v.speed for v in svs])
+    speeds = np.array([v.target_speed for v in svs])  # desired speeds
     assert speeds.min() >= 30 * KMH and speeds.max() <= 60 * KMH
     assert u.config["simulation_frequency"] == 20
     assert env.action_space.n == 3  # longitudinal meta-actions only

@@ -3,7 +3,7 @@
 * highway: MOBIL towards the target lane (highway-env's safety criterion: the new follower must
   not brake harder than ``LANE_CHANGE_MAX_BRAKING_IMPOSED``, nor the ego behind its new leader);
   while there is no gap, the ego falls in behind whoever blocks it; IDM for speed;
-* T-intersection: IDM along the turn path, stopping at the junction mouth until the conflicting
+* T-intersection: IDM along the turn path, waiting before the side road's crosswalk until the
   traffic leaves a gap of ``critical_gap_s`` seconds and the exit crosswalk is clear.
 
 The IDM / MOBIL parameters are highway-env's (through :class:`SurroundingVehicle`). A driver
@@ -27,7 +27,7 @@ class RuleConfig:
 
     brake_below: float = -0.5
     accelerate_above: float = 0.5
-    critical_gap_s: float = 4.0
+    critical_gap_s: float = 5.0
     conflict_range: float = 80.0
     stop_margin: float = 1.0
     max_braking_imposed: float | None = None
@@ -134,10 +134,10 @@ class RuleDriver:
         crosswalk = road.distance_to_occupied_crosswalk(ego)
         if crosswalk is not None:
             acceleration = min(acceleration, shadow.idm_acceleration_to_stop(crosswalk))
-        travelled, mouth = env.route_progress()
-        to_mouth = mouth - travelled
-        if to_mouth > 0 and not self._gap_accepted(env):
-            stop = shadow.idm_acceleration_to_stop(max(to_mouth - self.cfg.stop_margin, 0.0))
+        travelled, _ = env.route_progress()
+        to_wait_line = env.wait_line() - self.cfg.stop_margin - travelled
+        if to_wait_line > -self.cfg.stop_margin and not self._gap_accepted(env):
+            stop = shadow.idm_acceleration_to_stop(max(to_wait_line, 0.0))
             acceleration = min(acceleration, stop)
         return self._speed_action(env, acceleration)
 

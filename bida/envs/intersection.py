@@ -133,16 +133,19 @@ class TIntersectionScenario(Scenario):
             route = self.junction.routes[name]
             lane = self.road.network.get_lane(route[0])
             s = lane.length - float(rng.uniform(*p.spawn_range))
-            if name == "side_right_out":  # behind the ego
+            desired = float(rng.uniform(*p.sv_speed_kmh)) * KMH
+            speed = desired
+            if name == "side_right_out":  # behind the ego, as fast as the ego: no braking at t=0
                 s = min(s, lane.length - p.ego_start_distance - 2 * p.spawn_gap)
+                speed = min(desired, p.ego_speed_kmh * KMH)
                 if s < 0:
                     continue
             if not self._clear(route[0], s):
                 continue
-            speed = float(rng.uniform(*p.sv_speed_kmh)) * KMH
             vehicle = YieldingVehicle(
                 self.road, lane.position(s, 0.0), lane.heading_at(s), speed, route=list(route)
             )
+            vehicle.target_speed = desired
             vehicle.enable_lane_change = False
             vehicle.destination_lane = route[-1]
             vehicle.randomize_behavior()
@@ -200,6 +203,12 @@ class TIntersectionScenario(Scenario):
         before = sum(net.get_lane(r).length for r in route[:k])
         s = net.get_lane(index).local_coordinates(ego.position)[0]
         return before + s, net.get_lane(route[0]).length
+
+    def wait_line(self) -> float:
+        """Where a vehicle waits for a gap on the ego's route [m along it]: before the side
+        road's crosswalk, which lies just before the junction mouth."""
+        stops = self.road.crosswalk_stops[self.junction.ego_route[0]]
+        return min(stop for _, stop in stops)
 
     def task_complete(self) -> bool:
         ego, route = self.vehicle, self.junction.ego_route

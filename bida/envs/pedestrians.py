@@ -44,6 +44,7 @@ class Pedestrian(RoadObject):
 
     LENGTH = 0.6
     WIDTH = 0.6
+    STANDING_SPEED = 0.5  # [m/s] a pedestrian waits for a vehicle slower than this in its way
 
     def __init__(
         self,
@@ -88,7 +89,12 @@ class Pedestrian(RoadObject):
             self.wait = max(0.0, self.wait - dt)
             self.speed = 0.0 if self.wait > 0.0 else self.walking_speed
             return
-        self.along += (1.0 if self.forward else -1.0) * self.walking_speed * dt
+        along = self.along + (1.0 if self.forward else -1.0) * self.walking_speed * dt
+        if self._blocked_at(self.crosswalk.point(along)):
+            self.speed = 0.0  # nobody walks into a car standing on the crosswalk
+            return
+        self.speed = self.walking_speed
+        self.along = along
         if not 0.0 <= self.along <= self.crosswalk.length:
             self.along = float(np.clip(self.along, 0.0, self.crosswalk.length))
             self.forward = not self.forward
@@ -96,6 +102,15 @@ class Pedestrian(RoadObject):
             self.speed = 0.0
         self.position = self.crosswalk.point(self.along)
         self.heading = self._heading()
+
+    def _blocked_at(self, position: np.ndarray) -> bool:
+        reach = self.diagonal
+        for vehicle in self.road.vehicles:
+            if vehicle.speed < self.STANDING_SPEED and (
+                np.linalg.norm(vehicle.position - position) < (vehicle.diagonal + reach) / 2
+            ):
+                return True
+        return False
 
     def to_dict(self, origin_vehicle=None, observe_intentions=True) -> dict:
         d = super().to_dict(origin_vehicle, observe_intentions)
