@@ -17,8 +17,8 @@ run: install
 	$(BIN)/python -m bida.evaluate method=rule env=highway eval.episodes=5
 
 test: install
-	$(BIN)/ruff check bida tests benchmarks
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 
 lint: install
-	$(BIN)/ruff check bida tests benchmarks
+	$(BIN)/ruff check .
