@@ -64,7 +64,9 @@ def load_agent(run_dir: str | Path, device: str = "cpu") -> tuple[PolicyNet, nn.
     """The policy and value networks of a training run, in eval mode."""
     ckpt = read_checkpoint(Path(run_dir) / "checkpoints", device=device)
     meta = ckpt["meta"]
-    spec = NetworkSpec(tuple(meta["obs_shape"]), int(meta["n_actions"]), tuple(meta["hidden_sizes"]))
+    spec = NetworkSpec(
+        tuple(meta["obs_shape"]), int(meta["n_actions"]), tuple(meta["hidden_sizes"])
+    )
     policy, value = build_exported(spec, meta["value_kind"])
     policy.load_state_dict(ckpt["export"]["policy"])
     value.load_state_dict(ckpt["export"]["value"])

@@ -32,7 +32,8 @@ class SACConfig(AlgoConfig):
     tau: float = 0.005
     target_entropy_weight: float = 0.2
     init_random_frames: int = 1000
-    frames_per_batch: int = 1
+    frames_per_batch: int = 8
+    updates_per_frame: int = 1
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -52,6 +53,7 @@ class PPOConfig(AlgoConfig):
     gae_lambda: float = 0.95
     entropy_coef: float = 0.01
     critic_coef: float = 0.5
+    max_grad_norm: float = 0.5
 
     def __post_init__(self) -> None:
         super().__post_init__()

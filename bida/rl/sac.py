@@ -1,0 +1,97 @@
+"""Discrete SAC over the meta-actions, in the layout of TorchRL's discrete_sac example."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
+from torchrl.objectives import DiscreteSACLoss, SoftUpdate
+
+from bida.rl.agent import PolicyNet, SoftValueNet
+from bida.rl.configs import SACConfig
+from bida.rl.networks import NetworkSpec, make_action_value, make_actor
+
+
+class SAC:
+    """``DiscreteSACLoss`` with twin Q-networks, soft target updates and a replay buffer.
+
+    `update` stores a collected batch and runs ``updates_per_frame`` gradient steps per frame
+    once ``init_random_frames`` frames are in the buffer.
+    """
+
+    value_kind = "soft_value"
+
+    def __init__(self, cfg: SACConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
+        self.cfg, self.spec = cfg, spec
+        self.policy = make_actor(spec, action_spec)
+        self.loss = DiscreteSACLoss(
+            self.policy,
+            make_action_value(spec),
+            action_space=action_spec,
+            num_actions=spec.n_actions,
+            num_qvalue_nets=2,
+            loss_function="l2",
+            target_entropy_weight=cfg.target_entropy_weight,
+            delay_qvalue=True,
+        )
+        self.loss.make_value_estimator(gamma=cfg.gamma)
+        self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
+        self.optimizers = {
+            "actor": torch.optim.Adam(
+                list(self.loss.actor_network_params.flatten_keys().values()), lr=cfg.lr
+            ),
+            "critic": torch.optim.Adam(
+                list(self.loss.qvalue_network_params.flatten_keys().values()), lr=cfg.lr
+            ),
+            "alpha": torch.optim.Adam([self.loss.log_alpha], lr=cfg.lr),
+        }
+        self.buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(cfg.buffer_size), batch_size=cfg.batch_size
+        )
+
+    @property
+    def frames_per_batch(self) -> int:
+        return self.cfg.frames_per_batch
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        self.buffer.extend(batch.reshape(-1))
+        if len(self.buffer) < self.cfg.init_random_frames:
+            return {}
+        sums: dict[str, float] = {}
+        n = self.cfg.updates_per_frame * batch.numel()
+        for _ in range(n):
+            out = self.loss(self.buffer.sample())
+            for optimizer in self.optimizers.values():
+                optimizer.zero_grad()
+            (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+            for optimizer in self.optimizers.values():
+                optimizer.step()
+            self.target_update.step()
+            for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+                sums[key] = sums.get(key, 0.0) + float(out[key].detach())
+        return {key: value / n for key, value in sums.items()}
+
+    def state_dict(self) -> dict:
+        return {
+            "loss": self.loss.state_dict(),
+            "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state["optimizers"][k])
+
+    def export(self) -> dict[str, nn.Module]:
+        """The policy and the soft value V(s) as plain modules (see :mod:`bida.rl.agent`)."""
+        actor = self.loss.actor_network_params["module", "0", "module"].flatten_keys(".")
+        policy = PolicyNet(self.spec)
+        policy.logits.load_state_dict(actor.detach().to_dict())
+        value = SoftValueNet(self.spec, num_q=2)
+        value.policy.load_state_dict(policy.state_dict())
+        for i, net in enumerate(value.q):
+            params = self.loss.qvalue_network_params[i]["module"].flatten_keys(".")
+            net.load_state_dict(params.detach().to_dict())
+        value.log_alpha.copy_(self.loss.log_alpha.detach())
+        return {"policy": policy, "value": value}
