@@ -28,13 +28,13 @@ from bida.envs.highway import HighwayConfig
 from bida.envs.intersection import IntersectionConfig
 from bida.envs.reward import RewardConfig
 from bida.errors import ConfigError, require
-from bida.rl.configs import PPOConfig, SACConfig, TRPOConfig
+from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
 
 _PACKAGE = Path(__file__).resolve().parent
 CONF_DIR = next(p for p in (_PACKAGE / "conf", _PACKAGE.parent / "conf") if p.is_dir())
 
 BACKENDS = ("highway_env",)
-METHODS = ("rule",)
+METHODS = ("rule", "random")
 """Decision-makers ``bida.evaluate`` can run (``method=``)."""
 
 
@@ -90,6 +90,7 @@ class Config:
     method: str = "rule"
     eval: EvalConfig = field(default_factory=EvalConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
 
 SCHEMAS = {
@@ -113,7 +114,7 @@ register_schemas()
 
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
-    for key in ("env", "algo", "reward", "eval", "rule"):
+    for key in ("env", "algo", "reward", "eval", "rule", "train"):
         try:
             OmegaConf.to_object(cfg[key])
         except ConfigError as error:

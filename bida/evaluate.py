@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
@@ -41,6 +42,7 @@ class EpisodeResult:
     invasive_actions: int
     min_distance: float
     mean_speed: float
+    episode_return: float
     decisions: int
     mean_decision_ms: float
     error: str = ""
@@ -50,6 +52,9 @@ def make_decider(cfg: DictConfig) -> Callable:
     """The decision-maker named by ``cfg.method``: scene -> meta-action index."""
     if cfg.method == "rule":
         return RuleDriver(RuleConfig(**OmegaConf.to_container(cfg.rule)))
+    if cfg.method == "random":
+        rng = np.random.default_rng(cfg.eval.seed)
+        return lambda env: int(rng.integers(env.action_space.n))
     raise NotImplementedError(cfg.method)
 
 
@@ -57,8 +62,21 @@ def run_episode(
     env: gym.Env, decide: Callable, seed: int, method: str, scenario: str
 ) -> EpisodeResult:
     """Drive one seeded episode; a failure inside it is recorded, not raised."""
-    vehicles = int(env.unwrapped.params.vehicles_count)
-    decisions, decision_time, speed_sum = 0, 0.0, 0.0
+    row = EpisodeResult(
+        method=method,
+        scenario=scenario,
+        vehicles_count=int(env.unwrapped.params.vehicles_count),
+        seed=seed,
+        outcome="error",
+        task_time=math.nan,
+        invasive_actions=0,
+        min_distance=math.nan,
+        mean_speed=math.nan,
+        episode_return=0.0,
+        decisions=0,
+        mean_decision_ms=math.nan,
+    )
+    decision_time, speed_sum = 0.0, 0.0
     try:
         env.reset(seed=seed)
         done, info = False, {}
@@ -66,41 +84,22 @@ def run_episode(
             start = time.perf_counter()
             action = decide(env)
             decision_time += time.perf_counter() - start
-            _, _, terminated, truncated, info = env.step(action)
-            decisions += 1
+            _, reward, terminated, truncated, info = env.step(action)
+            row.episode_return += float(reward)
+            row.decisions += 1
             speed_sum += float(info["speed"])
             done = terminated or truncated
-        outcome = "collision" if info["crashed"] else "success" if info["success"] else "timeout"
-        return EpisodeResult(
-            method,
-            scenario,
-            vehicles,
-            seed,
-            outcome,
-            float(info["task_time"]),
-            int(info["invasive_actions"]),
-            float(info["episode_min_distance"]),
-            speed_sum / max(decisions, 1),
-            decisions,
-            1e3 * decision_time / max(decisions, 1),
-        )
     except Exception as error:  # noqa: BLE001 - an episode's failure is data, the sweep goes on
-        message = f"{type(error).__name__}: {error}"
         traceback.print_exc()
-        return EpisodeResult(
-            method,
-            scenario,
-            vehicles,
-            seed,
-            "error",
-            math.nan,
-            0,
-            math.nan,
-            math.nan,
-            decisions,
-            math.nan,
-            message,
-        )
+        row.error = f"{type(error).__name__}: {error}"
+        return row
+    row.outcome = "collision" if info["crashed"] else "success" if info["success"] else "timeout"
+    row.task_time = float(info["task_time"])
+    row.invasive_actions = int(info["invasive_actions"])
+    row.min_distance = float(info["episode_min_distance"])
+    row.mean_speed = speed_sum / max(row.decisions, 1)
+    row.mean_decision_ms = 1e3 * decision_time / max(row.decisions, 1)
+    return row
 
 
 def summarize(results: list[EpisodeResult]) -> list[dict]:
@@ -122,6 +121,7 @@ def summarize(results: list[EpisodeResult]) -> list[dict]:
                 "timeouts": sum(r.outcome == "timeout" for r in rows),
                 "errors": sum(r.outcome == "error" for r in rows),
                 "mean_task_time_s": sum(times) / len(times) if times else None,
+                "mean_return": _mean([r.episode_return for r in rows]),
                 "invasive_actions": sum(r.invasive_actions for r in rows),
                 "mean_decision_ms": _mean([r.mean_decision_ms for r in rows]),
             }
@@ -170,7 +170,8 @@ def format_summary(summary: dict) -> str:
         f"success {summary['successes']}/{n}, collisions {summary['collisions']}/{n}, "
         f"timeouts {summary['timeouts']}/{n}, errors {summary['errors']}, "
         f"mean task time {'-' if time_s is None else f'{time_s:.2f} s'}, "
-        f"invasive actions {summary['invasive_actions']}"
+        f"invasive actions {summary['invasive_actions']}, "
+        f"mean return {summary['mean_return']:.2f}"
     )
 
 

@@ -5,10 +5,11 @@ defaults:
   - algo: sac
   - env: highway
   - reward: default
+  - train: default
   - _self_
 
 seed: 0
-method: rule          # decision-maker for bida.evaluate: rule (bida, mcts, sac come with the search)
+method: rule          # decision-maker for bida.evaluate: rule, random (bida, mcts, sac come with the search)
 eval:
   episodes: 20
   seed: 0
@@ -21,6 +22,9 @@ hydra:
     subdir: ${hydra.job.override_dirname}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [train.progress, train.resume, hydra.launcher.n_jobs]
 rule:                 # the rule-based drivers (MOBIL on the highway, IDM + gap acceptance at the T)
   brake_below: -0.5          # IDM acceleration below which the driver picks SLOWER [m/s^2]
   accelerate_above: 0.5      # ... above which it picks FASTER

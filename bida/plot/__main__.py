@@ -1,8 +1,9 @@
-"""``python -m bida.plot scene --out docs/highway.png [overrides...]``: draw a scenario's scene."""
+"""``python -m bida.plot scene --out x.png [overrides]`` / ``python -m bida.plot curves DIR``."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import gymnasium as gym
 
@@ -10,6 +11,7 @@ from bida.baselines.rule import RuleDriver
 from bida.config import compose
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config
+from bida.plot.curves import plot_curves
 from bida.plot.scene import save_scene
 
 
@@ -32,6 +34,16 @@ def scene(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}")
 
 
+def curves(args: argparse.Namespace) -> None:
+    root = Path(args.run_dir)
+    png = Path(args.out) if args.out else root / "curves.png"
+    rows = plot_curves(root, png, png.with_suffix(".csv"), bins=args.bins)
+    groups = sorted({(r["scenario"], r["algo"], r["seeds"]) for r in rows})
+    for scenario, algo, seeds in groups:
+        print(f"{scenario} {algo}: {seeds} seeds")
+    print(f"wrote {png} and {png.with_suffix('.csv')}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m bida.plot")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -41,6 +53,11 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=2, help="rule-driver decisions before drawing")
     p.add_argument("overrides", nargs="*", help="config overrides, e.g. env=intersection")
     p.set_defaults(run=scene)
+    c = commands.add_parser("curves", help="Fig. 3: reward curves of a (multi)run directory")
+    c.add_argument("run_dir")
+    c.add_argument("--out", help="PNG path (default: <run_dir>/curves.png); the CSV goes beside it")
+    c.add_argument("--bins", type=int, default=50)
+    c.set_defaults(run=curves)
     args = parser.parse_args()
     args.run(args)
 

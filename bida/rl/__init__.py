@@ -1,1 +1,5 @@
-"""Reinforcement learning: algorithm configurations (training lands here)."""
+"""Reinforcement learning: SAC, PPO and TRPO updaters, checkpoints, and the trained agent."""
+
+from bida.rl.agent import load_agent
+
+__all__ = ["load_agent"]

@@ -19,6 +19,7 @@ class PPO:
     """Advantages by GAE on each collected batch, then `epochs` passes of minibatch updates."""
 
     value_kind = "state_value"
+    loss_keys = ["loss_objective", "loss_critic", "loss_entropy", "kl_approx"]
 
     def __init__(self, cfg: PPOConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
         self.cfg, self.spec = cfg, spec
@@ -38,6 +39,8 @@ class PPO:
         )
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
 
+    random_frames = 0
+
     @property
     def frames_per_batch(self) -> int:
         return self.cfg.frames_per_batch
@@ -55,7 +58,7 @@ class PPO:
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.loss.parameters(), self.cfg.max_grad_norm)
                 self.optimizer.step()
-                for key in ("loss_objective", "loss_critic", "loss_entropy", "kl_approx"):
+                for key in self.loss_keys:
                     if key in out.keys():
                         sums[key] = sums.get(key, 0.0) + float(out[key].detach())
                 n += 1

@@ -17,10 +17,11 @@ class SAC:
     """``DiscreteSACLoss`` with twin Q-networks, soft target updates and a replay buffer.
 
     `update` stores a collected batch and runs ``updates_per_frame`` gradient steps per frame
-    once ``init_random_frames`` frames are in the buffer.
+    once ``random_frames`` frames are in the buffer.
     """
 
     value_kind = "soft_value"
+    loss_keys = ["loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"]
 
     def __init__(self, cfg: SACConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
         self.cfg, self.spec = cfg, spec
@@ -33,6 +34,7 @@ class SAC:
             num_qvalue_nets=2,
             loss_function="l2",
             target_entropy_weight=cfg.target_entropy_weight,
+            alpha_init=cfg.alpha_init,
             delay_qvalue=True,
         )
         self.loss.make_value_estimator(gamma=cfg.gamma)
@@ -54,9 +56,13 @@ class SAC:
     def frames_per_batch(self) -> int:
         return self.cfg.frames_per_batch
 
+    @property
+    def random_frames(self) -> int:
+        return self.cfg.random_frames
+
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         self.buffer.extend(batch.reshape(-1))
-        if len(self.buffer) < self.cfg.init_random_frames:
+        if len(self.buffer) < self.cfg.random_frames:
             return {}
         sums: dict[str, float] = {}
         n = self.cfg.updates_per_frame * batch.numel()
@@ -68,7 +74,7 @@ class SAC:
             for optimizer in self.optimizers.values():
                 optimizer.step()
             self.target_update.step()
-            for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+            for key in self.loss_keys:
                 sums[key] = sums.get(key, 0.0) + float(out[key].detach())
         return {key: value / n for key, value in sums.items()}
 

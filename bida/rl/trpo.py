@@ -88,6 +88,7 @@ class TRPO:
     """The TRPO update over collected batches (same interface as :class:`bida.rl.ppo.PPO`)."""
 
     value_kind = "state_value"
+    loss_keys = ["loss_objective", "kl", "step_fraction", "loss_critic"]
 
     def __init__(self, cfg: TRPOConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
         self.cfg, self.spec = cfg, spec
@@ -98,6 +99,8 @@ class TRPO:
         )
         self.loss = TRPOLoss(self.policy, self.critic)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr)
+
+    random_frames = 0
 
     @property
     def frames_per_batch(self) -> int:

@@ -1,0 +1,195 @@
+"""``python -m bida.train algo=sac env=intersection seed=0``: train an agent with TorchRL.
+
+The run directory (Hydra's) gets ``metrics.csv`` (one row per collected batch that finished an
+episode or updated the networks), the resolved config (``.hydra/config.yaml``) and
+``checkpoints/`` (policy and value networks, optimiser states, step counter), written
+atomically every ``train.checkpoint_every`` steps and at the end. ``train.resume=true``
+continues from the last checkpoint of the run directory, keeping the curve up to it.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+from torchrl.collectors import Collector
+from torchrl.envs import RewardSum, TransformedEnv
+from tqdm import tqdm
+
+from bida.config import hydra_main
+from bida.envs import make_env
+from bida.rl.algorithms import make_algorithm
+from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
+from bida.rl.networks import NetworkSpec
+
+EPISODE_COLUMNS = [
+    "step",
+    "wall_time_s",
+    "episodes",
+    "episode_reward",
+    "success_rate",
+    "collision_rate",
+]
+
+
+@dataclass
+class Progress:
+    step: int = 0
+    episodes: int = 0
+    wall_time_s: float = 0.0
+
+
+class MetricsLog:
+    """``metrics.csv``, appended row by row; on resume, cut back to the checkpoint's step."""
+
+    def __init__(self, path: Path, columns: list[str], resume_step: int | None) -> None:
+        self.path, self.columns = path, columns
+        if resume_step is not None and path.exists():
+            with path.open() as f:
+                kept = [row for row in csv.DictReader(f) if int(row["step"]) <= resume_step]
+            self._rewrite(kept)
+        elif not path.exists() or resume_step is None:
+            self._rewrite([])
+
+    def _rewrite(self, rows: list[dict]) -> None:
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.columns)
+            writer.writeheader()
+            writer.writerows(rows)
+        tmp.replace(self.path)
+
+    def append(self, row: dict) -> None:
+        with self.path.open("a", newline="") as f:
+            csv.DictWriter(f, fieldnames=self.columns).writerow(row)
+
+
+def network_spec(env, cfg: DictConfig) -> NetworkSpec:
+    obs = env.observation_spec["observation"].shape[-2:]
+    return NetworkSpec(tuple(obs), int(env.action_spec.shape[-1]), tuple(cfg.algo.hidden_sizes))
+
+
+def train(cfg: DictConfig, run_dir: Path) -> Progress:
+    """Train ``cfg.algo`` on ``cfg.env`` into `run_dir`; returns where it stopped."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.train.torch_threads)
+    env = TransformedEnv(make_env(cfg, num_envs=cfg.train.num_envs, seed=cfg.seed), RewardSum())
+    spec = network_spec(env, cfg)
+    action_spec = env.action_spec if cfg.train.num_envs == 1 else env.action_spec[0]
+    algo = make_algorithm(cfg.algo, spec, action_spec)
+    checkpoints = run_dir / "checkpoints"
+    progress = Progress()
+    if cfg.train.resume and (checkpoints / "last.pt").exists():
+        progress = restore(algo, checkpoints, cfg)
+    log = MetricsLog(
+        run_dir / "metrics.csv",
+        EPISODE_COLUMNS + algo.loss_keys,
+        progress.step if cfg.train.resume else None,
+    )
+    remaining = cfg.train.steps - progress.step
+    if remaining <= 0:
+        return progress
+    random_frames = max(algo.random_frames - progress.step, 0)
+    collector = Collector(
+        env,
+        algo.policy,
+        frames_per_batch=algo.frames_per_batch,
+        total_frames=remaining,
+        init_random_frames=random_frames or None,
+        auto_register_policy_transforms=False,
+    )
+    start, last_checkpoint = time.perf_counter() - progress.wall_time_s, progress.step
+    bar = tqdm(
+        total=cfg.train.steps,
+        initial=progress.step,
+        disable=not cfg.train.progress,
+        desc=f"{cfg.algo.name} {cfg.env.name}",
+        unit="step",
+        dynamic_ncols=True,
+    )
+    for batch in collector:
+        losses = algo.update(batch)
+        progress.step += batch.numel()
+        progress.wall_time_s = time.perf_counter() - start
+        done = batch["next", "done"].squeeze(-1)
+        finished = int(done.sum())
+        progress.episodes += finished
+        row = {
+            "step": progress.step,
+            "wall_time_s": round(progress.wall_time_s, 3),
+            "episodes": progress.episodes,
+            **losses,
+        }
+        if finished:
+            rewards = batch["next", "episode_reward"].squeeze(-1)[done]
+            row.update(
+                episode_reward=float(rewards.mean()),
+                success_rate=float(batch["next", "success"][done].float().mean()),
+                collision_rate=float(batch["next", "crashed"][done].float().mean()),
+            )
+            bar.set_postfix(reward=f"{row['episode_reward']:.2f}")
+        if finished or losses:
+            log.append(row)
+        bar.update(batch.numel())
+        if progress.step - last_checkpoint >= cfg.train.checkpoint_every:
+            save(algo, checkpoints, cfg, spec, progress)
+            last_checkpoint = progress.step
+    save(algo, checkpoints, cfg, spec, progress)
+    bar.close()
+    collector.shutdown()
+    return progress
+
+
+def save(algo, folder: Path, cfg: DictConfig, spec: NetworkSpec, progress: Progress) -> None:
+    exported = algo.export()
+    payload = {
+        "step": progress.step,
+        "episodes": progress.episodes,
+        "wall_time_s": progress.wall_time_s,
+        "algo_state": algo.state_dict(),
+        "export": {name: module.state_dict() for name, module in exported.items()},
+        "torch_rng": torch.get_rng_state(),
+    }
+    meta = {
+        "algo": cfg.algo.name,
+        "env": cfg.env.name,
+        "seed": int(cfg.seed),
+        "step": progress.step,
+        "obs_shape": list(spec.obs_shape),
+        "n_actions": spec.n_actions,
+        "hidden_sizes": list(spec.hidden_sizes),
+        "value_kind": algo.value_kind,
+    }
+    write_checkpoint(folder, payload, meta)
+
+
+def restore(algo, folder: Path, cfg: DictConfig) -> Progress:
+    ckpt = read_checkpoint(folder)
+    if ckpt["meta"]["algo"] != cfg.algo.name or ckpt["meta"]["env"] != cfg.env.name:
+        raise CheckpointError(
+            f"checkpoint in {folder} is {ckpt['meta']['algo']} on {ckpt['meta']['env']}, "
+            f"not {cfg.algo.name} on {cfg.env.name}"
+        )
+    algo.load_state_dict(ckpt["algo_state"])
+    torch.set_rng_state(ckpt["torch_rng"])
+    return Progress(int(ckpt["step"]), int(ckpt["episodes"]), float(ckpt["wall_time_s"]))
+
+
+@hydra_main()
+def main(cfg: DictConfig) -> None:
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    progress = train(cfg, run_dir)
+    print(
+        f"trained {cfg.algo.name} on {cfg.env.name} for {progress.step} steps "
+        f"({progress.episodes} episodes, {progress.wall_time_s:.0f} s) -> {run_dir}"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,149 @@
+"""Training end to end on the real scenarios: checkpoints, resume, seeding, TRPO's trust region."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import OneHot
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from bida.config import compose
+from bida.rl import load_agent
+from bida.rl.checkpoint import CheckpointError
+from bida.rl.configs import TRPOConfig
+from bida.rl.networks import NetworkSpec
+from bida.rl.trpo import TRPO, categorical_kl
+from bida.train import train
+
+SMOKE = ["train=smoke", "train.steps=100", "env.vehicles_count=6"]
+
+
+def rows(run_dir: Path) -> list[dict]:
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+@pytest.mark.parametrize("algo", ["sac", "ppo", "trpo"])
+def test_each_algorithm_trains_and_writes_a_loadable_checkpoint(algo, scenario, tmp_path):
+    cfg = compose([f"algo={algo}", f"env={scenario}", *SMOKE])
+    progress = train(cfg, tmp_path)
+    assert progress.step == 100
+    logged = rows(tmp_path)
+    assert logged and int(logged[-1]["step"]) == 100
+    assert any(r["loss_critic" if algo != "sac" else "loss_qvalue"] for r in logged)
+    policy, value = load_agent(tmp_path)
+    obs = torch.randn(7, 11, 8)
+    probs = policy(obs)
+    assert probs.shape == (7, 3 if scenario == "intersection" else 5)
+    torch.testing.assert_close(probs.sum(-1), torch.ones(7))
+    assert value(obs).shape == (7,) and torch.isfinite(value(obs)).all()
+
+
+def test_same_seed_same_first_losses(tmp_path):
+    first = []
+    for name, seed in (("a", 0), ("b", 0), ("c", 1)):
+        cfg = compose(["algo=ppo", *SMOKE, f"seed={seed}"])
+        train(cfg, tmp_path / name)
+        first.append(rows(tmp_path / name)[0])
+    assert first[0]["loss_objective"] == first[1]["loss_objective"]
+    assert first[0]["episode_reward"] == first[1]["episode_reward"]
+    assert first[0]["loss_critic"] != first[2]["loss_critic"]
+
+
+def test_resume_continues_the_step_count_and_the_curve(tmp_path):
+    train(compose(["algo=sac", *SMOKE]), tmp_path)
+    before = rows(tmp_path)
+    progress = train(
+        compose(["algo=sac", *SMOKE, "train.steps=200", "train.resume=true"]), tmp_path
+    )
+    after = rows(tmp_path)
+    assert progress.step == 200
+    assert after[: len(before)] == before
+    steps = [int(r["step"]) for r in after]
+    assert steps == sorted(steps) and steps[-1] == 200
+
+
+def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
+    args = [
+        sys.executable,
+        "-m",
+        "bida.train",
+        "algo=ppo",
+        "env=highway",
+        "train=smoke",
+        "train.steps=100000",
+        "train.checkpoint_every=50",
+        "env.vehicles_count=6",
+        f"hydra.run.dir={tmp_path}",
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    meta = tmp_path / "checkpoints" / "meta.json"
+    deadline = time.time() + 240
+    while time.time() < deadline and not (meta.exists() and '"step": 100' in meta.read_text()):
+        time.sleep(0.5)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    ckpt_step = int(load_meta(tmp_path)["step"])
+    assert ckpt_step >= 100
+    resumed = subprocess.run(
+        [*args[:-3], f"train.steps={ckpt_step + 50}", "train.resume=true", args[-2], args[-1]],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"for {ckpt_step + 50} steps" in resumed.stdout
+    steps = [int(r["step"]) for r in rows(tmp_path)]
+    assert steps == sorted(steps) and steps[-1] == ckpt_step + 50
+
+
+def load_meta(run_dir: Path) -> dict:
+    import json
+
+    return json.loads((run_dir / "checkpoints" / "meta.json").read_text())
+
+
+def test_a_corrupt_checkpoint_gives_a_clear_error(tmp_path):
+    train(compose(["algo=trpo", *SMOKE]), tmp_path)
+    path = tmp_path / "checkpoints" / "last.pt"
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match="unreadable"):
+        load_agent(tmp_path)
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_agent(tmp_path / "nowhere")
+
+
+def test_trpo_step_stays_in_the_trust_region_and_improves_the_surrogate():
+    torch.manual_seed(0)
+    cfg = TRPOConfig(hidden_sizes=[16], max_kl=0.01)
+    algo = TRPO(cfg, NetworkSpec((3, 2), 4, (16,)), OneHot(4))
+    batch = TensorDict({"observation": torch.randn(512, 3, 2)}, [512])
+    best_prob = []
+    for _ in range(6):
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            algo.policy(batch)  # the collecting policy samples: logits, action, log-prob
+        good = batch["action"].argmax(-1) == 0
+        batch["advantage"] = torch.where(good, 1.0, -0.3).unsqueeze(-1)
+        batch["value_target"] = torch.zeros(512, 1)
+        with torch.no_grad():
+            before = float(algo.loss(batch)["loss_objective"])
+        old_logits = batch["logits"].clone()
+        stats = algo.policy_step(batch)
+        with torch.no_grad():
+            new_logits = algo.policy.module[0](batch.select("observation").clone())["logits"]
+        kl = float(categorical_kl(old_logits, new_logits).mean())
+        assert stats["step_fraction"] > 0
+        assert kl <= cfg.max_kl + 1e-6 and stats["kl"] == pytest.approx(kl, abs=1e-5)
+        assert stats["loss_objective"] < before
+        best_prob.append(float(torch.softmax(new_logits, -1)[:, 0].mean()))
+    assert best_prob == sorted(best_prob) and best_prob[-1] > best_prob[0] + 0.1
