@@ -14,7 +14,7 @@ $(BIN)/activate: pyproject.toml
 install: $(BIN)/activate
 
 run: install
-	$(BIN)/python -m bida.evaluate method=rule env=highway eval.episodes=5
+	$(BIN)/python -m bida.train algo=sac env=intersection train=smoke
 
 test: install
 	$(BIN)/ruff check .

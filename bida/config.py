@@ -34,7 +34,7 @@ _PACKAGE = Path(__file__).resolve().parent
 CONF_DIR = next(p for p in (_PACKAGE / "conf", _PACKAGE.parent / "conf") if p.is_dir())
 
 BACKENDS = ("highway_env",)
-METHODS = ("rule", "random")
+METHODS = ("rule", "random", "sac")
 """Decision-makers ``bida.evaluate`` can run (``method=``)."""
 
 
@@ -88,6 +88,7 @@ class Config:
     reward: RewardConfig = field(default_factory=RewardConfig)
     seed: int = 0
     method: str = "rule"
+    checkpoint: str | None = None
     eval: EvalConfig = field(default_factory=EvalConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
@@ -125,6 +126,11 @@ def validate(cfg: DictConfig) -> DictConfig:
         cfg.method in METHODS,
         "method",
         f"no method {cfg.method!r} (choose from {', '.join(METHODS)})",
+    )
+    require(
+        cfg.method != "sac" or bool(cfg.checkpoint),
+        "checkpoint",
+        "method=sac needs checkpoint=<training run dir>",
     )
     return cfg
 

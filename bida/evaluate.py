@@ -20,6 +20,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
@@ -27,6 +28,7 @@ from bida.baselines.rule import RuleConfig, RuleDriver
 from bida.config import hydra_main
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config
+from bida.rl import load_agent
 
 
 @dataclass
@@ -48,13 +50,22 @@ class EpisodeResult:
     error: str = ""
 
 
-def make_decider(cfg: DictConfig) -> Callable:
-    """The decision-maker named by ``cfg.method``: scene -> meta-action index."""
+def make_decider(cfg: DictConfig) -> Callable[[gym.Env, np.ndarray], int]:
+    """The decision-maker named by ``cfg.method``: (scene, observation) -> meta-action index."""
     if cfg.method == "rule":
-        return RuleDriver(RuleConfig(**OmegaConf.to_container(cfg.rule)))
+        driver = RuleDriver(RuleConfig(**OmegaConf.to_container(cfg.rule)))
+        return lambda env, obs: driver(env)
     if cfg.method == "random":
         rng = np.random.default_rng(cfg.eval.seed)
-        return lambda env: int(rng.integers(env.action_space.n))
+        return lambda env, obs: int(rng.integers(env.action_space.n))
+    if cfg.method == "sac":
+        policy, _ = load_agent(cfg.checkpoint)
+
+        @torch.no_grad()
+        def greedy(env, obs) -> int:
+            return int(policy(torch.as_tensor(obs)).argmax())
+
+        return greedy
     raise NotImplementedError(cfg.method)
 
 
@@ -78,13 +89,13 @@ def run_episode(
     )
     decision_time, speed_sum = 0.0, 0.0
     try:
-        env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
         done, info = False, {}
         while not done:
             start = time.perf_counter()
-            action = decide(env)
+            action = decide(env, obs)
             decision_time += time.perf_counter() - start
-            _, reward, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
             row.episode_return += float(reward)
             row.decisions += 1
             speed_sum += float(info["speed"])

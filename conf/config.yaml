@@ -9,7 +9,8 @@ defaults:
   - _self_
 
 seed: 0
-method: rule          # decision-maker for bida.evaluate: rule, random (bida, mcts, sac come with the search)
+method: rule          # decision-maker for bida.evaluate: rule, random, sac (the trained policy, greedy)
+checkpoint: null      # training run dir whose networks method=sac uses
 eval:
   episodes: 20
   seed: 0

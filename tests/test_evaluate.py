@@ -78,3 +78,30 @@ def test_rule_driver_completes_an_empty_scene(scenario, request):
         _, _, terminated, truncated, info = env.step(driver(env))
         done = terminated or truncated
     assert info["success"] and np.isfinite(info["task_time"])
+
+
+def test_evaluate_the_trained_policy(tmp_path):
+    from bida.config import compose
+    from bida.train import train
+
+    train(
+        compose(["algo=sac", "train=smoke", "train.steps=50", "env=intersection"]), tmp_path / "run"
+    )
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bida.evaluate",
+            "method=sac",
+            f"checkpoint={tmp_path / 'run'}",
+            "env=intersection",
+            "eval.episodes=1",
+            f"hydra.run.dir={tmp_path / 'eval'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    results = json.loads((tmp_path / "eval" / "results.json").read_text())
+    assert results[0]["method"] == "sac" and results[0]["episodes"] == 1

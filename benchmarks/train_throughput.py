@@ -1,0 +1,63 @@
+"""Training throughput per algorithm, against the environment it trains on, in one run.
+
+Collects `--frames` environment steps from the scenario (TorchRL env, random actions) and times
+them: the peer figure. Then times each algorithm's update on those frames (SAC: gradient steps
+on its replay buffer, one per frame; PPO / TRPO: their whole update of the batch) and prints the
+update's cost per environment step as a ratio of the environment's own cost per step, and the
+training throughput both together allow (environment steps/s of a run that collects and learns).
+
+    python benchmarks/train_throughput.py --env highway --frames 512
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from bida.config import compose
+from bida.envs import make_env
+from bida.rl.algorithms import make_algorithm
+from bida.train import network_spec
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--env", default="highway")
+    parser.add_argument("--frames", type=int, default=512)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    cfg = compose([f"env={args.env}"])
+    env = TransformedEnv(make_env(cfg, seed=0), RewardSum())
+    spec = network_spec(env, cfg)
+    actor = make_algorithm(cfg.algo, spec, env.action_spec).policy
+    start = time.perf_counter()
+    with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():
+        batch = env.rollout(args.frames, actor, break_when_any_done=False)
+    env_per_step = (time.perf_counter() - start) / args.frames
+    print(f"{args.env}: environment {1 / env_per_step:.1f} steps/s (peer, policy forward included)")
+    for name in ("sac", "ppo", "trpo"):
+        algo_cfg = compose([f"algo={name}", f"env={args.env}",
+                            f"algo.frames_per_batch={args.frames}", "algo.random_frames=0"])
+        algo = make_algorithm(algo_cfg.algo, spec, env.action_spec)
+        algo.update(batch.clone())  # warm-up (allocations, first buffer fill)
+        start = time.perf_counter()
+        algo.update(batch.clone())
+        update_per_step = (time.perf_counter() - start) / args.frames
+        training = 1 / (env_per_step + update_per_step)
+        updates = ""
+        if name == "sac":
+            updates = f", {algo_cfg.algo.updates_per_frame / update_per_step:.0f} gradient steps/s"
+        print(
+            f"  {name}: update {update_per_step / env_per_step:.2f}x the environment's time per "
+            f"step; training {training:.1f} env steps/s = {training * env_per_step:.2f}x the "
+            f"environment alone{updates}"
+        )
+
+
+if __name__ == "__main__":
+    main()
