@@ -44,3 +44,11 @@ def place_ego(env, lane_index, s: float) -> None:
     ego.heading = lane.heading_at(s)
     ego.lane_index, ego.lane = lane_index, lane
     ego.target_lane_index = lane_index
+
+
+def drive(env, choose) -> dict:
+    """Step `env` with the action `choose(env)` until its episode ends; the last step's info."""
+    while True:
+        _, _, terminated, truncated, info = env.step(choose(env))
+        if terminated or truncated:
+            return info

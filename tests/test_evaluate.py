@@ -12,6 +12,7 @@ import pytest
 
 from bida.baselines.rule import RuleDriver
 from bida.envs.pedestrians import Pedestrian
+from tests.conftest import drive
 
 
 def test_evaluate_cli_writes_episodes_and_results(tmp_path):
@@ -62,21 +63,13 @@ def test_rule_driver_waits_for_a_pedestrian(empty_intersection):
     assert env.vehicle.speed < 0.5 and not walker.hit
     walker.wait = 0.0
     walker.walking_speed = 3.0  # walks off; the ego goes on
-    done = False
-    while not done:
-        _, _, terminated, truncated, info = env.step(driver(env))
-        done = terminated or truncated
-    assert info["success"]
+    assert drive(env, driver)["success"]
 
 
 @pytest.mark.parametrize("scenario", ["empty_highway", "empty_intersection"])
 def test_rule_driver_completes_an_empty_scene(scenario, request):
     env = request.getfixturevalue(scenario)
-    driver = RuleDriver()
-    done, info = False, {}
-    while not done:
-        _, _, terminated, truncated, info = env.step(driver(env))
-        done = terminated or truncated
+    info = drive(env, RuleDriver())
     assert info["success"] and np.isfinite(info["task_time"])
 
 

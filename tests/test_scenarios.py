@@ -11,7 +11,7 @@ from bida.baselines.rule import RuleDriver
 from bida.envs.pedestrians import Pedestrian
 from bida.envs.traffic import YieldingVehicle
 from bida.errors import ConfigError
-from tests.conftest import place_ego, put_on_lane
+from tests.conftest import drive, place_ego, put_on_lane
 
 KMH = 1 / 3.6
 
@@ -121,10 +121,7 @@ def test_pedestrians_are_seen_and_can_be_hit(empty_intersection):
     obs = env.observation_type.observe()
     assert obs[1, 0] == 1.0 and obs[1, 7] == 1.0  # nearest road user: a pedestrian
     assert obs[1, 1] == pytest.approx(8.0 / env.params.sensing_range, abs=1e-3)
-    done, info = False, {}
-    while not done:
-        _, _, terminated, truncated, info = env.step(2)
-        done = terminated or truncated
+    info = drive(env, lambda env: 2)
     assert info["crashed"] and walker.hit
 
 
@@ -159,11 +156,7 @@ def test_vehicles_stop_for_pedestrians(empty_intersection):
 
 def test_highway_task_is_reachable(empty_highway):
     env = empty_highway
-    driver = RuleDriver()
-    done, info = False, {}
-    while not done:
-        _, _, terminated, truncated, info = env.step(driver(env))
-        done = terminated or truncated
+    info = drive(env, RuleDriver())
     assert info["success"] and not info["crashed"]
     assert env.vehicle.lane_index[2] == env.target_lane
     assert 0.5 < info["task_time"] < 10.0

@@ -7,27 +7,20 @@ from tensordict import TensorDictBase
 from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.objectives import ClipPPOLoss
-from torchrl.objectives.value import GAE
 
-from bida.rl.agent import PolicyNet, StateValueNet
+from bida.rl.actor_critic import OnPolicyActorCritic
 from bida.rl.configs import PPOConfig
 from bida.rl.minibatch import minibatches
-from bida.rl.networks import NetworkSpec, make_actor, make_state_value
+from bida.rl.networks import NetworkSpec
 
 
-class PPO:
+class PPO(OnPolicyActorCritic):
     """Advantages by GAE on each collected batch, then `epochs` passes of minibatch updates."""
 
-    value_kind = "state_value"
     loss_keys = ["loss_objective", "loss_critic", "loss_entropy", "kl_approx"]
 
     def __init__(self, cfg: PPOConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
-        self.cfg, self.spec = cfg, spec
-        self.policy = make_actor(spec, action_spec)
-        self.critic = make_state_value(spec)
-        self.advantage = GAE(
-            gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=self.critic, average_gae=False
-        )
+        super().__init__(cfg, spec, action_spec)
         self.loss = ClipPPOLoss(
             self.policy,
             self.critic,
@@ -38,12 +31,6 @@ class PPO:
             normalize_advantage=True,
         )
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
-
-    random_frames = 0
-
-    @property
-    def frames_per_batch(self) -> int:
-        return self.cfg.frames_per_batch
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         with torch.no_grad():
@@ -70,14 +57,3 @@ class PPO:
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
         self.optimizer.load_state_dict(state["optimizer"])
-
-    def export(self) -> dict[str, nn.Module]:
-        return export_actor_critic(self.spec, self.policy, self.critic)
-
-
-def export_actor_critic(spec: NetworkSpec, actor, critic) -> dict[str, nn.Module]:
-    """Plain-module copies of an actor and a V(s) critic (see :mod:`bida.rl.agent`)."""
-    policy, value = PolicyNet(spec), StateValueNet(spec)
-    policy.logits.load_state_dict(actor.module[0].module.state_dict())
-    value.value.load_state_dict(critic.module.state_dict())
-    return {"policy": policy, "value": value}

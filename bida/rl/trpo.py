@@ -14,16 +14,14 @@ from collections.abc import Callable
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torch import nn
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 from torchrl.data import TensorSpec
 from torchrl.objectives import LossModule
-from torchrl.objectives.value import GAE
 
+from bida.rl.actor_critic import OnPolicyActorCritic
 from bida.rl.configs import TRPOConfig
 from bida.rl.minibatch import minibatches
-from bida.rl.networks import NetworkSpec, make_actor, make_state_value
-from bida.rl.ppo import export_actor_critic
+from bida.rl.networks import NetworkSpec
 
 
 def categorical_kl(old_logits: torch.Tensor, new_logits: torch.Tensor) -> torch.Tensor:
@@ -84,27 +82,15 @@ class TRPOLoss(LossModule):
         )
 
 
-class TRPO:
+class TRPO(OnPolicyActorCritic):
     """The TRPO update over collected batches (same interface as :class:`bida.rl.ppo.PPO`)."""
 
-    value_kind = "state_value"
     loss_keys = ["loss_objective", "kl", "step_fraction", "loss_critic"]
 
     def __init__(self, cfg: TRPOConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
-        self.cfg, self.spec = cfg, spec
-        self.policy = make_actor(spec, action_spec)
-        self.critic = make_state_value(spec)
-        self.advantage = GAE(
-            gamma=cfg.gamma, lmbda=cfg.gae_lambda, value_network=self.critic, average_gae=False
-        )
+        super().__init__(cfg, spec, action_spec)
         self.loss = TRPOLoss(self.policy, self.critic)
         self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr)
-
-    random_frames = 0
-
-    @property
-    def frames_per_batch(self) -> int:
-        return self.cfg.frames_per_batch
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         with torch.no_grad():
@@ -167,6 +153,3 @@ class TRPO:
         self.policy.load_state_dict(state["policy"])
         self.critic.load_state_dict(state["critic"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
-
-    def export(self) -> dict[str, nn.Module]:
-        return export_actor_critic(self.spec, self.policy, self.critic)
