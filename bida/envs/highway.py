@@ -5,10 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 from highway_env.road.road import Road
 
 from bida.envs.roads import highway_network
-from bida.envs.scenario import KMH, Scenario, ScenarioConfig, _pair
+from bida.envs.scenario import Scenario, ScenarioConfig, _pair
+from bida.envs.spawn import sample_highway_scene
 from bida.envs.traffic import SurroundingVehicle
 from bida.errors import require
 
@@ -53,58 +55,31 @@ class HighwayScenario(Scenario):
 
     def _build_scene(self) -> None:
         p = self.params
-        rng = self.np_random
         net = highway_network(p.lanes, p.lane_width, p.road_length, p.speed_limit)
         self.road = Road(
-            network=net, np_random=rng, record_history=self.config["show_trajectories"]
+            network=net, np_random=self.np_random, record_history=self.config["show_trajectories"]
         )
-        ego_lane = int(rng.integers(p.lanes))
-        self.target_lane = self._draw_target_lane(ego_lane)
-        lane = net.get_lane(("0", "1", ego_lane))
+        generator = torch.Generator().manual_seed(int(self.np_random.integers(2**62)))
+        scene = sample_highway_scene(p, 1, generator)[0]
+        self.target_lane = int(scene["target_lane"])
+        lane = net.get_lane(("0", "1", int(scene["ego_lane"])))
         ego = self.action_type.vehicle_class(
-            self.road,
-            lane.position(p.ego_start, 0.0),
-            lane.heading_at(p.ego_start),
-            p.ego_speed_kmh * KMH,
+            self.road, lane.position(p.ego_start, 0.0), 0.0, float(scene["ego_speed"])
         )
         self.road.vehicles.append(ego)
         self.controlled_vehicles = [ego]
-        occupied = {ego_lane: [(p.ego_start, ego.speed)]}
-        low, high = p.sv_speed_kmh
-        for _ in range(p.vehicles_count):
-            speed = float(rng.uniform(low, high)) * KMH
-            lane_id, s = self._free_spot(occupied, speed)
-            lane = net.get_lane(("0", "1", lane_id))
-            vehicle = SurroundingVehicle(
-                self.road, lane.position(s, 0.0), lane.heading_at(s), speed
-            )
+        for lane_id, x, speed, delta in zip(
+            scene["lane"].tolist(),
+            scene["x"].tolist(),
+            scene["speed"].tolist(),
+            scene["delta"].tolist(),
+            strict=True,
+        ):
+            position = net.get_lane(("0", "1", lane_id)).position(x, 0.0)
+            vehicle = SurroundingVehicle(self.road, position, 0.0, speed)
             vehicle.enable_lane_change = p.sv_model == "idm_mobil"
-            vehicle.randomize_behavior()
+            vehicle.DELTA = delta
             self.road.vehicles.append(vehicle)
-
-    def _draw_target_lane(self, ego_lane: int) -> int:
-        near, far = self.params.target_lane_distance
-        choices = [lane for lane in range(self.params.lanes) if near <= abs(lane - ego_lane) <= far]
-        return int(self.np_random.choice(choices))
-
-    def _free_spot(
-        self, occupied: dict[int, list[tuple[float, float]]], speed: float
-    ) -> tuple[int, float]:
-        """A (lane, position) at least ``spawn_gap + spawn_headway * speed`` from its neighbours in
-        the lane; the window grows ahead of the ego when the scene is too dense for it."""
-        p = self.params
-        behind, ahead = p.spawn_window
-        while True:
-            for _ in range(50):
-                lane_id = int(self.np_random.integers(p.lanes))
-                s = p.ego_start + float(self.np_random.uniform(behind, ahead))
-                if all(
-                    abs(s - other) >= p.spawn_gap + p.spawn_headway * max(speed, other_speed)
-                    for other, other_speed in occupied.get(lane_id, [])
-                ):
-                    occupied.setdefault(lane_id, []).append((s, speed))
-                    return lane_id, s
-            ahead += 20.0
 
     @property
     def road_width(self) -> float:

@@ -1,0 +1,486 @@
+"""The highway scenario as a batched torch world: ``B`` scenes stepped at once.
+
+Same scene distribution (:mod:`bida.envs.spawn`), vehicle models (:mod:`.models`), meta-actions,
+observation, reward and metrics as :class:`bida.envs.highway.HighwayScenario`. Road users are
+columns of ``[B, N]`` tensors, column 0 the ego. Not modelled: highway-env's collision *impulse*
+(colliding boxes are pushed apart); a collision still ends the ego's episode.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.highway import HighwayConfig
+from bida.envs.metrics import box_clearance, count_onsets
+from bida.envs.observation import ego_row, kinematic_observation
+from bida.envs.reward import reward_terms, total_reward
+from bida.envs.scenario import KMH
+from bida.envs.spawn import sample_highway_scene
+from bida.envs.world.models import (
+    MODEL,
+    bicycle_step,
+    box_corners,
+    clip_actions,
+    desired_gap,
+    gather,
+    idm_acceleration,
+    lane_keeping_steering,
+    rectangles_overlap,
+    wrap_to_pi,
+)
+
+LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = range(5)
+ON_LANE_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles margin [m]
+
+
+class HighwayWorld:
+    """``B`` highway scenes; `step` takes one meta-action per scene (``[B]`` long)."""
+
+    def __init__(
+        self,
+        params: HighwayConfig,
+        batch: int,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+        seed: int = 0,
+    ) -> None:
+        self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype
+        self.generator = torch.Generator().manual_seed(seed)
+        self.n = params.vehicles_count + 1
+        self.target_speeds = (
+            torch.tensor(params.ego_target_speeds_kmh, dtype=dtype, device=device) * KMH
+        )
+        self.state = self._empty_state()
+        self.reset()
+
+    # --- state -----------------------------------------------------------------------------
+    def _empty_state(self) -> TensorDict:
+        b, n, f, dev = self.batch, self.n, self.dtype, self.device
+        zeros = lambda dtype=f: torch.zeros(b, n, dtype=dtype, device=dev)  # noqa: E731
+        return TensorDict(
+            {
+                "x": zeros(),
+                "y": zeros(),
+                "heading": zeros(),
+                "speed": zeros(),
+                "lane": zeros(torch.long),
+                "target_lane": zeros(torch.long),
+                "target_speed": zeros(),
+                "delta": zeros(),
+                "timer": zeros(),
+                "crashed": zeros(torch.bool),
+                "lane_changes": zeros(torch.bool),
+                "steering": zeros(),
+                "accel": zeros(),
+                "speed_index": torch.zeros(b, dtype=torch.long, device=dev),
+                "task_lane": torch.zeros(b, dtype=torch.long, device=dev),
+                "time": torch.zeros(b, dtype=f, device=dev),
+                "sim_time": torch.zeros(b, dtype=f, device=dev),
+                "success": torch.zeros(b, dtype=torch.bool, device=dev),
+                "task_time": torch.full((b,), float("nan"), dtype=f, device=dev),
+                "invasive_actions": torch.zeros(b, dtype=torch.long, device=dev),
+                "hard_braking": zeros(torch.bool),
+                "episode_min_distance": torch.full((b,), float("inf"), dtype=f, device=dev),
+                "last_controls": torch.zeros(b, 2, dtype=f, device=dev),
+            },
+            batch_size=[b],
+            device=dev,
+        )
+
+    def reset(self, mask: Tensor | None = None) -> None:
+        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
+        mask = (
+            torch.ones(self.batch, dtype=torch.bool, device=self.device) if mask is None else mask
+        )
+        count = int(mask.sum())
+        if count == 0:
+            return
+        p, w = self.p, self.p.lane_width
+        scene = sample_highway_scene(p, count, self.generator).to(self.device)
+        fresh = self._empty_state()[:count]
+        cast = lambda t: t.to(self.dtype)  # noqa: E731
+        fresh["lane"][:, 0] = scene["ego_lane"]
+        fresh["lane"][:, 1:] = scene["lane"]
+        fresh["x"][:, 0] = p.ego_start
+        fresh["x"][:, 1:] = cast(scene["x"])
+        fresh["y"] = cast(fresh["lane"] * w)
+        fresh["speed"][:, 0] = cast(scene["ego_speed"])
+        fresh["speed"][:, 1:] = cast(scene["speed"])
+        fresh["target_lane"] = fresh["lane"].clone()
+        index = self._speed_index(fresh["speed"][:, 0])
+        fresh["speed_index"] = index
+        fresh["target_speed"][:, 0] = self.target_speeds[index]
+        fresh["target_speed"][:, 1:] = fresh["speed"][:, 1:]
+        fresh["delta"][:, 1:] = cast(scene["delta"])
+        fresh["timer"] = torch.remainder(
+            (fresh["x"] + fresh["y"]) * torch.pi, MODEL.lane_change_delay
+        )
+        fresh["lane_changes"][:, 1:] = p.sv_model == "idm_mobil"
+        fresh["task_lane"] = scene["target_lane"]
+        self.state[mask] = fresh
+
+    def _speed_index(self, speed: Tensor) -> Tensor:
+        ts = self.target_speeds
+        x = (speed - ts[0]) / (ts[-1] - ts[0])
+        return torch.round(x * (ts.numel() - 1)).clamp(0, ts.numel() - 1).long()
+
+    # --- neighbours, IDM, MOBIL ------------------------------------------------------------
+    def _neighbours(self, lane: Tensor) -> tuple[Tensor, Tensor]:
+        """Front and rear vehicle of each vehicle on `lane` [B, N] (index, -1 when none)."""
+        s = self.state
+        on = (s["y"][:, None, :] - lane[..., None] * self.p.lane_width).abs() <= (
+            self.p.lane_width / 2 + ON_LANE_MARGIN
+        )
+        on &= ~torch.eye(self.n, dtype=torch.bool, device=self.device)
+        dx = s["x"][:, None, :] - s["x"][:, :, None]  # [B, i, j] = x_j - x_i
+        inf = torch.full_like(dx, float("inf"))
+        ahead = torch.where(on & (dx >= 0), dx, inf)
+        behind = torch.where(on & (dx < 0), -dx, inf)
+        front = torch.where(ahead.amin(-1).isfinite(), ahead.argmin(-1), -1)
+        rear = torch.where(behind.amin(-1).isfinite(), behind.argmin(-1), -1)
+        return front, rear
+
+    def _accel(self, params_of: Tensor, ego: Tensor, front: Tensor) -> Tensor:
+        """IDM acceleration of vehicle `ego` behind `front` with the parameters of `params_of`
+        (indices [B, N]; -1: no such vehicle: no ego gives 0, no front the free-road term)."""
+        s = self.state
+        v = gather(s["speed"], ego)
+        v0 = gather(s["target_speed"], ego).clamp(0, self.p.speed_limit)
+        gap = gather(s["x"], front) - gather(s["x"], ego)
+        rel_heading = gather(s["heading"], front) - gather(s["heading"], ego)
+        a = idm_acceleration(
+            gather(s["delta"], params_of),
+            v,
+            v0,
+            gap,
+            gather(s["speed"], front),
+            rel_heading,
+            front >= 0,
+        )
+        return torch.where(ego >= 0, a, torch.zeros_like(a))
+
+    def _mobil(self, me: Tensor, lane: Tensor, front_old: Tensor, rear_old: Tensor) -> Tensor:
+        """MOBIL's verdict for each vehicle moving to `lane` (highway-env's ``IDMVehicle.mobil``,
+        no route: the acceleration-gain branch)."""
+        front_new, rear_new = self._neighbours(lane)
+        limit = -MODEL.lane_change_max_braking
+        new_following_pred = self._accel(me, rear_new, me)
+        new_following = self._accel(me, rear_new, front_new)
+        self_pred = self._accel(me, me, front_new)
+        self_now = self._accel(me, me, front_old)
+        old_following = self._accel(me, rear_old, me)
+        old_following_pred = self._accel(me, rear_old, front_old)
+        gain = (
+            self_pred
+            - self_now
+            + MODEL.politeness
+            * (new_following_pred - new_following + old_following_pred - old_following)
+        )
+        return (new_following_pred >= limit) & (gain >= MODEL.lane_change_min_gain)
+
+    # --- one simulation step -----------------------------------------------------------------
+    def _act(self) -> tuple[Tensor, Tensor]:
+        """Lane decisions, steering and accelerations of every vehicle (highway-env's act)."""
+        s, p, w = self.state, self.p, self.p.lane_width
+        me = torch.arange(self.n, device=self.device).expand(self.batch, self.n)
+        front, rear = self._neighbours(s["lane"])
+        sv = torch.ones_like(s["crashed"])
+        sv[:, 0] = False
+        active = sv & ~s["crashed"]
+        changing = s["lane"] != s["target_lane"]
+        # an ongoing change is aborted if someone else heads for the same lane just ahead
+        same_target = (s["target_lane"][:, None, :] == s["target_lane"][:, :, None]) & (
+            s["lane"][:, None, :] != s["target_lane"][:, :, None]
+        )
+        same_target &= ~torch.eye(self.n, dtype=torch.bool, device=self.device)
+        d = s["x"][:, None, :] - s["x"][:, :, None]
+        d_star = desired_gap(
+            s["speed"][:, :, None],
+            s["speed"][:, None, :],
+            s["heading"][:, None, :] - s["heading"][:, :, None],
+        )
+        abort = active & changing & (same_target & (d > 0) & (d < d_star)).any(-1)
+        s["target_lane"] = torch.where(abort, s["lane"], s["target_lane"])
+        # MOBIL, every LANE_CHANGE_DELAY seconds, left then right (right wins)
+        decide = active & ~changing & (s["timer"] > MODEL.lane_change_delay)
+        s["timer"] = torch.where(decide, torch.zeros_like(s["timer"]), s["timer"])
+        candidate = decide & s["lane_changes"] & (s["speed"].abs() >= 1)
+        for step in (-1, 1):
+            lane = s["lane"] + step
+            valid = candidate & (lane >= 0) & (lane < p.lanes)
+            lane = lane.clamp(0, p.lanes - 1)
+            ok = valid & self._mobil(me, lane, front, rear)
+            s["target_lane"] = torch.where(ok, lane, s["target_lane"])
+        steering = lane_keeping_steering(
+            s["y"] - s["target_lane"] * w, wrap_to_pi(s["heading"]), s["speed"]
+        )
+        accel = self._accel(me, me, front)
+        target_front, _ = self._neighbours(s["target_lane"])
+        accel = torch.where(
+            s["lane"] != s["target_lane"],
+            torch.minimum(accel, self._accel(me, me, target_front)),
+            accel,
+        ).clamp(-MODEL.acc_max, MODEL.acc_max)
+        ego_accel = MODEL.kp_a * (s["target_speed"][:, 0] - s["speed"][:, 0])
+        accel = torch.cat([ego_accel[:, None], accel[:, 1:]], dim=1)
+        accel = torch.where(s["crashed"] & sv, s["accel"], accel)  # crashed SVs keep their action
+        return steering, accel
+
+    def _physics(self, steering: Tensor, accel: Tensor, dt: float) -> None:
+        s = self.state
+        steering, accel = clip_actions(s["speed"], steering, accel, s["crashed"])
+        low, high = self.p.ego_accel_limits
+        accel = torch.cat([accel[:, :1].clamp(low, high), accel[:, 1:]], dim=1)
+        s["steering"], s["accel"] = steering, accel
+        s["x"], s["y"], s["heading"], s["speed"] = bicycle_step(
+            s["x"], s["y"], s["heading"], s["speed"], steering, accel, dt
+        )
+        s["timer"] = s["timer"] + dt
+        s["lane"] = torch.round(s["y"] / self.p.lane_width).clamp(0, self.p.lanes - 1).long()
+        corners = box_corners(s["x"], s["y"], s["heading"], MODEL.length, MODEL.width)
+        overlap = rectangles_overlap(corners)
+        overlap &= ~torch.eye(self.n, dtype=torch.bool, device=self.device)
+        s["crashed"] = s["crashed"] | overlap.any(-1)
+
+    # --- decisions ---------------------------------------------------------------------------
+    def _apply_meta_action(self, action: Tensor) -> None:
+        s, p = self.state, self.p
+        lane = s["target_lane"][:, 0]
+        lane = torch.where(action == LANE_LEFT, (lane - 1).clamp(min=0), lane)
+        lane = torch.where(action == LANE_RIGHT, (lane + 1).clamp(max=p.lanes - 1), lane)
+        s["target_lane"][:, 0] = lane
+        index = self._speed_index(s["speed"][:, 0])
+        index = torch.where(
+            action == FASTER, index + 1, torch.where(action == SLOWER, index - 1, s["speed_index"])
+        )
+        changed = (action == FASTER) | (action == SLOWER)
+        index = index.clamp(0, self.target_speeds.numel() - 1)
+        s["speed_index"] = torch.where(changed, index, s["speed_index"])
+        s["target_speed"][:, 0] = torch.where(
+            changed, self.target_speeds[s["speed_index"]], s["target_speed"][:, 0]
+        )
+
+    def step(self, action: Tensor) -> dict[str, Tensor]:
+        """One decision in every scene; returns observation, reward, done flags and info."""
+        p, s = self.p, self.state
+        frames = p.simulation_frequency // p.policy_frequency
+        dt = 1.0 / p.simulation_frequency
+        self._apply_meta_action(action.to(self.device))
+        acc = _Accumulator(self.batch, self.dtype, self.device)
+        running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
+        for _ in range(frames):
+            steering, accel = self._act()
+            self._physics(steering, accel, dt)
+            s["sim_time"] = s["sim_time"] + dt * running
+            self._watch(acc, running)
+            running = running & ~s["crashed"][:, 0] & ~s["success"]
+        s["time"] = s["time"] + 1.0 / p.policy_frequency
+        return self._outcome(acc)
+
+    def _caused_by_ego(self) -> Tensor:
+        s = self.state
+        front, _ = self._neighbours(s["lane"])
+        target_front, _ = self._neighbours(s["target_lane"])
+        return (front == 0) | (target_front == 0)
+
+    def _watch(self, acc: _Accumulator, running: Tensor) -> None:
+        s, p = self.state, self.p
+        ego_box = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0]], -1)
+        boxes = torch.stack([s["x"][:, 1:], s["y"][:, 1:], s["heading"][:, 1:]], -1)
+        size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
+        if self.n > 1:
+            clearance = box_clearance(
+                ego_box, size.expand(self.batch, 2), boxes, size.expand(self.batch, self.n - 1, 2)
+            ).amin(-1)
+        else:
+            clearance = torch.full(
+                (self.batch,), p.sensing_range, dtype=self.dtype, device=self.device
+            )
+        acc.min_distance = torch.where(
+            running, torch.minimum(acc.min_distance, clearance), acc.min_distance
+        )
+        s["episode_min_distance"] = torch.where(
+            running, torch.minimum(s["episode_min_distance"], clearance), s["episode_min_distance"]
+        )
+        near = torch.hypot(s["x"] - s["x"][:, :1], s["y"] - s["y"][:, :1]) <= p.interaction_radius
+        braking = (s["accel"] < 0) & near & ~s["crashed"] & self._caused_by_ego()
+        braking[:, 0] = False
+        hard = braking & (s["accel"] < p.invasive_decel)
+        s["invasive_actions"] = (
+            s["invasive_actions"] + count_onsets(s["hard_braking"], hard) * running
+        )
+        s["hard_braking"] = torch.where(running[:, None], hard, s["hard_braking"])
+        zero = torch.zeros_like(s["accel"])
+        live = running.to(self.dtype)
+        acc.interaction += torch.where(braking, s["accel"], zero).sum(-1) * live
+        acc.accel += s["accel"][:, 0] * live
+        acc.steering += s["steering"][:, 0] * live
+        acc.speed += s["speed"][:, 0] * live
+        acc.substeps += live
+        offroad = self._offroad()
+        acc.offroad |= offroad & running
+        s["crashed"][:, 0] |= offroad & running
+        complete = running & ~s["crashed"][:, 0] & self._task_complete()
+        s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
+        s["success"] = s["success"] | complete
+
+    def _offroad(self) -> Tensor:
+        s, w = self.state, self.p.lane_width
+        corners_y = box_corners(
+            s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0], MODEL.length, MODEL.width
+        )[..., 1]
+        return (corners_y.amin(-1) < -w / 2) | (corners_y.amax(-1) > (self.p.lanes - 0.5) * w)
+
+    def _task_complete(self) -> Tensor:
+        s, p = self.state, self.p
+        lateral = s["y"][:, 0] - s["task_lane"] * p.lane_width
+        return (
+            (s["lane"][:, 0] == s["task_lane"])
+            & (lateral.abs() <= p.settle_lateral)
+            & (wrap_to_pi(s["heading"][:, 0]).abs() <= p.settle_heading)
+        )
+
+    def _outcome(self, acc: _Accumulator) -> dict[str, Tensor]:
+        s, p = self.state, self.p
+        n = acc.substeps.clamp(min=1)
+        controls = torch.stack([acc.accel / n, acc.steering / n], -1)
+        delta = controls - s["last_controls"]
+        s["last_controls"] = controls
+        crashed = s["crashed"][:, 0]
+        terms = reward_terms(
+            p.reward,
+            collided=crashed,
+            completed=s["success"],
+            no_feasible_plan=torch.zeros_like(crashed),
+            min_distance=acc.min_distance.clamp(max=p.sensing_range),
+            offroad=acc.offroad,
+            speed=acc.speed / n,
+            target_speed=p.speed_limit,
+            delta_accel=delta[:, 0],
+            delta_steering=delta[:, 1],
+            interaction_accel=acc.interaction / n,
+        )
+        terminated = crashed | s["success"]
+        truncated = (s["time"] >= p.duration) & ~terminated
+        info = {
+            "crashed": crashed,
+            "success": s["success"].clone(),
+            "timeout": truncated,
+            "no_feasible_plan": torch.zeros_like(crashed),
+            "task_time": s["task_time"].clone(),
+            "invasive_actions": s["invasive_actions"].clone(),
+            "min_distance": acc.min_distance,
+            "episode_min_distance": s["episode_min_distance"].clone(),
+            "speed": s["speed"][:, 0].clone(),
+        }
+        info.update({f"reward_{k}": v for k, v in terms.items()})
+        return {
+            "observation": self.observe(),
+            "reward": total_reward(p.reward, terms),
+            "terminated": terminated,
+            "truncated": truncated,
+            **info,
+        }
+
+    # --- observation -------------------------------------------------------------------------
+    def observe(self) -> Tensor:
+        s, p = self.state, self.p
+        w, width = p.lane_width, p.lanes * p.lane_width
+        y = s["y"][:, 0]
+        centre = (p.lanes - 1) * w / 2
+        task = torch.stack([(s["task_lane"] * w - y) / width, (y - centre) / (width / 2)], -1)
+        row = ego_row(task, s["speed"][:, 0], wrap_to_pi(s["heading"][:, 0]), p.speed_limit)
+        ego = torch.stack([s["x"][:, 0], y, s["heading"][:, 0], s["speed"][:, 0]], -1)
+        others = torch.stack(
+            [
+                s["x"][:, 1:],
+                s["y"][:, 1:],
+                s["heading"][:, 1:],
+                s["speed"][:, 1:],
+                torch.zeros_like(s["x"][:, 1:]),
+            ],
+            -1,
+        )
+        present = torch.ones_like(s["crashed"][:, 1:])
+        return kinematic_observation(
+            ego,
+            others,
+            present,
+            row,
+            sensing_range=p.sensing_range,
+            count=p.observed_objects,
+            speed_scale=p.speed_limit,
+        ).to(torch.float32)
+
+
+class _Accumulator:
+    """What a decision's simulation steps add up to, per scene."""
+
+    def __init__(self, batch: int, dtype: torch.dtype, device: torch.device) -> None:
+        z = lambda: torch.zeros(batch, dtype=dtype, device=device)  # noqa: E731
+        self.min_distance = torch.full((batch,), float("inf"), dtype=dtype, device=device)
+        self.interaction, self.accel, self.steering, self.speed, self.substeps = (
+            z(),
+            z(),
+            z(),
+            z(),
+            z(),
+        )
+        self.offroad = torch.zeros(batch, dtype=torch.bool, device=device)
+
+
+# --- converters: highway-env scene <-> world state -----------------------------------------
+def load_scene(world: HighwayWorld, env, index: int = 0) -> None:
+    """Copy a highway-env highway scene (``env.unwrapped``) into scene `index` of `world`."""
+    u = env.unwrapped
+    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+    if len(vehicles) != world.n:
+        raise ValueError(f"the scene has {len(vehicles)} vehicles, the world {world.n}")
+    s = world.state
+    columns = {
+        "x": [v.position[0] for v in vehicles],
+        "y": [v.position[1] for v in vehicles],
+        "heading": [v.heading for v in vehicles],
+        "speed": [v.speed for v in vehicles],
+        "lane": [v.lane_index[2] for v in vehicles],
+        "target_lane": [v.target_lane_index[2] for v in vehicles],
+        "target_speed": [v.target_speed for v in vehicles],
+        "delta": [getattr(v, "DELTA", 0.0) if v is not u.vehicle else 0.0 for v in vehicles],
+        "timer": [getattr(v, "timer", 0.0) for v in vehicles],
+        "crashed": [v.crashed for v in vehicles],
+        "lane_changes": [getattr(v, "enable_lane_change", False) and v is not u.vehicle
+                         for v in vehicles],
+        "steering": [v.action["steering"] for v in vehicles],
+        "accel": [v.action["acceleration"] for v in vehicles],
+    }
+    for key, values in columns.items():
+        s[key][index] = torch.tensor(values, dtype=s[key].dtype, device=world.device)
+    s["speed_index"][index] = int(u.vehicle.speed_index)
+    s["task_lane"][index] = int(u.target_lane)
+    s["time"][index] = float(u.time)
+    s["sim_time"][index] = float(u.sim_time)
+
+
+def write_scene(world: HighwayWorld, env, index: int = 0) -> None:
+    """Put scene `index` of `world` into a highway-env highway scenario with as many vehicles."""
+    u = env.unwrapped
+    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+    if len(vehicles) != world.n:
+        raise ValueError(f"the scene has {len(vehicles)} vehicles, the world {world.n}")
+    s = world.state[index]
+    net = u.road.network
+    for i, v in enumerate(vehicles):
+        v.position = torch.stack([s["x"][i], s["y"][i]]).double().cpu().numpy()
+        v.heading, v.speed = float(s["heading"][i]), float(s["speed"][i])
+        v.target_lane_index = ("0", "1", int(s["target_lane"][i]))
+        v.target_speed = float(s["target_speed"][i])
+        v.crashed = bool(s["crashed"][i])
+        v.lane_index = net.get_closest_lane_index(v.position, v.heading)
+        v.lane = net.get_lane(v.lane_index)
+        if v is not u.vehicle:
+            v.DELTA, v.timer = float(s["delta"][i]), float(s["timer"][i])
+            v.enable_lane_change = bool(s["lane_changes"][i])
+    u.vehicle.speed_index = int(s["speed_index"])
+    u.target_lane = int(s["task_lane"])
