@@ -34,7 +34,7 @@ def main() -> None:
     cfg = compose([f"env={args.env}"])
     env = TransformedEnv(make_env(cfg, seed=0), RewardSum())
     spec = network_spec(env, cfg)
-    actor = make_algorithm(cfg.algo, spec, env.action_spec).policy
+    actor = make_algorithm(cfg.algo, spec, env.action_spec_unbatched).policy
     start = time.perf_counter()
     with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():
         batch = env.rollout(args.frames, actor, break_when_any_done=False)
@@ -43,7 +43,7 @@ def main() -> None:
     for name in ("sac", "ppo", "trpo"):
         algo_cfg = compose([f"algo={name}", f"env={args.env}",
                             f"algo.frames_per_batch={args.frames}", "algo.random_frames=0"])
-        algo = make_algorithm(algo_cfg.algo, spec, env.action_spec)
+        algo = make_algorithm(algo_cfg.algo, spec, env.action_spec_unbatched)
         algo.update(batch.clone())  # warm-up (allocations, first buffer fill)
         start = time.perf_counter()
         algo.update(batch.clone())

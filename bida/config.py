@@ -33,7 +33,7 @@ from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
 _PACKAGE = Path(__file__).resolve().parent
 CONF_DIR = next(p for p in (_PACKAGE / "conf", _PACKAGE.parent / "conf") if p.is_dir())
 
-BACKENDS = ("highway_env",)
+BACKENDS = ("highway_env", "torch")
 METHODS = ("rule", "random", "sac")
 """Decision-makers ``bida.evaluate`` can run (``method=``)."""
 
@@ -61,12 +61,14 @@ class IntersectionEnvConfig(IntersectionConfig, EnvIdentity):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_backend(self.backend)
+        _check_backend(self.backend, BACKENDS[:1])  # the batched T-intersection is to come
 
 
-def _check_backend(backend: str) -> None:
+def _check_backend(backend: str, available: tuple[str, ...] = BACKENDS) -> None:
     require(
-        backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}"
+        backend in available,
+        "backend",
+        f"must be one of {', '.join(available)} for this scenario, got {backend!r}",
     )
 
 

@@ -81,7 +81,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     torch.set_num_threads(cfg.train.torch_threads)
     env = TransformedEnv(make_env(cfg, num_envs=cfg.train.num_envs, seed=cfg.seed), RewardSum())
     spec = network_spec(env, cfg)
-    action_spec = env.action_spec if cfg.train.num_envs == 1 else env.action_spec[0]
+    action_spec = env.action_spec_unbatched
     algo = make_algorithm(cfg.algo, spec, action_spec)
     checkpoints = run_dir / "checkpoints"
     progress = Progress()

@@ -65,9 +65,12 @@ def make_gym_env(env_id: str, config: dict, seed: int | None = None) -> GymEnv:
     return env
 
 
-def make_env(cfg: DictConfig, num_envs: int = 1, seed: int | None = None) -> EnvBase:
+def make_env(
+    cfg: DictConfig, num_envs: int = 1, seed: int | None = None, device: str = "cpu"
+) -> EnvBase:
     """The TorchRL env of a composed config (``bida.config.compose``): ``cfg.env`` picks the
-    scenario, ``cfg.reward`` its weights. ``num_envs > 1`` runs them in ``ParallelEnv`` workers."""
+    scenario, ``cfg.reward`` its weights. With ``env.backend=highway_env``, ``num_envs > 1`` runs
+    them in ``ParallelEnv`` workers; with ``env.backend=torch`` it is the world's batch size."""
     from bida.envs import SCENARIOS
 
     name = cfg.env.name
@@ -76,9 +79,14 @@ def make_env(cfg: DictConfig, num_envs: int = 1, seed: int | None = None) -> Env
             "env.name", f"unknown scenario {name!r} (choose from {', '.join(SCENARIOS)})"
         )
     backend = cfg.env.get("backend", "highway_env")
-    if backend != "highway_env":
-        raise ConfigError("env.backend", f"{backend!r} is not available (choose from highway_env)")
     config = scenario_config(cfg.env, cfg.get("reward"))
+    if backend == "torch" and name == "highway":
+        from bida.envs.world.torchrl_env import HighwayWorldEnv
+
+        params = highway_config(config)
+        return HighwayWorldEnv(params, batch=num_envs, device=device, seed=seed or 0)
+    if backend != "highway_env":
+        raise ConfigError("env.backend", f"{backend!r} is not available for {name}")
     factory = partial(make_gym_env, SCENARIOS[name], config)
     if num_envs == 1:
         return factory(seed=seed)
@@ -86,3 +94,11 @@ def make_env(cfg: DictConfig, num_envs: int = 1, seed: int | None = None) -> Env
     if seed is not None:
         env.set_seed(seed)
     return env
+
+
+def highway_config(config: dict):
+    """The validated highway scenario config of a gymnasium ``config`` dict."""
+    from bida.envs.highway import HighwayConfig
+    from bida.envs.scenario import build_config
+
+    return build_config(HighwayConfig, config)

@@ -52,6 +52,11 @@ class HighwayWorld:
         self.target_speeds = (
             torch.tensor(params.ego_target_speeds_kmh, dtype=dtype, device=device) * KMH
         )
+        self._eye = torch.eye(self.n, dtype=torch.bool, device=self.device)
+        self._inf = torch.full(
+            (batch, self.n, self.n), float("inf"), dtype=dtype, device=self.device
+        )
+        self._cache: dict[str, Tensor] | None = None
         self.state = self._empty_state()
         self.reset()
 
@@ -120,6 +125,7 @@ class HighwayWorld:
         fresh["lane_changes"][:, 1:] = p.sv_model == "idm_mobil"
         fresh["task_lane"] = scene["target_lane"]
         self.state[mask] = fresh
+        self._cache = None
 
     def _speed_index(self, speed: Tensor) -> Tensor:
         ts = self.target_speeds
@@ -127,20 +133,41 @@ class HighwayWorld:
         return torch.round(x * (ts.numel() - 1)).clamp(0, ts.numel() - 1).long()
 
     # --- neighbours, IDM, MOBIL ------------------------------------------------------------
+    def _geometry(self) -> dict[str, Tensor]:
+        """Pairwise quantities of the current positions, computed once per simulation step:
+        ``ahead`` / ``behind`` (x_j - x_i where j is ahead of / behind i, else inf) and
+        ``on_lane`` [B, lanes, N] (who is on each lane, with highway-env's margin)."""
+        if self._cache is None:
+            s, w = self.state, self.p.lane_width
+            dx = s["x"][:, None, :] - s["x"][:, :, None]  # [B, i, j] = x_j - x_i
+            dx = dx.masked_fill(self._eye, float("inf"))
+            lanes = torch.arange(self.p.lanes, device=self.device, dtype=self.dtype) * w
+            on_lane = (s["y"][:, None, :] - lanes[None, :, None]).abs() <= w / 2 + ON_LANE_MARGIN
+            self._cache = {
+                "ahead": torch.where(dx >= 0, dx, self._inf),
+                "behind": torch.where(dx < 0, -dx, self._inf),
+                "on_lane": on_lane,
+            }
+            self._cache["current"] = self._neighbours(s["lane"])
+        return self._cache
+
     def _neighbours(self, lane: Tensor) -> tuple[Tensor, Tensor]:
-        """Front and rear vehicle of each vehicle on `lane` [B, N] (index, -1 when none)."""
-        s = self.state
-        on = (s["y"][:, None, :] - lane[..., None] * self.p.lane_width).abs() <= (
-            self.p.lane_width / 2 + ON_LANE_MARGIN
-        )
-        on &= ~torch.eye(self.n, dtype=torch.bool, device=self.device)
-        dx = s["x"][:, None, :] - s["x"][:, :, None]  # [B, i, j] = x_j - x_i
-        inf = torch.full_like(dx, float("inf"))
-        ahead = torch.where(on & (dx >= 0), dx, inf)
-        behind = torch.where(on & (dx < 0), -dx, inf)
-        front = torch.where(ahead.amin(-1).isfinite(), ahead.argmin(-1), -1)
-        rear = torch.where(behind.amin(-1).isfinite(), behind.argmin(-1), -1)
-        return front, rear
+        """Front and rear vehicle of each vehicle on `lane` [B, N] (index, -1 when none), as
+        highway-env's ``Road.neighbour_vehicles`` on a straight lane."""
+        g = self._cache if self._cache is not None else self._geometry()
+        on = g["on_lane"].gather(1, lane[..., None].expand(-1, -1, self.n))  # [B, i, j]
+        ahead, front = torch.where(on, g["ahead"], self._inf).min(-1)
+        behind, rear = torch.where(on, g["behind"], self._inf).min(-1)
+        return torch.where(ahead.isfinite(), front, -1), torch.where(behind.isfinite(), rear, -1)
+
+    def _current_neighbours(self) -> tuple[Tensor, Tensor]:
+        """Neighbours on the current lanes, cached until the vehicles move."""
+        return self._geometry()["current"]
+
+    def _work(self, condition: Tensor) -> bool:
+        """Whether optional work is needed: on the CPU skip it when `condition` is all false; on
+        an accelerator always do it (asking would synchronise the device)."""
+        return self.device.type != "cpu" or bool(condition.any())
 
     def _accel(self, params_of: Tensor, ego: Tensor, front: Tensor) -> Tensor:
         """IDM acceleration of vehicle `ego` behind `front` with the parameters of `params_of`
@@ -185,44 +212,47 @@ class HighwayWorld:
         """Lane decisions, steering and accelerations of every vehicle (highway-env's act)."""
         s, p, w = self.state, self.p, self.p.lane_width
         me = torch.arange(self.n, device=self.device).expand(self.batch, self.n)
-        front, rear = self._neighbours(s["lane"])
+        front, rear = self._current_neighbours()
         sv = torch.ones_like(s["crashed"])
         sv[:, 0] = False
         active = sv & ~s["crashed"]
         changing = s["lane"] != s["target_lane"]
-        # an ongoing change is aborted if someone else heads for the same lane just ahead
-        same_target = (s["target_lane"][:, None, :] == s["target_lane"][:, :, None]) & (
-            s["lane"][:, None, :] != s["target_lane"][:, :, None]
-        )
-        same_target &= ~torch.eye(self.n, dtype=torch.bool, device=self.device)
-        d = s["x"][:, None, :] - s["x"][:, :, None]
-        d_star = desired_gap(
-            s["speed"][:, :, None],
-            s["speed"][:, None, :],
-            s["heading"][:, None, :] - s["heading"][:, :, None],
-        )
-        abort = active & changing & (same_target & (d > 0) & (d < d_star)).any(-1)
-        s["target_lane"] = torch.where(abort, s["lane"], s["target_lane"])
+        if self._work(active & changing):
+            # an ongoing change is aborted if someone else heads for the same lane just ahead
+            same_target = (s["target_lane"][:, None, :] == s["target_lane"][:, :, None]) & (
+                s["lane"][:, None, :] != s["target_lane"][:, :, None]
+            )
+            d = s["x"][:, None, :] - s["x"][:, :, None]
+            d_star = desired_gap(
+                s["speed"][:, :, None],
+                s["speed"][:, None, :],
+                s["heading"][:, None, :] - s["heading"][:, :, None],
+            )
+            conflict = same_target & ~self._eye & (d > 0) & (d < d_star)
+            abort = active & changing & conflict.any(-1)
+            s["target_lane"] = torch.where(abort, s["lane"], s["target_lane"])
         # MOBIL, every LANE_CHANGE_DELAY seconds, left then right (right wins)
         decide = active & ~changing & (s["timer"] > MODEL.lane_change_delay)
         s["timer"] = torch.where(decide, torch.zeros_like(s["timer"]), s["timer"])
         candidate = decide & s["lane_changes"] & (s["speed"].abs() >= 1)
-        for step in (-1, 1):
-            lane = s["lane"] + step
-            valid = candidate & (lane >= 0) & (lane < p.lanes)
-            lane = lane.clamp(0, p.lanes - 1)
-            ok = valid & self._mobil(me, lane, front, rear)
-            s["target_lane"] = torch.where(ok, lane, s["target_lane"])
+        if self._work(candidate):
+            for step in (-1, 1):
+                lane = s["lane"] + step
+                valid = candidate & (lane >= 0) & (lane < p.lanes)
+                lane = lane.clamp(0, p.lanes - 1)
+                ok = valid & self._mobil(me, lane, front, rear)
+                s["target_lane"] = torch.where(ok, lane, s["target_lane"])
         steering = lane_keeping_steering(
             s["y"] - s["target_lane"] * w, wrap_to_pi(s["heading"]), s["speed"]
         )
         accel = self._accel(me, me, front)
-        target_front, _ = self._neighbours(s["target_lane"])
-        accel = torch.where(
-            s["lane"] != s["target_lane"],
-            torch.minimum(accel, self._accel(me, me, target_front)),
-            accel,
-        ).clamp(-MODEL.acc_max, MODEL.acc_max)
+        changing = s["lane"] != s["target_lane"]
+        if self._work(changing):
+            target_front, _ = self._neighbours(s["target_lane"])
+            accel = torch.where(
+                changing, torch.minimum(accel, self._accel(me, me, target_front)), accel
+            )
+        accel = accel.clamp(-MODEL.acc_max, MODEL.acc_max)
         ego_accel = MODEL.kp_a * (s["target_speed"][:, 0] - s["speed"][:, 0])
         accel = torch.cat([ego_accel[:, None], accel[:, 1:]], dim=1)
         accel = torch.where(s["crashed"] & sv, s["accel"], accel)  # crashed SVs keep their action
@@ -239,10 +269,9 @@ class HighwayWorld:
         )
         s["timer"] = s["timer"] + dt
         s["lane"] = torch.round(s["y"] / self.p.lane_width).clamp(0, self.p.lanes - 1).long()
-        corners = box_corners(s["x"], s["y"], s["heading"], MODEL.length, MODEL.width)
-        overlap = rectangles_overlap(corners)
-        overlap &= ~torch.eye(self.n, dtype=torch.bool, device=self.device)
-        s["crashed"] = s["crashed"] | overlap.any(-1)
+        self._cache = None
+        overlap = rectangles_overlap(s["x"], s["y"], s["heading"], MODEL.length, MODEL.width)
+        s["crashed"] = s["crashed"] | (overlap & ~self._eye).any(-1)
 
     # --- decisions ---------------------------------------------------------------------------
     def _apply_meta_action(self, action: Tensor) -> None:
@@ -280,10 +309,15 @@ class HighwayWorld:
         return self._outcome(acc)
 
     def _caused_by_ego(self) -> Tensor:
+        """Vehicles whose leader, in their lane or the lane they change to, is the ego."""
         s = self.state
-        front, _ = self._neighbours(s["lane"])
-        target_front, _ = self._neighbours(s["target_lane"])
-        return (front == 0) | (target_front == 0)
+        front, _ = self._current_neighbours()
+        caused = front == 0
+        changing = s["lane"] != s["target_lane"]
+        if self._work(changing):
+            target_front, _ = self._neighbours(s["target_lane"])
+            caused |= changing & (target_front == 0)
+        return caused
 
     def _watch(self, acc: _Accumulator, running: Tensor) -> None:
         s, p = self.state, self.p
@@ -348,7 +382,7 @@ class HighwayWorld:
         controls = torch.stack([acc.accel / n, acc.steering / n], -1)
         delta = controls - s["last_controls"]
         s["last_controls"] = controls
-        crashed = s["crashed"][:, 0]
+        crashed = s["crashed"][:, 0].clone()
         terms = reward_terms(
             p.reward,
             collided=crashed,
@@ -450,8 +484,9 @@ def load_scene(world: HighwayWorld, env, index: int = 0) -> None:
         "delta": [getattr(v, "DELTA", 0.0) if v is not u.vehicle else 0.0 for v in vehicles],
         "timer": [getattr(v, "timer", 0.0) for v in vehicles],
         "crashed": [v.crashed for v in vehicles],
-        "lane_changes": [getattr(v, "enable_lane_change", False) and v is not u.vehicle
-                         for v in vehicles],
+        "lane_changes": [
+            getattr(v, "enable_lane_change", False) and v is not u.vehicle for v in vehicles
+        ],
         "steering": [v.action["steering"] for v in vehicles],
         "accel": [v.action["acceleration"] for v in vehicles],
     }

@@ -133,16 +133,20 @@ def box_corners(x: Tensor, y: Tensor, heading: Tensor, length: float, width: flo
     return torch.stack([px, py], dim=-1)
 
 
-def rectangles_overlap(corners: Tensor) -> Tensor:
-    """Pairwise separating-axis test of ``[B, N, 4, 2]`` rectangles -> ``[B, N, N]`` overlap."""
-    edges = corners[..., [1, 3], :] - corners[..., [0, 0], :]  # two edge directions per box
-    axes = torch.stack([-edges[..., 1], edges[..., 0]], dim=-1)
-    axes = axes / axes.norm(dim=-1, keepdim=True)
-    b, n = corners.shape[:2]
-    pair_axes = torch.cat(
-        [axes[:, :, None].expand(b, n, n, 2, 2), axes[:, None, :].expand(b, n, n, 2, 2)], dim=3
-    )  # [B, N, N, 4 axes, 2]
-    proj_i = torch.einsum("bikd,bijad->bijak", corners, pair_axes)
-    proj_j = torch.einsum("bjkd,bijad->bijak", corners, pair_axes)
-    separated = (proj_i.amax(-1) < proj_j.amin(-1)) | (proj_j.amax(-1) < proj_i.amin(-1))
-    return ~separated.any(-1)
+def rectangles_overlap(
+    x: Tensor, y: Tensor, heading: Tensor, length: float, width: float
+) -> Tensor:
+    """Pairwise overlap ``[B, N, N]`` of equal ``length x width`` rectangles, by the separating
+    axis test on the four edge normals (strict separation, as highway-env's polygon test)."""
+    dx = x[:, None, :] - x[:, :, None]
+    dy = y[:, None, :] - y[:, :, None]
+    rel = heading[:, None, :] - heading[:, :, None]
+    c, s = torch.cos(rel).abs(), torch.sin(rel).abs()
+    reach_u = length / 2 + length / 2 * c + width / 2 * s  # along a length axis
+    reach_v = width / 2 + length / 2 * s + width / 2 * c  # along a width axis
+    separated = torch.zeros_like(dx, dtype=torch.bool)
+    for h in (heading[:, :, None], heading[:, None, :]):
+        cos_h, sin_h = torch.cos(h), torch.sin(h)
+        separated |= (dx * cos_h + dy * sin_h).abs() > reach_u
+        separated |= (-dx * sin_h + dy * cos_h).abs() > reach_v
+    return ~separated

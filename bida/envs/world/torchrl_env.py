@@ -1,0 +1,91 @@
+"""The batched world as a TorchRL ``EnvBase`` with ``batch_size=[B]`` and auto-reset."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, OneHot, Unbounded
+from torchrl.envs import EnvBase
+
+from bida.envs.highway import HighwayConfig
+from bida.envs.observation import FEATURES
+from bida.envs.torchrl_env import INFO_KEYS
+from bida.envs.world.highway import HighwayWorld
+
+
+class HighwayWorldEnv(EnvBase):
+    """``B`` highway scenes; the same observation, one-hot meta-actions, reward and info keys as
+    the highway-env scenario wrapped by :func:`bida.envs.make_env`. Finished scenes are redrawn
+    by TorchRL's partial reset (``_reset`` mask)."""
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        params: HighwayConfig,
+        batch: int,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(batch_size=torch.Size([batch]), device=device)
+        self.world = HighwayWorld(params, batch, device=device, dtype=dtype, seed=seed)
+        shape = (batch, params.observed_objects + 1, len(FEATURES))
+        self.observation_spec = Composite(
+            observation=Unbounded(shape, device=device),
+            **{
+                key: Unbounded((batch,), dtype=dtype_, device=device)
+                for key, dtype_ in INFO_KEYS.items()
+            },
+            shape=(batch,),
+            device=device,
+        )
+        self.action_spec = OneHot(5, shape=(batch, 5), device=device)
+        self.reward_spec = Unbounded((batch, 1), device=device)
+        flag = Categorical(2, shape=(batch, 1), dtype=torch.bool, device=device)
+        self.done_spec = Composite(
+            done=flag,
+            terminated=flag.clone(),
+            truncated=flag.clone(),
+            shape=(batch,),
+            device=device,
+        )
+
+    def _info_zeros(self) -> dict:
+        b = self.batch_size[0]
+        return {
+            key: torch.zeros(b, dtype=dtype, device=self.device) for key, dtype in INFO_KEYS.items()
+        }
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(-1)
+        self.world.reset(mask)
+        return TensorDict(
+            {"observation": self.world.observe(), **self._info_zeros()},
+            batch_size=self.batch_size,
+            device=self.device,
+        )
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = self.world.step(tensordict["action"].long().argmax(-1))
+        terminated = out["terminated"][:, None]
+        truncated = out["truncated"][:, None]
+        fields = {key: out[key].to(dtype) for key, dtype in INFO_KEYS.items()}
+        return TensorDict(
+            {
+                "observation": out["observation"],
+                "reward": out["reward"].to(torch.float32)[:, None],
+                "terminated": terminated,
+                "truncated": truncated,
+                "done": terminated | truncated,
+                **fields,
+            },
+            batch_size=self.batch_size,
+            device=self.device,
+        )
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is not None:
+            self.world.generator.manual_seed(seed)

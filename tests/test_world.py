@@ -1,0 +1,139 @@
+"""The batched torch highway against highway-env itself, from the same converted scenes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+import bida.envs  # noqa: F401
+from bida.config import compose
+from bida.envs import make_env
+from bida.envs.highway import HighwayConfig
+from bida.envs.world.highway import HighwayWorld, load_scene, write_scene
+
+POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
+
+
+def twin(seed: int, **config):
+    env = gym.make("bida/highway-v0", config={"vehicles_count": 30, "spawn_headway": 0.3, **config})
+    env.reset(seed=seed)
+    world = HighwayWorld(env.unwrapped.params, batch=1, dtype=torch.float64)
+    load_scene(world, env)
+    return env, world
+
+
+def states(env, world):
+    u = env.unwrapped
+    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+    reference = np.array([[*v.position, v.speed, v.lane_index[2]] for v in vehicles])
+    s = world.state
+    ours = torch.stack([s["x"][0], s["y"][0], s["speed"][0], s["lane"][0].double()], -1).numpy()
+    return reference, ours
+
+
+def test_traffic_agrees_with_highway_env_for_five_seconds_with_lane_changes():
+    actions = [1, 3, 0, 1, 1, 4, 2, 1, 3, 1]  # 5 s of ego meta-actions
+    lane_changes = 0
+    for seed in range(4):
+        env, world = twin(seed)
+        start_lanes = states(env, world)[0][:, 3]
+        for action in actions:
+            _, reward, terminated, truncated, info = env.step(action)
+            out = world.step(torch.tensor([action]))
+            assert bool(out["terminated"][0]) == terminated
+            if terminated or truncated:
+                break
+            reference, ours = states(env, world)
+            assert np.abs(reference[:, :2] - ours[:, :2]).max() < POSITION_TOL
+            assert np.abs(reference[:, 2] - ours[:, 2]).max() < SPEED_TOL
+            assert reward == pytest.approx(float(out["reward"][0]), abs=1e-9)
+        lane_changes += int((states(env, world)[0][1:, 3] != start_lanes[1:]).sum())
+    assert lane_changes > 0  # MOBIL changed lanes while we compared
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_collisions_and_invasive_actions_agree(seed):
+    env, world = twin(seed, duration=15)
+    rng = np.random.default_rng(seed)
+    for _ in range(30):
+        action = int(rng.integers(5))
+        _, _, terminated, truncated, info = env.step(action)
+        out = world.step(torch.tensor([action]))
+        assert bool(out["crashed"][0]) == bool(info["crashed"])
+        assert int(out["invasive_actions"][0]) == int(info["invasive_actions"])
+        assert bool(out["success"][0]) == bool(info["success"])
+        if terminated or truncated:
+            break
+
+
+def test_a_world_scene_replays_in_highway_env():
+    world = HighwayWorld(HighwayConfig(vehicles_count=20), batch=3, dtype=torch.float64, seed=5)
+    for _ in range(4):
+        world.step(torch.ones(3, dtype=torch.long))
+    env = gym.make("bida/highway-v0", config={"vehicles_count": 20})
+    env.reset(seed=0)
+    write_scene(world, env, index=2)
+    replica = HighwayWorld(env.unwrapped.params, batch=1, dtype=torch.float64)
+    load_scene(replica, env)
+    for key in ("x", "y", "speed", "target_lane", "target_speed"):
+        torch.testing.assert_close(replica.state[key][0], world.state[key][2])
+    for key in ("timer", "delta"):  # IDM / MOBIL state of the surrounding vehicles
+        torch.testing.assert_close(replica.state[key][0, 1:], world.state[key][2, 1:])
+    for _ in range(6):
+        env.step(1)
+        world.step(torch.ones(3, dtype=torch.long))
+        reference = np.array(
+            [
+                v.position
+                for v in [env.unwrapped.vehicle]
+                + [v for v in env.unwrapped.road.vehicles if v is not env.unwrapped.vehicle]
+            ]
+        )
+        ours = torch.stack([world.state["x"][2], world.state["y"][2]], -1).numpy()
+        assert np.abs(reference - ours).max() < POSITION_TOL
+
+
+def test_scene_distribution_is_shared_with_highway_env():
+    cfg = HighwayConfig(vehicles_count=30)
+    world = HighwayWorld(cfg, batch=256, seed=0)
+    gaps = []
+    s = world.state
+    for b in range(256):
+        for lane in range(cfg.lanes):
+            xs = torch.sort(s["x"][b][s["lane"][b] == lane]).values
+            gaps.extend(torch.diff(xs).tolist())
+    assert min(gaps) >= cfg.spawn_gap
+    speeds = s["target_speed"][:, 1:] * 3.6
+    assert speeds.min() >= 80 and speeds.max() <= 120
+    distance = (s["task_lane"] - s["lane"][:, 0]).abs()
+    assert distance.min() >= 1 and distance.max() <= 2
+
+
+def test_torchrl_world_env_auto_resets_and_is_seeded():
+    cfg = compose(["env.backend=torch", "env.vehicles_count=10"])
+    env = make_env(cfg, num_envs=8, seed=3)
+    check_env_specs(env)
+    rollouts = []
+    for _ in range(2):
+        env = make_env(cfg, num_envs=8, seed=3)
+        torch.manual_seed(0)
+        rollouts.append(env.rollout(50, break_when_any_done=False))
+    td = rollouts[0]
+    assert td.batch_size == (8, 50)
+    assert td["next", "done"].sum() > 0  # episodes ended and the scenes were redrawn
+    torch.testing.assert_close(td["next", "reward"], rollouts[1]["next", "reward"])
+    after_done = td["observation"][:, 1:][td["next", "done"][:, :-1].squeeze(-1)]
+    assert (after_done[:, 0, 0] == 1).all()  # a fresh scene's ego row
+
+
+def test_world_batches_are_independent():
+    world = HighwayWorld(HighwayConfig(vehicles_count=10), batch=4, dtype=torch.float64, seed=1)
+    single = HighwayWorld(HighwayConfig(vehicles_count=10), batch=1, dtype=torch.float64)
+    single.state[0] = world.state[2].clone()
+    for action in [3, 0, 1, 4]:
+        world.step(torch.full((4,), action))
+        single.step(torch.tensor([action]))
+    torch.testing.assert_close(single.state["x"][0], world.state["x"][2])
