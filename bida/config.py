@@ -34,7 +34,7 @@ _PACKAGE = Path(__file__).resolve().parent
 CONF_DIR = next(p for p in (_PACKAGE / "conf", _PACKAGE.parent / "conf") if p.is_dir())
 
 BACKENDS = ("highway_env", "torch")
-METHODS = ("rule", "random", "sac")
+METHODS = ("rule", "random", "policy")
 """Decision-makers ``bida.evaluate`` can run (``method=``)."""
 
 
@@ -130,9 +130,9 @@ def validate(cfg: DictConfig) -> DictConfig:
         f"no method {cfg.method!r} (choose from {', '.join(METHODS)})",
     )
     require(
-        cfg.method != "sac" or bool(cfg.checkpoint),
+        cfg.method != "policy" or bool(cfg.checkpoint),
         "checkpoint",
-        "method=sac needs checkpoint=<training run dir>",
+        "method=policy needs checkpoint=<training run dir>",
     )
     return cfg
 

@@ -28,6 +28,7 @@ from bida.baselines.rule import RuleConfig, RuleDriver
 from bida.config import hydra_main
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config
+from bida.errors import ConfigError
 from bida.rl import load_agent
 
 
@@ -58,7 +59,7 @@ def make_decider(cfg: DictConfig) -> Callable[[gym.Env, np.ndarray], int]:
     if cfg.method == "random":
         rng = np.random.default_rng(cfg.eval.seed)
         return lambda env, obs: int(rng.integers(env.action_space.n))
-    if cfg.method == "sac":
+    if cfg.method == "policy":
         policy, _ = load_agent(cfg.checkpoint)
 
         @torch.no_grad()
@@ -164,6 +165,8 @@ def write_results(out_dir: Path, results: list[EpisodeResult]) -> list[dict]:
 
 def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results."""
+    if cfg.env.backend != "highway_env":
+        raise ConfigError("env.backend", "bida.evaluate runs episodes on highway_env for now")
     decide = make_decider(cfg)
     env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
     results = []

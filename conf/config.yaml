@@ -9,8 +9,8 @@ defaults:
   - _self_
 
 seed: 0
-method: rule          # decision-maker for bida.evaluate: rule, random, sac (the trained policy, greedy)
-checkpoint: null      # training run dir whose networks method=sac uses
+method: rule          # decision-maker for bida.evaluate: rule, random, policy (a trained policy, greedy)
+checkpoint: null      # training run dir whose policy method=policy uses
 eval:
   episodes: 20
   seed: 0

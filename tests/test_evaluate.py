@@ -85,7 +85,7 @@ def test_evaluate_the_trained_policy(tmp_path):
             sys.executable,
             "-m",
             "bida.evaluate",
-            "method=sac",
+            "method=policy",
             f"checkpoint={tmp_path / 'run'}",
             "env=intersection",
             "eval.episodes=1",
@@ -97,4 +97,4 @@ def test_evaluate_the_trained_policy(tmp_path):
     )
     assert run.returncode == 0, run.stderr
     results = json.loads((tmp_path / "eval" / "results.json").read_text())
-    assert results[0]["method"] == "sac" and results[0]["episodes"] == 1
+    assert results[0]["method"] == "policy" and results[0]["episodes"] == 1
