@@ -137,3 +137,20 @@ def test_world_batches_are_independent():
         world.step(torch.full((4,), action))
         single.step(torch.tensor([action]))
     torch.testing.assert_close(single.state["x"][0], world.state["x"][2])
+
+
+def test_constant_velocity_rollout_is_the_search_transition_model():
+    from bida.envs.world.prediction import constant_velocity_rollout
+
+    world = HighwayWorld(HighwayConfig(vehicles_count=5), batch=2, dtype=torch.float64)
+    s = world.state
+    s["heading"][:, 1] = 0.1
+    future = constant_velocity_rollout(s.select("x", "y", "heading", "speed"), horizon=2.0, dt=0.5)
+    assert future["x"].shape == (2, 6, 4)
+    expected = (
+        s["x"][:, 1] + s["speed"][:, 1] * torch.cos(torch.tensor(0.1, dtype=torch.float64)) * 2.0
+    )
+    torch.testing.assert_close(future["x"][:, 1, -1], expected)
+    torch.testing.assert_close(
+        future["t"][0, 0], torch.tensor([0.5, 1.0, 1.5, 2.0], dtype=torch.float64)
+    )
