@@ -8,6 +8,8 @@ columns of ``[B, N]`` tensors, column 0 the ego. Not modelled: highway-env's col
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDict
 from torch import Tensor
@@ -169,36 +171,47 @@ class HighwayWorld:
         an accelerator always do it (asking would synchronise the device)."""
         return self.device.type != "cpu" or bool(condition.any())
 
-    def _accel(self, params_of: Tensor, ego: Tensor, front: Tensor) -> Tensor:
-        """IDM acceleration of vehicle `ego` behind `front` with the parameters of `params_of`
-        (indices [B, N]; -1: no such vehicle: no ego gives 0, no front the free-road term)."""
+    def _vehicles(self, index: Tensor | None = None) -> dict[str, Tensor]:
+        """The IDM inputs of the vehicles `index` [B, N] points at (None: each vehicle itself;
+        -1: nobody), gathered once so that several IDM evaluations share them."""
         s = self.state
-        v = gather(s["speed"], ego)
-        v0 = gather(s["target_speed"], ego).clamp(0, self.p.speed_limit)
-        gap = gather(s["x"], front) - gather(s["x"], ego)
-        rel_heading = gather(s["heading"], front) - gather(s["heading"], ego)
-        a = idm_acceleration(
-            gather(s["delta"], params_of),
-            v,
-            v0,
-            gap,
-            gather(s["speed"], front),
-            rel_heading,
-            front >= 0,
-        )
-        return torch.where(ego >= 0, a, torch.zeros_like(a))
+        keys = ("x", "speed", "heading", "target_speed")
+        if index is None:
+            fields = {key: s[key] for key in keys}
+            fields["exists"] = torch.ones_like(s["crashed"])
+        else:
+            fields = {key: gather(s[key], index) for key in keys}
+            fields["exists"] = index >= 0
+        return fields
 
-    def _mobil(self, me: Tensor, lane: Tensor, front_old: Tensor, rear_old: Tensor) -> Tensor:
+    def _accel(self, delta: Tensor, ego: dict[str, Tensor], front: dict[str, Tensor]) -> Tensor:
+        """IDM acceleration of `ego` behind `front` (from :meth:`_vehicles`) with exponent
+        `delta`: 0 where there is no ego, the free-road term where there is no front."""
+        a = idm_acceleration(
+            delta,
+            ego["speed"],
+            ego["target_speed"].clamp(0, self.p.speed_limit),
+            front["x"] - ego["x"],
+            front["speed"],
+            front["heading"] - ego["heading"],
+            front["exists"],
+        )
+        return torch.where(ego["exists"], a, torch.zeros_like(a))
+
+    def _mobil(self, me: dict, lane: Tensor, front_old: dict, rear_old: dict) -> Tensor:
         """MOBIL's verdict for each vehicle moving to `lane` (highway-env's ``IDMVehicle.mobil``,
-        no route: the acceleration-gain branch)."""
-        front_new, rear_new = self._neighbours(lane)
+        no route: the acceleration-gain branch); every IDM call uses the deciding vehicle's
+        parameters, as highway-env's do."""
+        front_index, rear_index = self._neighbours(lane)
+        front_new, rear_new = self._vehicles(front_index), self._vehicles(rear_index)
+        delta = self.state["delta"]
         limit = -MODEL.lane_change_max_braking
-        new_following_pred = self._accel(me, rear_new, me)
-        new_following = self._accel(me, rear_new, front_new)
-        self_pred = self._accel(me, me, front_new)
-        self_now = self._accel(me, me, front_old)
-        old_following = self._accel(me, rear_old, me)
-        old_following_pred = self._accel(me, rear_old, front_old)
+        new_following_pred = self._accel(delta, rear_new, me)
+        new_following = self._accel(delta, rear_new, front_new)
+        self_pred = self._accel(delta, me, front_new)
+        self_now = self._accel(delta, me, front_old)
+        old_following = self._accel(delta, rear_old, me)
+        old_following_pred = self._accel(delta, rear_old, front_old)
         gain = (
             self_pred
             - self_now
@@ -211,8 +224,12 @@ class HighwayWorld:
     def _act(self) -> tuple[Tensor, Tensor]:
         """Lane decisions, steering and accelerations of every vehicle (highway-env's act)."""
         s, p, w = self.state, self.p, self.p.lane_width
-        me = torch.arange(self.n, device=self.device).expand(self.batch, self.n)
-        front, rear = self._current_neighbours()
+        front_index, rear_index = self._current_neighbours()
+        me, front, rear = (
+            self._vehicles(),
+            self._vehicles(front_index),
+            self._vehicles(rear_index),
+        )
         sv = torch.ones_like(s["crashed"])
         sv[:, 0] = False
         active = sv & ~s["crashed"]
@@ -245,12 +262,12 @@ class HighwayWorld:
         steering = lane_keeping_steering(
             s["y"] - s["target_lane"] * w, wrap_to_pi(s["heading"]), s["speed"]
         )
-        accel = self._accel(me, me, front)
+        accel = self._accel(s["delta"], me, front)
         changing = s["lane"] != s["target_lane"]
         if self._work(changing):
-            target_front, _ = self._neighbours(s["target_lane"])
+            target_front = self._vehicles(self._neighbours(s["target_lane"])[0])
             accel = torch.where(
-                changing, torch.minimum(accel, self._accel(me, me, target_front)), accel
+                changing, torch.minimum(accel, self._accel(s["delta"], me, target_front)), accel
             )
         accel = accel.clamp(-MODEL.acc_max, MODEL.acc_max)
         ego_accel = MODEL.kp_a * (s["target_speed"][:, 0] - s["speed"][:, 0])
@@ -270,8 +287,36 @@ class HighwayWorld:
         s["timer"] = s["timer"] + dt
         s["lane"] = torch.round(s["y"] / self.p.lane_width).clamp(0, self.p.lanes - 1).long()
         self._cache = None
-        overlap = rectangles_overlap(s["x"], s["y"], s["heading"], MODEL.length, MODEL.width)
-        s["crashed"] = s["crashed"] | (overlap & ~self._eye).any(-1)
+        s["crashed"] = s["crashed"] | self._in_contact()
+
+    def _in_contact(self) -> Tensor:
+        """Vehicles whose rectangle overlaps another's [B, N]. On the CPU only the pairs whose
+        centres are within a diagonal are tested; on an accelerator all pairs (no host sync)."""
+        s = self.state
+        x, y, h = s["x"], s["y"], s["heading"]
+        if self.device.type != "cpu":
+            pairs = rectangles_overlap(
+                x[:, :, None],
+                y[:, :, None],
+                h[:, :, None],
+                x[:, None],
+                y[:, None],
+                h[:, None],
+                MODEL.length,
+                MODEL.width,
+            )
+            return (pairs & ~self._eye).any(-1)
+        reach = math.hypot(MODEL.length, MODEL.width)
+        close = ((x[:, None] - x[:, :, None]).abs() < reach) & (
+            (y[:, None] - y[:, :, None]).abs() < reach
+        )
+        b, i, j = (close & ~self._eye).nonzero(as_tuple=True)
+        hit = rectangles_overlap(
+            x[b, i], y[b, i], h[b, i], x[b, j], y[b, j], h[b, j], MODEL.length, MODEL.width
+        )
+        contact = torch.zeros_like(s["crashed"])
+        contact[b[hit], i[hit]] = True
+        return contact
 
     # --- decisions ---------------------------------------------------------------------------
     def _apply_meta_action(self, action: Tensor) -> None:

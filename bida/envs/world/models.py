@@ -134,19 +134,26 @@ def box_corners(x: Tensor, y: Tensor, heading: Tensor, length: float, width: flo
 
 
 def rectangles_overlap(
-    x: Tensor, y: Tensor, heading: Tensor, length: float, width: float
+    xi: Tensor,
+    yi: Tensor,
+    hi: Tensor,
+    xj: Tensor,
+    yj: Tensor,
+    hj: Tensor,
+    length: float,
+    width: float,
 ) -> Tensor:
-    """Pairwise overlap ``[B, N, N]`` of equal ``length x width`` rectangles, by the separating
-    axis test on the four edge normals (strict separation, as highway-env's polygon test)."""
-    dx = x[:, None, :] - x[:, :, None]
-    dy = y[:, None, :] - y[:, :, None]
-    rel = heading[:, None, :] - heading[:, :, None]
+    """Whether rectangles i and j (equal ``length x width``) overlap, elementwise over
+    broadcastable tensors: the separating-axis test on the four edge normals, with strict
+    separation as highway-env's polygon test."""
+    dx, dy = xj - xi, yj - yi
+    rel = hj - hi
     c, s = torch.cos(rel).abs(), torch.sin(rel).abs()
     reach_u = length / 2 + length / 2 * c + width / 2 * s  # along a length axis
     reach_v = width / 2 + length / 2 * s + width / 2 * c  # along a width axis
     separated = torch.zeros_like(dx, dtype=torch.bool)
-    for h in (heading[:, :, None], heading[:, None, :]):
+    for h in (hi, hj):
         cos_h, sin_h = torch.cos(h), torch.sin(h)
-        separated |= (dx * cos_h + dy * sin_h).abs() > reach_u
-        separated |= (-dx * sin_h + dy * cos_h).abs() > reach_v
+        separated = separated | ((dx * cos_h + dy * sin_h).abs() > reach_u)
+        separated = separated | ((-dx * sin_h + dy * cos_h).abs() > reach_v)
     return ~separated
