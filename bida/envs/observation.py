@@ -85,3 +85,20 @@ def kinematic_observation(
     nearest = key.topk(count, dim=-1, largest=False, sorted=True).indices
     chosen = rows.gather(-2, nearest.unsqueeze(-1).expand(*nearest.shape, rows.shape[-1]))
     return torch.cat([ego_features.unsqueeze(-2), chosen], dim=-2)
+
+
+def scenario_observation(
+    p, ego: Tensor, others: Tensor, present: Tensor, task: Tensor, relative_heading: Tensor
+) -> Tensor:
+    """The observation under a scenario config `p` (its sensing range, ``observed_objects`` and
+    speed limit as the speed scale); `task` and `relative_heading` make the ego's row."""
+    row = ego_row(task, ego[..., 3], relative_heading, p.speed_limit)
+    return kinematic_observation(
+        ego,
+        others,
+        present,
+        row,
+        sensing_range=p.sensing_range,
+        count=p.observed_objects,
+        speed_scale=p.speed_limit,
+    )

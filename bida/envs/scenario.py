@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from bida.envs.metrics import box_clearance
-from bida.envs.observation import FEATURES, ego_row, kinematic_observation
+from bida.envs.observation import FEATURES, scenario_observation
 from bida.envs.reward import TERMS, RewardConfig, reward_terms, total_reward
 from bida.envs.traffic import MetaActions
 from bida.errors import ConfigError, require
@@ -123,22 +123,14 @@ class ScenarioObservation(ObservationType):
 
     def observe(self) -> np.ndarray:
         env = self.env
-        p = env.params
         ego, others, present = env.road_user_tensors()
-        row = ego_row(
-            torch.as_tensor(env.task_features(), dtype=torch.float64),
-            ego[3],
-            torch.tensor(env.heading_to_path(), dtype=torch.float64),
-            p.speed_limit,
-        )
-        obs = kinematic_observation(
+        obs = scenario_observation(
+            env.params,
             ego,
             others,
             present,
-            row,
-            sensing_range=p.sensing_range,
-            count=p.observed_objects,
-            speed_scale=p.speed_limit,
+            torch.as_tensor(env.task_features(), dtype=torch.float64),
+            torch.tensor(env.heading_to_path(), dtype=torch.float64),
         )
         return obs.to(torch.float32).numpy()
 

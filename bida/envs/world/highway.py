@@ -16,7 +16,7 @@ from torch import Tensor
 
 from bida.envs.highway import HighwayConfig
 from bida.envs.metrics import box_clearance, count_onsets
-from bida.envs.observation import ego_row, kinematic_observation
+from bida.envs.observation import scenario_observation
 from bida.envs.reward import reward_terms, total_reward
 from bida.envs.scenario import KMH
 from bida.envs.spawn import sample_highway_scene
@@ -470,28 +470,12 @@ class HighwayWorld:
         y = s["y"][:, 0]
         centre = (p.lanes - 1) * w / 2
         task = torch.stack([(s["task_lane"] * w - y) / width, (y - centre) / (width / 2)], -1)
-        row = ego_row(task, s["speed"][:, 0], wrap_to_pi(s["heading"][:, 0]), p.speed_limit)
         ego = torch.stack([s["x"][:, 0], y, s["heading"][:, 0], s["speed"][:, 0]], -1)
-        others = torch.stack(
-            [
-                s["x"][:, 1:],
-                s["y"][:, 1:],
-                s["heading"][:, 1:],
-                s["speed"][:, 1:],
-                torch.zeros_like(s["x"][:, 1:]),
-            ],
-            -1,
-        )
+        rest = [s[key][:, 1:] for key in ("x", "y", "heading", "speed")]
+        others = torch.stack([*rest, torch.zeros_like(rest[0])], -1)
         present = torch.ones_like(s["crashed"][:, 1:])
-        return kinematic_observation(
-            ego,
-            others,
-            present,
-            row,
-            sensing_range=p.sensing_range,
-            count=p.observed_objects,
-            speed_scale=p.speed_limit,
-        ).to(torch.float32)
+        heading = wrap_to_pi(s["heading"][:, 0])
+        return scenario_observation(p, ego, others, present, task, heading).to(torch.float32)
 
 
 class _Accumulator:
