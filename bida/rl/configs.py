@@ -42,12 +42,13 @@ class SACConfig(AlgoConfig):
     alpha_init: float = 0.2
     random_frames: int = 1000
     frames_per_batch: int = 8
-    updates_per_frame: int = 1
+    updates_per_frame: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require(self.batch_size > 0, "batch_size", "must be > 0")
         require(0.0 < self.tau <= 1.0, "tau", f"must be in (0, 1], got {self.tau}")
+        require(self.updates_per_frame > 0, "updates_per_frame", "must be > 0")
 
 
 @dataclass

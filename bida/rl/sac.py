@@ -17,6 +17,7 @@ class SAC:
     """``DiscreteSACLoss`` with twin Q-networks, soft target updates and a replay buffer.
 
     `update` stores a collected batch and runs ``updates_per_frame`` gradient steps per frame
+    (a fraction < 1 suits the batched world, where frames are cheap)
     once ``random_frames`` frames are in the buffer.
     """
 
@@ -65,7 +66,7 @@ class SAC:
         if len(self.buffer) < self.cfg.random_frames:
             return {}
         sums: dict[str, float] = {}
-        n = self.cfg.updates_per_frame * batch.numel()
+        n = max(1, round(self.cfg.updates_per_frame * batch.numel()))
         for _ in range(n):
             out = self.loss(self.buffer.sample())
             for optimizer in self.optimizers.values():
