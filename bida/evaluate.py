@@ -24,10 +24,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from bida.baselines.rule import RuleConfig, RuleDriver
+from bida.baselines.rule import RuleConfig, RuleDriver, take_over
 from bida.config import hydra_main
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config
+from bida.envs.traffic import SurroundingVehicle
 from bida.errors import ConfigError
 from bida.rl import load_agent
 
@@ -54,7 +55,10 @@ class EpisodeResult:
 def make_decider(cfg: DictConfig) -> Callable[[gym.Env, np.ndarray], int]:
     """The decision-maker named by ``cfg.method``: (scene, observation) -> meta-action index."""
     if cfg.method == "rule":
-        driver = RuleDriver(RuleConfig(**OmegaConf.to_container(cfg.rule)))
+        rule = RuleConfig(**OmegaConf.to_container(cfg.rule))
+        if rule.direct:
+            return _direct_rule_driver
+        driver = RuleDriver(rule)
         return lambda env, obs: driver(env)
     if cfg.method == "random":
         rng = np.random.default_rng(cfg.eval.seed)
@@ -68,6 +72,13 @@ def make_decider(cfg: DictConfig) -> Callable[[gym.Env, np.ndarray], int]:
 
         return greedy
     raise NotImplementedError(cfg.method)
+
+
+def _direct_rule_driver(env: gym.Env, obs: np.ndarray) -> int:
+    """Hand a fresh episode's ego to highway-env's IDM / MOBIL; the returned action is ignored."""
+    if not isinstance(env.unwrapped.vehicle, SurroundingVehicle):
+        take_over(env)
+    return 0
 
 
 def run_episode(

@@ -33,3 +33,4 @@ rule:                 # the rule-based drivers (MOBIL on the highway, IDM + gap 
   conflict_range: 80.0       # T: vehicles farther than this are ignored [m]
   stop_margin: 1.0           # T: wait this far before the side road's crosswalk [m]
   max_braking_imposed: null  # highway: MOBIL's b_safe [m/s^2]; null = highway-env's value
+  direct: false              # true: highway-env's IDM / MOBIL drive the ego itself (no meta-actions)

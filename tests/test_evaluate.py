@@ -98,3 +98,30 @@ def test_evaluate_the_trained_policy(tmp_path):
     assert run.returncode == 0, run.stderr
     results = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert results[0]["method"] == "policy" and results[0]["episodes"] == 1
+
+
+@pytest.mark.parametrize("scenario", ["empty_highway", "empty_intersection"])
+def test_direct_rule_driver_completes_an_empty_scene(scenario, request):
+    from bida.baselines.rule import take_over
+
+    env = request.getfixturevalue(scenario)
+    take_over(env)
+    info = drive(env, lambda env: 0)  # the meta-action is ignored
+    assert info["success"] and not info["crashed"]
+
+
+def test_direct_rule_driver_yields_to_priority_traffic(empty_intersection):
+    from bida.baselines.rule import take_over
+    from bida.envs.traffic import YieldingVehicle
+    from tests.conftest import put_on_lane
+
+    env = empty_intersection
+    route = env.junction.routes["eastbound"]
+    lane = env.road.network.get_lane(route[0])
+    put_on_lane(env, route[0], lane.length - 25.0, 12.0, cls=YieldingVehicle, route=list(route))
+    take_over(env)
+    yielded = False
+    for _ in range(10):
+        env.step(1)
+        yielded |= bool(getattr(env.vehicle, "is_yielding", False))
+    assert yielded  # highway-env's priority regulation makes the side-road ego give way

@@ -6,8 +6,9 @@
 * T-intersection: IDM along the turn path, waiting before the side road's crosswalk until the
   traffic leaves a gap of ``critical_gap_s`` seconds and the exit crosswalk is clear.
 
-The IDM / MOBIL parameters are highway-env's (through :class:`SurroundingVehicle`). A driver
-reads the highway-env scene of a scenario (``env.unwrapped``) and returns an action index.
+The IDM / MOBIL parameters are highway-env's (through :class:`SurroundingVehicle`). A
+:class:`RuleDriver` reads the highway-env scene of a scenario (``env.unwrapped``) and returns an
+action index; :func:`take_over` instead hands the ego itself to highway-env's IDM / MOBIL.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 from bida.envs.highway import HighwayScenario
 from bida.envs.intersection import TIntersectionScenario
 from bida.envs.scenario import Scenario
-from bida.envs.traffic import SurroundingVehicle
+from bida.envs.traffic import SurroundingVehicle, YieldingVehicle
 from bida.errors import require
 
 
@@ -31,6 +32,7 @@ class RuleConfig:
     conflict_range: float = 80.0
     stop_margin: float = 1.0
     max_braking_imposed: float | None = None
+    direct: bool = False
 
     def __post_init__(self) -> None:
         require(
@@ -174,3 +176,30 @@ class RuleDriver:
             if distance < cfg.conflict_range and distance / max(v.speed, 0.1) < cfg.critical_gap_s:
                 return False
         return True
+
+
+def take_over(env: Scenario) -> None:
+    """Make the ego a direct rule-based driver: highway-env's IDM (+ MOBIL towards the target
+    lane on the highway; priority yielding and pedestrian stops at the T) drives it at the
+    simulation rate, and the meta-actions passed to ``env.step`` are ignored from then on."""
+    u = env.unwrapped
+    old = u.vehicle
+    if isinstance(u, HighwayScenario):
+        ego = SurroundingVehicle(
+            u.road,
+            old.position,
+            old.heading,
+            old.speed,
+            route=[(old.lane_index[0], old.lane_index[1], u.target_lane)],
+        )
+        ego.enable_lane_change = True
+    elif isinstance(u, TIntersectionScenario):
+        route = list(u.junction.ego_route)
+        ego = YieldingVehicle(u.road, old.position, old.heading, old.speed, route=route)
+        ego.enable_lane_change = False
+        ego.destination_lane = route[-1]
+    else:
+        raise TypeError(f"no rule-based driver for {type(u).__name__}")
+    ego.target_speed = u.params.speed_limit
+    u.road.vehicles[u.road.vehicles.index(old)] = ego
+    u.controlled_vehicles = [ego]
