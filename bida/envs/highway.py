@@ -9,7 +9,7 @@ import torch
 from highway_env.road.road import Road
 
 from bida.envs.roads import highway_network
-from bida.envs.scenario import Scenario, ScenarioConfig, _pair
+from bida.envs.scenario import Scenario, ScenarioConfig, require_pair
 from bida.envs.spawn import sample_highway_scene
 from bida.envs.traffic import SurroundingVehicle
 from bida.errors import require
@@ -29,9 +29,9 @@ class HighwayConfig(ScenarioConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        behind, ahead = _pair(self.spawn_window, "spawn_window")
+        behind, ahead = require_pair(self.spawn_window, "spawn_window")
         require(behind < 0 < ahead, "spawn_window", "must be [negative, positive] metres")
-        near, far = _pair(self.target_lane_distance, "target_lane_distance")
+        near, far = require_pair(self.target_lane_distance, "target_lane_distance")
         require(
             1 <= near <= far <= self.lanes - 1,
             "target_lane_distance",

@@ -15,7 +15,7 @@ import numpy as np
 
 from bida.envs.pedestrians import Pedestrian
 from bida.envs.roads import JunctionRoad, TJunction
-from bida.envs.scenario import KMH, Scenario, ScenarioConfig, _pair
+from bida.envs.scenario import KMH, Scenario, ScenarioConfig, require_pair
 from bida.envs.traffic import YieldingVehicle
 from bida.errors import require
 
@@ -58,17 +58,18 @@ class IntersectionConfig(ScenarioConfig):
     pedestrian_wait: list[float] = field(default_factory=lambda: [8.0, 25.0])
     crosswalk_width: float = 3.0
     kerb_width: float = 2.0
+    pedestrian_approach_margin: float = 1.5
 
     SV_MODELS = ("idm",)
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require(self.lanes == 2, "lanes", f"the T has one lane each way (2), got {self.lanes}")
-        near, far = _pair(self.spawn_range, "spawn_range")
+        near, far = require_pair(self.spawn_range, "spawn_range")
         require(0 <= near < far <= self.arm_length, "spawn_range", "must lie within arm_length")
-        slow, fast = _pair(self.pedestrian_speed, "pedestrian_speed")
+        slow, fast = require_pair(self.pedestrian_speed, "pedestrian_speed")
         require(0 < slow <= fast, "pedestrian_speed", "must be positive and ordered")
-        _pair(self.pedestrian_wait, "pedestrian_wait")
+        require_pair(self.pedestrian_wait, "pedestrian_wait")
         require(self.pedestrians_per_crosswalk >= 0, "pedestrians_per_crosswalk", "must be >= 0")
         require(
             0 < self.ego_start_distance < self.side_length,
@@ -103,7 +104,7 @@ class TIntersectionScenario(Scenario):
             record_history=self.config["show_trajectories"],
         )
         self.crosswalks = self.junction.crosswalks(p.crosswalk_width, p.kerb_width)
-        self.road.setup_crosswalks(self.crosswalks)
+        self.road.setup_crosswalks(self.crosswalks, p.pedestrian_approach_margin)
         self._make_ego()
         for _ in range(p.vehicles_count):
             self._spawn()

@@ -159,10 +159,12 @@ class JunctionRoad(RegulatedRoad):
 
     pedestrians: list[Pedestrian]
     crosswalk_stops: dict[LaneIndex, list[tuple[Crosswalk, float]]]
-    kerb_margin: float = 1.5
+    approach_margin: float
 
-    def setup_crosswalks(self, crosswalks: list[Crosswalk]) -> None:
-        """Index, for every lane, where it must stop before each crosswalk it crosses."""
+    def setup_crosswalks(self, crosswalks: list[Crosswalk], approach_margin: float) -> None:
+        """Index, for every lane, where it must stop before each crosswalk it crosses; a
+        pedestrian within `approach_margin` of the carriageway, walking to it, occupies it."""
+        self.approach_margin = approach_margin
         self.pedestrians = []
         self.crosswalk_stops = {}
         for _from, to_dict in self.network.graph.items():
@@ -177,7 +179,8 @@ class JunctionRoad(RegulatedRoad):
 
     def crosswalk_occupied(self, crosswalk: Crosswalk) -> bool:
         return any(
-            p.crosswalk is crosswalk and p.approaching(self.kerb_margin) for p in self.pedestrians
+            p.crosswalk is crosswalk and p.approaching(self.approach_margin)
+            for p in self.pedestrians
         )
 
     def distance_to_occupied_crosswalk(self, vehicle) -> float | None:

@@ -22,6 +22,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from bida.envs.metrics import box_clearance
 from bida.envs.observation import FEATURES, scenario_observation
+from bida.envs.pedestrians import Pedestrian
 from bida.envs.reward import TERMS, RewardConfig, reward_terms, total_reward
 from bida.envs.traffic import MetaActions
 from bida.errors import ConfigError, require
@@ -63,7 +64,7 @@ class ScenarioConfig:
         require(self.lanes >= 1, "lanes", f"must be >= 1, got {self.lanes}")
         require(self.lane_width > 0, "lane_width", f"must be > 0, got {self.lane_width}")
         require(self.speed_limit_kmh > 0, "speed_limit_kmh", "must be > 0")
-        low, high = _pair(self.sv_speed_kmh, "sv_speed_kmh")
+        low, high = require_pair(self.sv_speed_kmh, "sv_speed_kmh")
         require(
             0 <= low <= high <= self.speed_limit_kmh,
             "sv_speed_kmh",
@@ -88,7 +89,7 @@ class ScenarioConfig:
             "ego_target_speeds_kmh",
             "must be increasing",
         )
-        a_min, a_max = _pair(self.ego_accel_limits, "ego_accel_limits")
+        a_min, a_max = require_pair(self.ego_accel_limits, "ego_accel_limits")
         require(a_min < 0 < a_max, "ego_accel_limits", "must be [negative, positive]")
         require(self.sensing_range > 0, "sensing_range", "must be > 0")
         require(self.observed_objects >= 1, "observed_objects", "must be >= 1")
@@ -99,7 +100,7 @@ class ScenarioConfig:
         return self.speed_limit_kmh * KMH
 
 
-def _pair(values: list[float], key: str) -> tuple[float, float]:
+def require_pair(values: list[float], key: str) -> tuple[float, float]:
     require(len(values) == 2, key, f"must have two values, got {list(values)}")
     return float(values[0]), float(values[1])
 
@@ -219,7 +220,7 @@ class Scenario(AbstractEnv):
         ego = self.vehicle
         users = self.road_users()
         ego_t = torch.tensor([*ego.position, ego.heading, ego.speed], dtype=torch.float64)
-        rows = [[*u.position, u.heading, u.speed, float(u.LENGTH < 1.0)] for u in users]
+        rows = [[*u.position, u.heading, u.speed, float(isinstance(u, Pedestrian))] for u in users]
         others = torch.tensor(rows, dtype=torch.float64).reshape(len(users), 5)
         return ego_t, others, torch.ones(len(users), dtype=torch.bool)
 

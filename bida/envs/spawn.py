@@ -12,9 +12,9 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
+from bida.envs.scenario import KMH
 from bida.envs.world.models import MODEL
 
-KMH = 1 / 3.6
 DRAWS = 50
 GROWTH = 20.0
 

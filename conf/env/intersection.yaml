@@ -40,6 +40,7 @@ pedestrian_speed: [1.0, 1.5]  # [m/s]
 pedestrian_wait: [8.0, 25.0]   # wait on the kerb before crossing back [s]
 crosswalk_width: 3.0          # [m]
 kerb_width: 2.0               # walkway beyond the carriageway on each side [m]
+pedestrian_approach_margin: 1.5  # a pedestrian this close to the carriageway, walking to it, occupies the crosswalk [m]
 # --- observation and metrics ---
 sensing_range: 60.0
 observed_objects: 10
