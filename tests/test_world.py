@@ -154,3 +154,13 @@ def test_constant_velocity_rollout_is_the_search_transition_model():
     torch.testing.assert_close(
         future["t"][0, 0], torch.tensor([0.5, 1.0, 1.5, 2.0], dtype=torch.float64)
     )
+
+
+def test_observations_agree_with_highway_env():
+    env, world = twin(3)
+    for action in [1, 0, 3, 1]:
+        obs, _, terminated, _, _ = env.step(action)
+        world.step(torch.tensor([action]))
+        if terminated:
+            break
+        np.testing.assert_allclose(world.observe()[0].numpy(), obs, atol=1e-5)
