@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+from hydra._internal.utils import get_args_parser
 from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -199,7 +200,7 @@ def _override_sets(args: Sequence[str]) -> list[list[str]]:
 
 def check_cli(args: Sequence[str], config_name: str = "config") -> None:
     """Compose the CLI's overrides (every swept value too) before Hydra starts a run."""
-    overrides = [a for a in args if not a.startswith("-")]
+    overrides = get_args_parser().parse_args(list(args)).overrides  # Hydra's own CLI parsing
     try:
         sets = _override_sets(overrides)
     except HydraException as error:

@@ -65,3 +65,14 @@ def test_cli_fails_at_start_with_one_line(args, key, tmp_path):
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {key}:")
     assert not list(tmp_path.glob("*.csv"))
+
+
+def test_slurm_preset_composes_and_hydra_flags_pass_through():
+    run = subprocess.run(
+        [sys.executable, "-m", "bida.train", "hydra/launcher=slurm", "--cfg", "hydra"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "SlurmLauncher" in run.stdout and "cpus_per_task: 2" in run.stdout
