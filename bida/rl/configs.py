@@ -32,13 +32,18 @@ class AlgoConfig:
 
 @dataclass
 class SACConfig(AlgoConfig):
-    """Discrete SAC (TorchRL ``DiscreteSACLoss``), as in TorchRL's discrete_sac example."""
+    """Discrete SAC (TorchRL ``DiscreteSACLoss``), after TorchRL's discrete_sac example.
+
+    ``gamma`` 0.95 and ``target_entropy_weight`` 0.5 (instead of 0.99 / 0.2) are what learned
+    the highway here: with the latter the policy's entropy collapsed and its soft value
+    over-estimated (docs/benchmarks.md)."""
 
     name: str = "sac"
+    gamma: float = 0.95
     batch_size: int = 256
     buffer_size: int = 100_000
     tau: float = 0.005
-    target_entropy_weight: float = 0.2
+    target_entropy_weight: float = 0.5
     alpha_init: float = 0.2
     random_frames: int = 1000
     frames_per_batch: int = 8

@@ -1,5 +1,8 @@
+# Discrete SAC over the meta-actions (TorchRL DiscreteSACLoss); keys: bida/rl/configs.py.
 defaults:
   - sac_schema
   - _self_
 
 name: sac
+gamma: 0.95                 # 0.99 let the soft value over-estimate on the highway
+target_entropy_weight: 0.5  # target entropy = 0.5 * log(#actions); 0.2 collapsed the policy
