@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from bida.envs.highway import HighwayScenario
 from bida.envs.intersection import TIntersectionScenario
+from bida.envs.pedestrians import Pedestrian
 from bida.envs.traffic import SurroundingVehicle, YieldingVehicle
 
 
@@ -52,3 +56,20 @@ def drive(env, choose) -> dict:
         _, _, terminated, truncated, info = env.step(choose(env))
         if terminated or truncated:
             return info
+
+
+def standing_pedestrian(env, crosswalk, along: float) -> Pedestrian:
+    """A pedestrian who stands `along` metres into `crosswalk` (waiting 100 s), on the road."""
+    walker = Pedestrian(
+        env.road, crosswalk, along=along, speed=0.0, forward=True, wait_range=(100.0, 100.0)
+    )
+    walker.wait = 100.0
+    env.road.pedestrians.append(walker)
+    return walker
+
+
+def run_cli(module: str, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    """``python -m <module> <args>`` in a subprocess, output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout
+    )

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
 from bida.config import compose
 from bida.errors import ConfigError
+from tests.conftest import run_cli
 
 
 def test_compose_matches_the_cli_defaults():
@@ -55,12 +53,7 @@ def test_bad_values_name_their_key(overrides, key):
     ],
 )
 def test_cli_fails_at_start_with_one_line(args, key, tmp_path):
-    run = subprocess.run(
-        [sys.executable, "-m", "bida.evaluate", *args, f"hydra.run.dir={tmp_path}"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    run = run_cli("bida.evaluate", *args, f"hydra.run.dir={tmp_path}", timeout=120)
     assert run.returncode == 2
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {key}:")
@@ -68,11 +61,6 @@ def test_cli_fails_at_start_with_one_line(args, key, tmp_path):
 
 
 def test_slurm_preset_composes_and_hydra_flags_pass_through():
-    run = subprocess.run(
-        [sys.executable, "-m", "bida.train", "hydra/launcher=slurm", "--cfg", "hydra"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    run = run_cli("bida.train", "hydra/launcher=slurm", "--cfg", "hydra", timeout=120)
     assert run.returncode == 0, run.stderr
     assert "SlurmLauncher" in run.stdout and "cpus_per_task: 2" in run.stdout

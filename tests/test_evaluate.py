@@ -4,32 +4,23 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from bida.baselines.rule import RuleDriver
-from bida.envs.pedestrians import Pedestrian
-from tests.conftest import drive
+from tests.conftest import drive, run_cli, standing_pedestrian
 
 
 def test_evaluate_cli_writes_episodes_and_results(tmp_path):
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "bida.evaluate",
-            "method=rule",
-            "env=intersection",
-            "env.vehicles_count=6",
-            "eval.episodes=2",
-            "eval.seed=5",
-            f"hydra.run.dir={tmp_path}",
-        ],
-        capture_output=True,
-        text=True,
+    run = run_cli(
+        "bida.evaluate",
+        "method=rule",
+        "env=intersection",
+        "env.vehicles_count=6",
+        "eval.episodes=2",
+        "eval.seed=5",
+        f"hydra.run.dir={tmp_path}",
         timeout=300,
     )
     assert run.returncode == 0, run.stderr
@@ -46,16 +37,7 @@ def test_evaluate_cli_writes_episodes_and_results(tmp_path):
 def test_rule_driver_waits_for_a_pedestrian(empty_intersection):
     env = empty_intersection
     crosswalk = env.crosswalks[0]  # across the side road, in front of the ego
-    walker = Pedestrian(
-        env.road,
-        crosswalk,
-        along=crosswalk.road_from + 2.0,
-        speed=0.0,
-        forward=True,
-        wait_range=(100.0, 100.0),
-    )
-    walker.wait = 100.0
-    env.road.pedestrians.append(walker)
+    walker = standing_pedestrian(env, crosswalk, along=crosswalk.road_from + 2.0)
     driver = RuleDriver()
     for _ in range(20):
         _, _, terminated, _, info = env.step(driver(env))
@@ -80,19 +62,13 @@ def test_evaluate_the_trained_policy(tmp_path):
     train(
         compose(["algo=sac", "train=smoke", "train.steps=50", "env=intersection"]), tmp_path / "run"
     )
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "bida.evaluate",
-            "method=policy",
-            f"checkpoint={tmp_path / 'run'}",
-            "env=intersection",
-            "eval.episodes=1",
-            f"hydra.run.dir={tmp_path / 'eval'}",
-        ],
-        capture_output=True,
-        text=True,
+    run = run_cli(
+        "bida.evaluate",
+        "method=policy",
+        f"checkpoint={tmp_path / 'run'}",
+        "env=intersection",
+        "eval.episodes=1",
+        f"hydra.run.dir={tmp_path / 'eval'}",
         timeout=300,
     )
     assert run.returncode == 0, run.stderr

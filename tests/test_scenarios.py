@@ -8,10 +8,9 @@ import pytest
 
 import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.baselines.rule import RuleDriver
-from bida.envs.pedestrians import Pedestrian
 from bida.envs.traffic import YieldingVehicle
 from bida.errors import ConfigError
-from tests.conftest import drive, place_ego, put_on_lane
+from tests.conftest import drive, place_ego, put_on_lane, standing_pedestrian
 
 KMH = 1 / 3.6
 
@@ -107,17 +106,8 @@ def test_pedestrians_are_seen_and_can_be_hit(empty_intersection):
     lane = env.road.network.get_lane(("S", "Sj", 0))
     ego_s = lane.local_coordinates(env.vehicle.position)[0]
     crosswalk = env.crosswalks[0]
-    walker = Pedestrian(
-        env.road,
-        crosswalk,
-        along=crosswalk.length / 2,
-        speed=0.0,
-        forward=True,
-        wait_range=(100.0, 100.0),
-    )
+    walker = standing_pedestrian(env, crosswalk, along=crosswalk.length / 2)
     walker.position = lane.position(ego_s + 8.0, 0.0)
-    walker.wait = 100.0
-    env.road.pedestrians.append(walker)
     obs = env.observation_type.observe()
     assert obs[1, 0] == 1.0 and obs[1, 7] == 1.0  # nearest road user: a pedestrian
     assert obs[1, 1] == pytest.approx(8.0 / env.params.sensing_range, abs=1e-3)
@@ -128,16 +118,7 @@ def test_pedestrians_are_seen_and_can_be_hit(empty_intersection):
 def test_vehicles_stop_for_pedestrians(empty_intersection):
     env = empty_intersection
     crosswalk = next(cw for cw in env.crosswalks if cw.name == "west")
-    walker = Pedestrian(
-        env.road,
-        crosswalk,
-        along=crosswalk.road_from + 1.0,
-        speed=0.0,
-        forward=True,
-        wait_range=(100.0, 100.0),
-    )
-    walker.wait = 100.0
-    env.road.pedestrians.append(walker)
+    walker = standing_pedestrian(env, crosswalk, along=crosswalk.road_from + 1.0)
     route = env.junction.routes["eastbound"]
     vehicle = put_on_lane(
         env,

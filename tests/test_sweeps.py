@@ -4,30 +4,24 @@ from __future__ import annotations
 
 import csv
 import subprocess
-import sys
 
 import pytest
 
 from bida.plot.curves import bootstrap_band, reward_curves
+from tests.conftest import run_cli
 
 SMOKE = ["train=smoke", "train.steps=100", "env.vehicles_count=6", "env=intersection"]
 
 
 def multirun(tmp_path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "bida.train",
-            "-m",
-            "algo=ppo",
-            "seed=0,1",
-            *SMOKE,
-            *extra,
-            f"hydra.sweep.dir={tmp_path}",
-        ],
-        capture_output=True,
-        text=True,
+    return run_cli(
+        "bida.train",
+        "-m",
+        "algo=ppo",
+        "seed=0,1",
+        *SMOKE,
+        *extra,
+        f"hydra.sweep.dir={tmp_path}",
         timeout=600,
     )
 
@@ -37,12 +31,7 @@ def test_seed_sweep_and_reward_curves(tmp_path):
     assert run.returncode == 0, run.stderr
     jobs = sorted(p.parent.parent for p in tmp_path.rglob("checkpoints/last.pt"))
     assert len(jobs) == 2 and all((j / ".hydra" / "config.yaml").exists() for j in jobs)
-    plot = subprocess.run(
-        [sys.executable, "-m", "bida.plot", "curves", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    plot = run_cli("bida.plot", "curves", str(tmp_path), timeout=120)
     assert plot.returncode == 0, plot.stderr
     assert (tmp_path / "curves.png").stat().st_size > 0
     with (tmp_path / "curves.csv").open() as f:

@@ -63,8 +63,10 @@ class HighwayWorld:
         self.reset()
 
     # --- state -----------------------------------------------------------------------------
-    def _empty_state(self) -> TensorDict:
-        b, n, f, dev = self.batch, self.n, self.dtype, self.device
+    def _empty_state(self, batch: int | None = None) -> TensorDict:
+        """A zeroed state of `batch` scenes (the world's batch size by default)."""
+        b = self.batch if batch is None else batch
+        n, f, dev = self.n, self.dtype, self.device
         zeros = lambda dtype=f: torch.zeros(b, n, dtype=dtype, device=dev)  # noqa: E731
         return TensorDict(
             {
@@ -106,7 +108,7 @@ class HighwayWorld:
             return
         p, w = self.p, self.p.lane_width
         scene = sample_highway_scene(p, count, self.generator).to(self.device)
-        fresh = self._empty_state()[:count]
+        fresh = self._empty_state(count)
         cast = lambda t: t.to(self.dtype)  # noqa: E731
         fresh["lane"][:, 0] = scene["ego_lane"]
         fresh["lane"][:, 1:] = scene["lane"]
