@@ -208,6 +208,13 @@ class Scenario(AbstractEnv):
     def offroad(self) -> bool:
         return not self.vehicle.on_road
 
+    def report_no_feasible_plan(self) -> None:
+        """The lower level found no feasible trajectory for the current decision: an outcome
+        (``R_success = no_feasible_plan_value``) that ends the episode after this step."""
+        ep = self.episode
+        if not (ep.crashed or ep.success):
+            ep.no_feasible_plan = True
+
     @property
     def pedestrians(self) -> list:
         return getattr(self.road, "pedestrians", [])
@@ -237,7 +244,7 @@ class Scenario(AbstractEnv):
             self.steps += 1
             self.sim_time += dt
             self._watch_step()
-            if self.episode.crashed or self.episode.success:
+            if self._is_terminated():
                 break
 
     def _watch_step(self) -> None:
@@ -301,7 +308,7 @@ class Scenario(AbstractEnv):
             p.reward,
             collided=t(ep.crashed),
             completed=t(ep.success),
-            no_feasible_plan=t(False),
+            no_feasible_plan=t(ep.no_feasible_plan),
             min_distance=t(min(dec.min_distance, p.sensing_range), dtype=torch.float64),
             offroad=t(dec.offroad),
             speed=t(dec.speed_sum / n, dtype=torch.float64),
@@ -322,7 +329,8 @@ class Scenario(AbstractEnv):
         return dec.terms["total"]
 
     def _is_terminated(self) -> bool:
-        return self.episode.crashed or self.episode.success
+        ep = self.episode
+        return ep.crashed or ep.success or ep.no_feasible_plan
 
     def _is_truncated(self) -> bool:
         return self.time >= self.params.duration and not self._is_terminated()
@@ -334,7 +342,7 @@ class Scenario(AbstractEnv):
             "crashed": np.bool_(ep.crashed),
             "success": np.bool_(ep.success),
             "timeout": np.bool_(self._is_truncated()),
-            "no_feasible_plan": np.bool_(False),
+            "no_feasible_plan": np.bool_(ep.no_feasible_plan),
             "task_time": np.float32(ep.task_time),
             "invasive_actions": np.int64(ep.invasive_actions),
             "min_distance": np.float32(self._decision.min_distance),
@@ -352,6 +360,7 @@ class EpisodeMetrics:
 
     crashed: bool = False
     success: bool = False
+    no_feasible_plan: bool = False
     task_time: float = float("nan")
     invasive_actions: int = 0
     min_distance: float = float("inf")

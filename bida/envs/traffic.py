@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 from types import SimpleNamespace
+from typing import Protocol
 
 import numpy as np
 from highway_env.envs.common.action import DiscreteMetaAction
@@ -62,12 +63,39 @@ class YieldingVehicle(SurroundingVehicle):
             )
 
 
+class EgoController(Protocol):
+    """Drives an :class:`EgoVehicle` with continuous controls (a lower level, e.g. planner + MPC).
+
+    ``decide`` is called when a meta-action has set the ego's target lane and speed;
+    ``control`` at every simulation step returns (acceleration [m/s^2], steering [rad])."""
+
+    def decide(self, ego: EgoVehicle) -> None: ...
+
+    def control(self, ego: EgoVehicle) -> tuple[float, float]: ...
+
+
 class EgoVehicle(MDPVehicle):
-    """highway-env's meta-action vehicle with acceleration limited to `accel_limits` [m/s^2]."""
+    """highway-env's meta-action vehicle with acceleration limited to `accel_limits` [m/s^2].
+
+    With a `controller` attached, meta-actions only set the target lane and speed (highway-env's
+    bookkeeping), and the controller's (acceleration, steering) replaces highway-env's
+    low-level controllers at every simulation step."""
 
     def __init__(self, *args, accel_limits: tuple[float, float] = (-6.0, 3.0), **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.accel_limits = accel_limits
+        self.controller: EgoController | None = None
+
+    def act(self, action: dict | str | None = None) -> None:
+        if self.controller is None:
+            super().act(action)
+        elif action is not None:
+            super().act(action)
+            self.controller.decide(self)
+        else:
+            self.follow_road()
+            acceleration, steering = self.controller.control(self)
+            self.action = {"acceleration": float(acceleration), "steering": float(steering)}
 
     def clip_actions(self) -> None:
         super().clip_actions()

@@ -1,0 +1,307 @@
+"""The closed loop: a decision-maker's meta-actions (2 Hz) through the lattice planner and the MPC
+to continuous controls of the ego at every simulation step (20 Hz) of a highway-env scenario.
+
+:class:`LowerLevel` is an :class:`~bida.envs.traffic.EgoController`: attached to a scenario's
+ego, it plans when a meta-action sets the ego's target lane / speed and tracks the plan at every
+simulation step. When the planner finds no feasible trajectory the scenario is told
+(``no_feasible_plan``: an outcome that ends the episode) and the ego brakes along its lane.
+Every simulation step is recorded (:class:`StepRecord`): the tracking error to the plan, the
+controls, the solver status.
+
+``python -m bida.motion.closed_loop --scenario highway --episodes 20`` runs the rule-based
+decision-maker through it and prints success, collisions, task time and tracking error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from bida.baselines.rule import RuleDriver
+from bida.envs import SCENARIOS
+from bida.envs.highway import HighwayScenario
+from bida.envs.intersection import TIntersectionScenario
+from bida.envs.scenario import Scenario
+from bida.envs.traffic import EgoVehicle
+from bida.motion.config import MotionConfig, load_motion_config
+from bida.motion.frenet import ReferencePath
+from bida.motion.lattice import FrenetState, LatticePlanner, PlanResult, RoadUsers, Trajectory
+from bida.motion.mpc import MPC, MPCResult
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One simulation step of the closed loop: the ego, its reference, the controls."""
+
+    t: float
+    x: float
+    y: float
+    heading: float
+    speed: float
+    ref_x: float
+    ref_y: float
+    ref_heading: float
+    ref_speed: float
+    lateral_error: float  # [m] offset from the time-matched reference point, along its normal
+    heading_error: float  # [rad]
+    acceleration: float
+    steering: float
+    status: str
+    fallback: bool
+    solve_ms: float
+
+
+@dataclass
+class EpisodeTrace:
+    """A closed-loop episode: its outcome, every simulation step, every plan."""
+
+    seed: int
+    outcome: str = "error"  # success | collision | timeout | no_feasible_plan
+    task_time: float = math.nan
+    steps: list[StepRecord] = field(default_factory=list)
+    plans: list[Trajectory] = field(default_factory=list)
+    plan_ms: list[float] = field(default_factory=list)
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([getattr(r, name) for r in self.steps])
+
+
+class LowerLevel:
+    """Lattice planner + MPC driving the ego of a scenario (attach after every reset)."""
+
+    def __init__(self, cfg: MotionConfig) -> None:
+        self.cfg = cfg
+        self.planner = LatticePlanner(cfg.lattice)
+        self.mpc = MPC(cfg.mpc)
+        self.steps = np.arange(cfg.mpc.horizon + 1) * cfg.mpc.dt
+        self.trace = EpisodeTrace(seed=-1)
+
+    def attach(self, env: gym.Env, seed: int = -1) -> None:
+        """Take over the ego of `env`'s current episode; start a fresh trace."""
+        self.env: Scenario = env.unwrapped
+        self.env.vehicle.controller = self
+        self.period = 1.0 / self.env.params.simulation_frequency
+        self.paths: dict[object, ReferencePath] = {}
+        self.plan: Trajectory | None = None
+        self.last_plan: PlanResult | None = None
+        self.previous = (0.0, 0.0)
+        self.mpc.reset()
+        self.trace = EpisodeTrace(seed=seed)
+
+    # --- the decision rate ---------------------------------------------------------------
+    def decide(self, ego: EgoVehicle) -> None:
+        """Plan for the meta-action just taken; report when nothing is feasible."""
+        env = self.env
+        path, lateral = self._path(ego)
+        start = time.perf_counter()
+        result = self.planner.plan(
+            path,
+            self._start_state(ego, path),
+            0.0,
+            float(ego.target_speed),
+            self._road_users(),
+            (ego.LENGTH, ego.WIDTH),
+            lateral=lateral,
+            time=env.sim_time,
+        )
+        self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
+        self.last_plan = result
+        self.plan = result.trajectory
+        if result.feasible:
+            self.trace.plans.append(result.trajectory)
+        else:
+            env.report_no_feasible_plan()
+
+    def _path(self, ego: EgoVehicle) -> tuple[ReferencePath, bool]:
+        """The reference path of the current decision and whether lateral offsets are sampled:
+        the target lane's centreline on the highway, the ego's route at the T."""
+        env, spacing = self.env, self.cfg.lattice.path_spacing
+        network = env.road.network
+        if isinstance(env, HighwayScenario):
+            key, lanes, lateral = ego.target_lane_index, [ego.target_lane_index], True
+        elif isinstance(env, TIntersectionScenario):
+            key, lanes, lateral = "route", env.junction.ego_route, False
+        else:
+            raise TypeError(f"no reference path for {type(env).__name__}")
+        if key not in self.paths:
+            self.paths[key] = ReferencePath.from_lanes(
+                [network.get_lane(i) for i in lanes], spacing
+            )
+        return self.paths[key], lateral
+
+    def _start_state(self, ego: EgoVehicle, path: ReferencePath) -> FrenetState:
+        """Replan from the previous plan while the ego is close to it (a continuous reference),
+        else from the ego's measured state."""
+        t = self.env.sim_time
+        if self.plan is not None:
+            p = self.plan.at(t)
+            if np.hypot(p["x"] - ego.position[0], p["y"] - ego.position[1]) <= (
+                self.cfg.lattice.replan_tolerance
+            ):
+                return FrenetState.from_cartesian(
+                    path, p["x"], p["y"], p["heading"], p["v"], p["acceleration"], p["curvature"]
+                )
+        beta = np.arctan(0.5 * np.tan(self.previous[1]))
+        return FrenetState.from_cartesian(
+            path,
+            float(ego.position[0]),
+            float(ego.position[1]),
+            float(ego.heading),
+            float(ego.speed),
+            self.previous[0],
+            float(np.sin(beta) / (ego.LENGTH / 2)),
+        )
+
+    def _road_users(self) -> RoadUsers:
+        users = self.env.road_users()
+        rows = np.array(
+            [[*u.position, u.heading, u.speed, u.LENGTH, u.WIDTH] for u in users], dtype=float
+        ).reshape(len(users), 6)
+        return RoadUsers(*rows.T)
+
+    # --- the simulation rate -------------------------------------------------------------
+    def control(self, ego: EgoVehicle) -> tuple[float, float]:
+        """The MPC's controls for this simulation step (its fallback without a plan)."""
+        t = self.env.sim_time
+        state = np.array([*ego.position, ego.heading, ego.speed], dtype=float)
+        hold = ego.steering_control(ego.lane_index)
+        if self.plan is None:
+            result = self.mpc.fallback(state, self.previous, hold, self.period, "no plan")
+        else:
+            result = self.mpc.solve(
+                state,
+                self.plan.reference(t + self.steps),
+                self.previous,
+                period=self.period,
+                hold_steering=hold,
+            )
+        self._record(t, state, result)
+        self.previous = (result.acceleration, result.steering)
+        return self.previous
+
+    def _record(self, t: float, state: np.ndarray, result: MPCResult) -> None:
+        ref = (
+            self.plan.at(t)
+            if self.plan is not None
+            else dict(zip(("x", "y", "heading", "v"), state, strict=True))
+        )
+        dx, dy = state[0] - ref["x"], state[1] - ref["y"]
+        lateral = -np.sin(ref["heading"]) * dx + np.cos(ref["heading"]) * dy
+        heading = (state[2] - ref["heading"] + np.pi) % (2 * np.pi) - np.pi
+        self.trace.steps.append(
+            StepRecord(
+                t=t,
+                x=float(state[0]),
+                y=float(state[1]),
+                heading=float(state[2]),
+                speed=float(state[3]),
+                ref_x=float(ref["x"]),
+                ref_y=float(ref["y"]),
+                ref_heading=float(ref["heading"]),
+                ref_speed=float(ref["v"]),
+                lateral_error=float(lateral),
+                heading_error=float(heading),
+                acceleration=result.acceleration,
+                steering=result.steering,
+                status=result.status,
+                fallback=result.fallback,
+                solve_ms=1e3 * result.solve_time,
+            )
+        )
+
+
+Decider = Callable[[gym.Env], int]
+
+
+def run_episode(env: gym.Env, decide: Decider, lower: LowerLevel, seed: int) -> EpisodeTrace:
+    """One seeded episode: `decide(env)` picks the meta-action at the decision rate, `lower`
+    drives the ego at the simulation rate."""
+    env.reset(seed=seed)
+    lower.attach(env, seed)
+    info: dict = {}
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(decide(env))
+        done = terminated or truncated
+    trace = lower.trace
+    trace.task_time = float(info["task_time"])
+    trace.outcome = (
+        "collision"
+        if info["crashed"]
+        else "success"
+        if info["success"]
+        else "no_feasible_plan"
+        if info["no_feasible_plan"]
+        else "timeout"
+    )
+    return trace
+
+
+def summarize(traces: list[EpisodeTrace]) -> dict[str, float]:
+    """Outcome counts, mean task time of the successes, tracking error and solver figures."""
+    outcomes = [t.outcome for t in traces]
+    times = [t.task_time for t in traces if t.outcome == "success"]
+    lateral = np.abs(np.concatenate([t.column("lateral_error") for t in traces]))
+    heading = np.abs(np.concatenate([t.column("heading_error") for t in traces]))
+    solve = np.concatenate([t.column("solve_ms") for t in traces])
+    plan = np.concatenate([t.plan_ms for t in traces])
+    summary = {
+        k: outcomes.count(k) for k in ("success", "collision", "timeout", "no_feasible_plan")
+    }
+    summary.update(
+        episodes=len(traces),
+        mean_task_time_s=float(np.mean(times)) if times else math.nan,
+        lateral_error_rms_m=float(np.sqrt(np.mean(lateral**2))),
+        lateral_error_p99_m=float(np.percentile(lateral, 99)),
+        lateral_error_max_m=float(lateral.max()),
+        heading_error_rms_rad=float(np.sqrt(np.mean(heading**2))),
+        heading_error_max_rad=float(heading.max()),
+        mpc_fallbacks=int(sum(t.column("fallback").sum() for t in traces)),
+        mpc_p50_ms=float(np.percentile(solve, 50)),
+        mpc_p99_ms=float(np.percentile(solve, 99)),
+        plan_p50_ms=float(np.percentile(plan, 50)),
+        plan_p99_ms=float(np.percentile(plan, 99)),
+    )
+    return summary
+
+
+def rule_episodes(
+    scenario: str,
+    episodes: int,
+    seed: int = 0,
+    config: dict | None = None,
+    motion: MotionConfig | None = None,
+) -> list[EpisodeTrace]:
+    """`episodes` seeded episodes (seed, seed + 1, ...) of the rule-based decision-maker through
+    planner + MPC on scenario ``highway`` or ``intersection`` (scenario `config` overrides)."""
+    env = gym.make(SCENARIOS[scenario], config=config or {})
+    lower = LowerLevel(motion or load_motion_config())
+    driver = RuleDriver()
+    traces = [run_episode(env, driver, lower, seed + i) for i in range(episodes)]
+    env.close()
+    return traces
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="highway")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vehicles", type=int, default=None, help="vehicles_count override")
+    args = parser.parse_args(argv)
+    config = {} if args.vehicles is None else {"vehicles_count": args.vehicles}
+    traces = rule_episodes(args.scenario, args.episodes, args.seed, config)
+    for trace in traces:
+        print(f"seed {trace.seed}: {trace.outcome}, task time {trace.task_time:.2f} s")
+    for key, value in summarize(traces).items():
+        print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
+
+
+if __name__ == "__main__":
+    main()

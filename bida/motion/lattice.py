@@ -1,0 +1,296 @@
+"""Frenet lattice planner (Werling et al. 2010): the lower level's trajectory for a meta-action.
+
+From the ego's Frenet state on a :class:`~bida.motion.frenet.ReferencePath` it samples end states
+(lateral offset around the target, end time, end speed around the target speed), joins them with
+quintic lateral ``d(t)`` and quartic longitudinal ``s(t)`` polynomials (velocity keeping), holds
+each end state to a common horizon, and maps every candidate to Cartesian coordinates at once
+(arrays ``[candidates, times]``). Candidates over the speed, acceleration, curvature or lateral
+acceleration limits, or within ``safety_margin`` of another road user's constant-velocity
+prediction at the same time, are rejected; the cheapest of the rest (jerk, end time, deviation
+from the target, proximity) is the plan. When none is left the result says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bida.motion.config import LatticeConfig
+from bida.motion.frenet import ReferencePath
+
+CHECKS = ("speed", "acceleration", "curvature", "lateral_acceleration", "collision")
+
+
+@dataclass(frozen=True)
+class FrenetState:
+    """Arc length, offset and their first two time derivatives."""
+
+    s: float
+    s_dot: float
+    s_ddot: float
+    d: float
+    d_dot: float
+    d_ddot: float
+
+    @classmethod
+    def from_cartesian(
+        cls,
+        path: ReferencePath,
+        x: float,
+        y: float,
+        heading: float,
+        speed: float,
+        acceleration: float,
+        curvature: float,
+    ) -> FrenetState:
+        """The Frenet state of a Cartesian one (path curvature change along s neglected)."""
+        s, d = path.project(x, y)
+        _, _, psi, kappa = path.sample(np.array(s))
+        phi = heading - float(psi)
+        scale = 1.0 - float(kappa) * d
+        s_dot = speed * np.cos(phi) / scale
+        normal_accel = speed**2 * curvature
+        return cls(
+            s=s,
+            s_dot=float(s_dot),
+            s_ddot=float((acceleration * np.cos(phi) - normal_accel * np.sin(phi)) / scale),
+            d=d,
+            d_dot=float(speed * np.sin(phi)),
+            d_ddot=float(
+                acceleration * np.sin(phi)
+                + normal_accel * np.cos(phi)
+                - float(kappa) * scale * s_dot**2
+            ),
+        )
+
+
+@dataclass(frozen=True)
+class RoadUsers:
+    """The other road users at planning time, as arrays ``[M]``; they keep their velocity."""
+
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
+
+    @classmethod
+    def none(cls) -> RoadUsers:
+        empty = np.zeros(0)
+        return cls(empty, empty, empty, empty, empty, empty)
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def predict(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Constant-velocity positions ``[M, K]`` at times `t` ``[K]`` from now."""
+        vx, vy = self.speed * np.cos(self.heading), self.speed * np.sin(self.heading)
+        return self.x[:, None] + vx[:, None] * t, self.y[:, None] + vy[:, None] * t
+
+    def subset(self, keep: np.ndarray) -> RoadUsers:
+        return RoadUsers(*(v[keep] for v in self._arrays))
+
+    @property
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return self.x, self.y, self.heading, self.speed, self.length, self.width
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A time-stamped plan: ``t`` [s] (absolute), pose, speed, curvature, acceleration."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    v: np.ndarray
+    curvature: np.ndarray
+    acceleration: np.ndarray
+
+    def at(self, t: np.ndarray | float) -> dict[str, np.ndarray]:
+        """Every field linearly interpolated at times `t` (held at the ends)."""
+        names = ("x", "y", "heading", "v", "curvature", "acceleration")
+        return {n: np.interp(t, self.t, getattr(self, n)) for n in names}
+
+    def reference(self, times: np.ndarray) -> np.ndarray:
+        """``[len(times), 4]`` rows (x, y, heading, v): what the MPC tracks."""
+        p = self.at(times)
+        return np.stack([p["x"], p["y"], p["heading"], p["v"]], axis=1)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The chosen trajectory, or ``None`` when no candidate passed every check."""
+
+    trajectory: Trajectory | None
+    cost: float
+    candidates: int
+    rejected: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def feasible(self) -> bool:
+        return self.trajectory is not None
+
+
+def _polynomial(coeffs: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Value and first three derivatives of ``sum_i c_i tau^i`` (coeffs ``[C, 6]``, tau
+    ``[C, K]``)."""
+    c = [coeffs[:, i : i + 1] for i in range(6)]
+    p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+    dp = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
+    ddp = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
+    dddp = 6 * c[3] + tau * (24 * c[4] + tau * 60 * c[5])
+    return p, dp, ddp, dddp
+
+
+def quintic(p0: float, v0: float, a0: float, p1: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Coefficients ``[C, 6]`` from (p0, v0, a0) to (p1, 0, 0) in time T."""
+    dp = p1 - (p0 + v0 * T + 0.5 * a0 * T**2)
+    dv = -(v0 + a0 * T)
+    da = -a0
+    c3 = (10 * dp - 4 * dv * T + 0.5 * da * T**2) / T**3
+    c4 = (-15 * dp + 7 * dv * T - da * T**2) / T**4
+    c5 = (6 * dp - 3 * dv * T + 0.5 * da * T**2) / T**5
+    one = np.ones_like(T)
+    return np.stack([p0 * one, v0 * one, 0.5 * a0 * one, c3, c4, c5], axis=1)
+
+
+def quartic(p0: float, v0: float, a0: float, v1: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Coefficients ``[C, 6]`` (last one 0) from (p0, v0, a0) to speed v1, acceleration 0."""
+    dv = v1 - (v0 + a0 * T)
+    da = -a0
+    c3 = (3 * dv - da * T) / (3 * T**2)
+    c4 = (-2 * dv + da * T) / (4 * T**3)
+    one = np.ones_like(T)
+    return np.stack([p0 * one, v0 * one, 0.5 * a0 * one, c3, c4, 0 * one], axis=1)
+
+
+class LatticePlanner:
+    """Samples, checks and ranks candidate trajectories along a reference path."""
+
+    def __init__(self, cfg: LatticeConfig) -> None:
+        self.cfg = cfg
+        steps = int(round(cfg.horizon / cfg.dt))
+        self.t = np.arange(steps + 1) * cfg.dt
+
+    def plan(
+        self,
+        path: ReferencePath,
+        start: FrenetState,
+        target_offset: float,
+        target_speed: float,
+        users: RoadUsers,
+        ego_size: tuple[float, float],
+        *,
+        lateral: bool = True,
+        time: float = 0.0,
+    ) -> PlanResult:
+        """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
+        `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
+        (longitudinal decisions). Time stamps start at `time`."""
+        cfg = self.cfg
+        offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
+        goal = min(target_speed, self.curve_speed(path, start.s, max(start.s_dot, target_speed)))
+        speeds = np.unique(np.clip(goal + np.asarray(cfg.speed_offsets), 0.0, cfg.max_speed))
+        reach = np.asarray(cfg.accel_limits) * cfg.speed_reach
+        d1, T, v1 = (a.ravel() for a in np.meshgrid(offsets, cfg.end_times, speeds, indexing="ij"))
+        t = self.t[None, :]
+        tau = np.minimum(t, T[:, None])
+        moving = t <= T[:, None] + 1e-9
+        d, d_dot, d_ddot, d_jerk = _polynomial(
+            quintic(start.d, start.d_dot, start.d_ddot, d1, T), tau
+        )
+        s_ddot0 = max(start.s_ddot, -max(start.s_dot, 0.0) / cfg.dt)  # a stopped ego stays put
+        v1 = np.clip(v1, start.s_dot + reach[0] * T, start.s_dot + reach[1] * T)
+        s, s_dot, s_ddot, s_jerk = _polynomial(quartic(start.s, start.s_dot, s_ddot0, v1, T), tau)
+        s = s + v1[:, None] * (t - tau)
+        x, y, heading, v, curvature, accel = self._cartesian(
+            path, s, s_dot, s_ddot, d, d_dot, d_ddot
+        )
+        fast = v > cfg.low_speed
+        clearance = self._clearance(x, y, heading, users, ego_size)
+        failed = {
+            "speed": (v > cfg.max_speed + 1e-6) | (s_dot < -1e-3),
+            "acceleration": (accel < cfg.accel_limits[0] - 1e-6)
+            | (accel > cfg.accel_limits[1] + 1e-6),
+            "curvature": fast & (np.abs(curvature) > cfg.max_curvature),
+            "lateral_acceleration": fast & (v**2 * np.abs(curvature) > cfg.max_lateral_accel),
+            "collision": fast & (clearance < cfg.safety_margin),
+        }
+        failed = {k: m.any(axis=1) for k, m in failed.items()}
+        ok = ~np.logical_or.reduce(list(failed.values()))
+        rejected = {k: int(m.sum()) for k, m in failed.items()}
+        if not ok.any():
+            return PlanResult(None, float("inf"), len(T), rejected)
+        dt = cfg.dt
+        proximity = np.exp(-np.maximum(clearance, 0.0) / cfg.proximity_scale).sum(axis=1) * dt
+        cost = (
+            cfg.w_lateral_jerk * (np.where(moving, d_jerk, 0.0) ** 2).sum(axis=1) * dt
+            + cfg.w_longitudinal_jerk * (np.where(moving, s_jerk, 0.0) ** 2).sum(axis=1) * dt
+            + cfg.w_time * T
+            + cfg.w_lateral_offset * (d1 - target_offset) ** 2
+            + cfg.w_speed * (v1 - goal) ** 2
+            + cfg.w_proximity * proximity
+        )
+        cost = np.where(ok, cost, np.inf)
+        k = int(np.argmin(cost))
+        trajectory = Trajectory(time + self.t, x[k], y[k], heading[k], v[k], curvature[k], accel[k])
+        return PlanResult(trajectory, float(cost[k]), len(T), rejected)
+
+    def curve_speed(self, path: ReferencePath, s0: float, speed: float) -> float:
+        """The speed at which the sharpest curve within reach of the horizon is taken with
+        ``curve_lateral_accel``."""
+        reach = (path.s >= s0) & (path.s <= s0 + max(speed, 1.0) * self.cfg.horizon)
+        kappa = np.abs(path.curvature[reach]).max() if reach.any() else 0.0
+        return float(np.sqrt(self.cfg.curve_lateral_accel / max(kappa, 1e-9)))
+
+    def _cartesian(self, path, s, s_dot, s_ddot, d, d_dot, d_ddot) -> tuple[np.ndarray, ...]:
+        """Pose, speed, curvature and tangential acceleration of Frenet trajectories: the
+        velocity is ``A t + B n`` in the path's moving frame (t tangent, n normal)."""
+        xr, yr, psi, kappa = path.sample(s)
+        x, y = xr - d * np.sin(psi), yr + d * np.cos(psi)
+        a_t = (1.0 - kappa * d) * s_dot
+        b_n = d_dot
+        psi_dot = kappa * s_dot
+        da_t = (1.0 - kappa * d) * s_ddot - kappa * d_dot * s_dot - b_n * psi_dot
+        db_n = d_ddot + a_t * psi_dot
+        v = np.hypot(a_t, b_n)
+        heading = psi + np.arctan2(b_n, np.maximum(a_t, self.cfg.low_speed))
+        safe = np.maximum(v, 1e-6)
+        accel = (a_t * da_t + b_n * db_n) / safe
+        curvature = (a_t * db_n - b_n * da_t) / safe**3
+        return x, y, heading, v, curvature, accel
+
+    def _clearance(self, x, y, heading, users: RoadUsers, ego_size) -> np.ndarray:
+        """Smallest gap ``[C, K]`` between the ego's and any relevant user's covering circles;
+        users right behind the ego in its lane are left out (``ignore_followers``)."""
+        cfg = self.cfg
+        if cfg.ignore_followers and len(users):
+            users = users.subset(~self._followers(x[0, 0], y[0, 0], heading[0, 0], users, ego_size))
+        if not len(users):
+            return np.full(x.shape, np.inf)
+        n = cfg.circles
+        along = ((np.arange(n) + 0.5) / n - 0.5)[None, :]
+        ego_len, ego_width = ego_size
+        ego_r = np.hypot(ego_len / (2 * n), ego_width / 2)
+        ex = x[..., None] + np.cos(heading)[..., None] * along * ego_len  # [C, K, n]
+        ey = y[..., None] + np.sin(heading)[..., None] * along * ego_len
+        ux, uy = users.predict(self.t)  # [M, K]
+        offset = along * users.length[:, None]  # [M, n]
+        cx = ux[..., None] + (np.cos(users.heading)[:, None] * offset)[:, None, :]  # [M, K, n]
+        cy = uy[..., None] + (np.sin(users.heading)[:, None] * offset)[:, None, :]
+        user_r = np.hypot(users.length / (2 * n), users.width / 2)  # [M]
+        dx = ex[:, :, :, None, None] - cx.transpose(1, 0, 2)[None, :, None, :, :]
+        dy = ey[:, :, :, None, None] - cy.transpose(1, 0, 2)[None, :, None, :, :]
+        gap = np.hypot(dx, dy) - ego_r - user_r[None, None, None, :, None]
+        return gap.min(axis=(2, 3, 4))
+
+    @staticmethod
+    def _followers(x, y, heading, users: RoadUsers, ego_size) -> np.ndarray:
+        """Users behind the ego and overlapping it sideways: their distance is theirs to keep."""
+        dx, dy = users.x - x, users.y - y
+        ahead = dx * np.cos(heading) + dy * np.sin(heading)
+        side = -dx * np.sin(heading) + dy * np.cos(heading)
+        return (ahead < 0) & (np.abs(side) < (ego_size[1] + users.width) / 2)

@@ -1,0 +1,261 @@
+"""Tracking MPC on highway-env's kinematic bicycle, built once as a CasADi ``nlpsol``.
+
+The plant is :meth:`highway_env.vehicle.kinematics.Vehicle.step`: slip angle
+``beta = atan(tan(delta) / 2)``, ``x' = v cos(psi + beta)``, ``y' = v sin(psi + beta)``,
+``psi' = v sin(beta) / (LENGTH / 2)``, ``v' = a``, integrated with forward Euler in
+``substeps`` steps per MPC interval (the simulator's own step when ``dt / substeps`` is its
+period). The vehicle length is read from highway-env. Multiple shooting, bounds on acceleration,
+steering, speed and steering rate; each call is warm-started from the previous solution moved
+forward by the control period (primal only: warm multipliers made the SQP stall when the
+first steering-rate bound changes). A failed or ill-posed solve never raises: the result carries a
+fallback (brake, hold the given lane-keeping steering) and says why.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from highway_env.vehicle.kinematics import Vehicle
+
+from bida.motion.config import MPCConfig
+
+STATE = ("x", "y", "heading", "speed")
+CONTROL = ("acceleration", "steering")
+
+
+def bicycle_step(state, control, dt: float, length: float = Vehicle.LENGTH):
+    """One forward-Euler step of highway-env's kinematic bicycle, for CasADi or numpy values."""
+    lib = ca if isinstance(state, ca.MX | ca.SX | ca.DM) else np
+    x, y, psi, v = state[0], state[1], state[2], state[3]
+    a, delta = control[0], control[1]
+    beta = lib.arctan(0.5 * lib.tan(delta))
+    nxt = [
+        x + v * lib.cos(psi + beta) * dt,
+        y + v * lib.sin(psi + beta) * dt,
+        psi + v * lib.sin(beta) / (length / 2) * dt,
+        v + a * dt,
+    ]
+    return ca.vertcat(*nxt) if lib is ca else np.array(nxt)
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """The control to apply now, the predicted horizon and how the solve went."""
+
+    acceleration: float
+    steering: float
+    predicted: np.ndarray  # [N + 1, 4] states (x, y, heading, speed)
+    controls: np.ndarray  # [N, 2] (acceleration, steering)
+    status: str
+    success: bool
+    fallback: bool
+    iterations: int
+    solve_time: float  # [s]
+
+
+class MPC:
+    """Reference-tracking MPC; one CasADi solver built at construction, reused every call."""
+
+    def __init__(self, cfg: MPCConfig, length: float = Vehicle.LENGTH) -> None:
+        self.cfg = cfg
+        self.length = length
+        self.solver, self._lbx, self._ubx, self._lbg, self._ubg = self._build()
+        self._guess: tuple[np.ndarray, np.ndarray] | None = None
+
+    # --- construction --------------------------------------------------------------------
+    def _build(self):
+        cfg, n = self.cfg, self.cfg.horizon
+        X = ca.SX.sym("X", 4, n + 1)
+        U = ca.SX.sym("U", 2, n)
+        x0 = ca.SX.sym("x0", 4)
+        ref = ca.SX.sym("ref", 4, n + 1)
+        u_prev = ca.SX.sym("u_prev", 2)
+        h = cfg.dt / cfg.substeps
+
+        def model(state, control):
+            for _ in range(cfg.substeps):
+                state = bicycle_step(state, control, h, self.length)
+            return state
+
+        cost = 0
+        g = [X[:, 0] - x0]
+        for k in range(n):
+            g.append(X[:, k + 1] - model(X[:, k], U[:, k]))
+        previous = u_prev
+        for k in range(n):
+            du = U[:, k] - previous
+            cost += cfg.w_accel * U[0, k] ** 2 + cfg.w_steering * U[1, k] ** 2
+            cost += cfg.w_accel_rate * du[0] ** 2 + cfg.w_steering_rate * du[1] ** 2
+            g.append(du[1])
+            previous = U[:, k]
+        for k in range(1, n + 1):
+            weight = cfg.terminal_factor if k == n else 1.0
+            ex, ey = X[0, k] - ref[0, k], X[1, k] - ref[1, k]
+            c, s = ca.cos(ref[2, k]), ca.sin(ref[2, k])
+            cost += weight * (
+                cfg.w_longitudinal * (c * ex + s * ey) ** 2
+                + cfg.w_lateral * (-s * ex + c * ey) ** 2
+                + cfg.w_heading * (X[2, k] - ref[2, k]) ** 2
+                + cfg.w_speed * (X[3, k] - ref[3, k]) ** 2
+            )
+        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        p = ca.vertcat(x0, ca.vec(ref), u_prev)
+        problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        solver = ca.nlpsol("mpc", cfg.solver, problem, self._solver_options())
+
+        inf = np.inf
+        lbx = np.concatenate(
+            [
+                np.tile([-inf, -inf, -inf, 0.0], n + 1),
+                np.tile([cfg.accel_limits[0], -cfg.max_steering], n),
+            ]
+        )
+        ubx = np.concatenate(
+            [
+                np.tile([inf, inf, inf, cfg.max_speed], n + 1),
+                np.tile([cfg.accel_limits[1], cfg.max_steering], n),
+            ]
+        )
+        rate = cfg.max_steering_rate * cfg.dt
+        lbg = np.concatenate([np.zeros(4 * (n + 1)), np.full(n, -rate)])
+        ubg = np.concatenate([np.zeros(4 * (n + 1)), np.full(n, rate)])
+        return solver, lbx, ubx, lbg, ubg
+
+    def _solver_options(self) -> dict:
+        cfg = self.cfg
+        options = dict(cfg.solver_options.get(cfg.solver, {}))
+        if cfg.solver == "ipopt":
+            options["ipopt"] = {**options.get("ipopt", {}), "max_iter": cfg.max_iter}
+        else:
+            options["max_iter"] = cfg.max_iter
+        return options
+
+    # --- solving -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the warm start (a new episode, or a jump in the reference)."""
+        self._guess = None
+
+    def solve(
+        self,
+        state: np.ndarray,
+        reference: np.ndarray,
+        previous: tuple[float, float] = (0.0, 0.0),
+        *,
+        period: float | None = None,
+        hold_steering: float = 0.0,
+        warm: bool = True,
+    ) -> MPCResult:
+        """Controls that track `reference` ``[N + 1, 4]`` (x, y, heading, speed at the MPC's
+        steps from now) from `state` (x, y, heading, speed), given the `previous` applied
+        controls. The first control is applied for `period` seconds (``dt`` by default): its
+        steering-rate bound and the warm-start shift use it. `hold_steering` is the fallback's
+        steering (e.g. highway-env's lane keeping); `warm=False` solves from a cold guess."""
+        cfg, n = self.cfg, self.cfg.horizon
+        period = cfg.dt if period is None else period
+        state = np.asarray(state, dtype=float)
+        reference = np.array(reference, dtype=float)
+        start = time.perf_counter()
+        if state.shape != (4,) or reference.shape != (n + 1, 4):
+            return self.fallback(state, previous, hold_steering, period, "bad shape", start)
+        if not (np.isfinite(state).all() and np.isfinite(reference).all()):
+            return self.fallback(state, previous, hold_steering, period, "non-finite input", start)
+        reference[:, 2] = state[2] + np.unwrap(_wrap(reference[:, 2] - state[2]))
+        p = np.concatenate([state, reference.ravel(), np.asarray(previous, float)])
+        x_guess, u_guess = self._initial_guess(state, reference, period, warm)
+        args = {
+            "x0": np.concatenate([x_guess.ravel(), u_guess.ravel()]),
+            "p": p,
+            "lbx": self._lbx,
+            "ubx": self._ubx,
+            "lbg": self._lbg.copy(),
+            "ubg": self._ubg.copy(),
+        }
+        first_rate = cfg.max_steering_rate * period
+        args["lbg"][4 * (n + 1)] = -first_rate
+        args["ubg"][4 * (n + 1)] = first_rate
+        try:
+            solution = self.solver(**args)
+            stats = self.solver.stats()
+        except RuntimeError as error:
+            self.reset()
+            return self.fallback(state, previous, hold_steering, period, str(error), start)
+        w = np.asarray(solution["x"]).ravel()
+        if not stats["success"] or not np.isfinite(w).all():
+            self.reset()
+            status = str(stats.get("return_status", "failed"))
+            return self.fallback(state, previous, hold_steering, period, status, start)
+        predicted = w[: 4 * (n + 1)].reshape(n + 1, 4)
+        controls = w[4 * (n + 1) :].reshape(n, 2)
+        self._guess = (predicted, controls)
+        return MPCResult(
+            acceleration=float(controls[0, 0]),
+            steering=float(controls[0, 1]),
+            predicted=predicted,
+            controls=controls,
+            status=str(stats.get("return_status", "success")),
+            success=True,
+            fallback=False,
+            iterations=int(stats.get("iter_count", -1)),
+            solve_time=time.perf_counter() - start,
+        )
+
+    def _initial_guess(self, state, reference, period, warm) -> tuple[np.ndarray, np.ndarray]:
+        """The previous solution moved forward by `period`, or the reference itself (cold)."""
+        n = self.cfg.horizon
+        if warm and self._guess is not None:
+            steps = np.arange(n + 1) + period / self.cfg.dt
+            predicted, controls = self._guess
+            x = np.stack(
+                [np.interp(steps, np.arange(n + 1), predicted[:, i]) for i in range(4)], axis=1
+            )
+            u = np.stack(
+                [np.interp(steps[:-1], np.arange(n), controls[:, i]) for i in range(2)], axis=1
+            )
+            x[0] = state
+            return x, u
+        x = reference.copy()
+        x[0] = state
+        return x, np.zeros((n, 2))
+
+    def fallback(
+        self,
+        state: np.ndarray,
+        previous: tuple[float, float],
+        hold_steering: float,
+        period: float,
+        status: str,
+        start: float | None = None,
+    ) -> MPCResult:
+        """Brake (without reversing) and steer towards `hold_steering` within the rate bound;
+        `status` says why. `start` is when the call began (for its reported time)."""
+        start = time.perf_counter() if start is None else start
+        state = np.asarray(state, dtype=float)
+        cfg, n = self.cfg, self.cfg.horizon
+        speed = float(state[3]) if state.shape == (4,) and np.isfinite(state[3]) else 0.0
+        accel = max(cfg.fallback_decel, -max(speed, 0.0) / period)
+        rate = cfg.max_steering_rate * period
+        steering = float(
+            np.clip(
+                np.clip(hold_steering, previous[1] - rate, previous[1] + rate),
+                -cfg.max_steering,
+                cfg.max_steering,
+            )
+        )
+        return MPCResult(
+            acceleration=accel,
+            steering=steering,
+            predicted=np.full((n + 1, 4), np.nan),
+            controls=np.tile([accel, steering], (n, 1)),
+            status=status,
+            success=False,
+            fallback=True,
+            iterations=0,
+            solve_time=time.perf_counter() - start,
+        )
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
