@@ -31,7 +31,14 @@ from bida.envs.scenario import Scenario
 from bida.envs.traffic import EgoVehicle
 from bida.motion.config import MotionConfig, load_motion_config
 from bida.motion.frenet import ReferencePath
-from bida.motion.lattice import FrenetState, LatticePlanner, PlanResult, RoadUsers, Trajectory
+from bida.motion.lattice import (
+    FrenetState,
+    LatticePlanner,
+    PlanResult,
+    RoadUsers,
+    Trajectory,
+    body_heading,
+)
 from bida.motion.mpc import MPC, MPCResult
 
 
@@ -49,7 +56,7 @@ class StepRecord:
     ref_heading: float
     ref_speed: float
     lateral_error: float  # [m] offset from the time-matched reference point, along its normal
-    heading_error: float  # [rad]
+    heading_error: float  # [rad] to the reference's body heading (path direction - slip)
     acceleration: float
     steering: float
     status: str
@@ -176,21 +183,21 @@ class LowerLevel:
         else:
             result = self.mpc.solve(
                 state,
-                self.plan.reference(t + self.steps),
+                self.plan.reference(t + self.steps, ego.LENGTH),
                 self.previous,
                 period=self.period,
                 hold_steering=hold,
             )
-        self._record(t, state, result)
+        self._record(t, state, result, ego.LENGTH)
         self.previous = (result.acceleration, result.steering)
         return self.previous
 
-    def _record(self, t: float, state: np.ndarray, result: MPCResult) -> None:
-        ref = (
-            self.plan.at(t)
-            if self.plan is not None
-            else dict(zip(("x", "y", "heading", "v"), state, strict=True))
-        )
+    def _record(self, t: float, state: np.ndarray, result: MPCResult, length: float) -> None:
+        if self.plan is not None:
+            ref = self.plan.at(t)
+            ref["heading"] = body_heading(ref, length)
+        else:
+            ref = dict(zip(("x", "y", "heading", "v"), state, strict=True))
         dx, dy = state[0] - ref["x"], state[1] - ref["y"]
         lateral = -np.sin(ref["heading"]) * dx + np.cos(ref["heading"]) * dy
         heading = (state[2] - ref["heading"] + np.pi) % (2 * np.pi) - np.pi

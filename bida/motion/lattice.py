@@ -114,10 +114,19 @@ class Trajectory:
         names = ("x", "y", "heading", "v", "curvature", "acceleration")
         return {n: np.interp(t, self.t, getattr(self, n)) for n in names}
 
-    def reference(self, times: np.ndarray) -> np.ndarray:
-        """``[len(times), 4]`` rows (x, y, heading, v): what the MPC tracks."""
+    def reference(self, times: np.ndarray, length: float) -> np.ndarray:
+        """``[len(times), 4]`` rows (x, y, body heading, v): what the MPC tracks. The body
+        heading of highway-env's bicycle (vehicle `length`) is the path's direction minus the
+        slip angle, ``asin(curvature * length / 2)``."""
         p = self.at(times)
-        return np.stack([p["x"], p["y"], p["heading"], p["v"]], axis=1)
+        return np.stack([p["x"], p["y"], body_heading(p, length), p["v"]], axis=1)
+
+
+def body_heading(point: dict[str, np.ndarray], length: float) -> np.ndarray:
+    """Heading of a bicycle of `length` whose centre moves along `point`'s direction with its
+    curvature (highway-env: ``curvature = sin(beta) / (length / 2)``)."""
+    slip = np.arcsin(np.clip(point["curvature"] * length / 2, -1.0, 1.0))
+    return point["heading"] - slip
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,81 @@
+"""Time per call of the lattice planner and the MPC, against an unwarmed IPOPT solve.
+
+Records the MPC calls (state, reference, previous controls) of closed-loop highway episodes of
+the rule-based decision-maker, then replays the same sequence with the configured solver
+(warm-started), IPOPT warm-started and IPOPT cold (built once, every call from the reference as
+initial guess), all in this run. Prints p50 / p99 per call and the ratios to cold IPOPT.
+
+    python benchmarks/mpc_latency.py [--episodes 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from highway_env.vehicle.kinematics import Vehicle
+
+from bida.motion.closed_loop import LowerLevel, rule_episodes
+from bida.motion.config import load_motion_config
+from bida.motion.mpc import MPC
+
+
+def replay(mpc: MPC, calls: list, period: float, warm: bool) -> np.ndarray:
+    """Seconds per call of `mpc` on the recorded `calls`, in order."""
+    mpc.reset()
+    times = []
+    for state, reference, previous in calls:
+        start = time.perf_counter()
+        mpc.solve(state, reference, previous, period=period, warm=warm)
+        times.append(time.perf_counter() - start)
+    return np.array(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=2)
+    args = parser.parse_args()
+    cfg = load_motion_config()
+    traces = rule_episodes("highway", args.episodes, seed=0, motion=cfg)
+    lower = LowerLevel(cfg)
+    calls = []
+    for trace in traces:
+        for i, step in enumerate(trace.steps):
+            plan = next((p for p in reversed(trace.plans) if p.t[0] <= step.t + 1e-9), None)
+            if plan is None or step.fallback:
+                continue
+            before = trace.steps[i - 1] if i else None
+            previous = (before.acceleration, before.steering) if before else (0.0, 0.0)
+            state = np.array([step.x, step.y, step.heading, step.speed])
+            calls.append((state, plan.reference(step.t + lower.steps, Vehicle.LENGTH), previous))
+    period = 0.05
+    ipopt = MPC(load_motion_config(mpc={"solver": "ipopt", "max_iter": 100}).mpc)
+    timings = {
+        f"{cfg.mpc.solver} warm (configured)": replay(lower.mpc, calls, period, warm=True),
+        "ipopt warm": replay(ipopt, calls, period, warm=True),
+        "ipopt cold": replay(ipopt, calls, period, warm=False),
+    }
+    baseline = timings["ipopt cold"]
+    print(
+        f"{len(calls)} MPC calls (N={cfg.mpc.horizon}, dt={cfg.mpc.dt}) from {len(traces)} "
+        "closed-loop highway episodes"
+    )
+    for name, t in timings.items():
+        p50, p99 = np.percentile(t, [50, 99])
+        b50, b99 = np.percentile(baseline, [50, 99])
+        print(
+            f"  {name:28s} p50 {1e3 * p50:6.3f} ms ({b50 / p50:5.2f}x faster than ipopt cold)"
+            f"  p99 {1e3 * p99:6.3f} ms ({b99 / p99:5.2f}x)"
+        )
+    plan = np.concatenate([t.plan_ms for t in traces])
+    p50, p99 = np.percentile(plan, [50, 99])
+    decision = 1e3 / 2  # one decision period at 2 Hz [ms]
+    print(
+        f"lattice planner, {len(plan)} plans: p50 {p50:.2f} ms ({p50 / decision:.3f} of a decision"
+        f" period), p99 {p99:.2f} ms ({p99 / decision:.3f})"
+    )
+
+
+if __name__ == "__main__":
+    main()
