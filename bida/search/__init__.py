@@ -1,0 +1,18 @@
+"""BIDA's upper level: the batched tree search (PUCT with policy prior and value network) and
+the plain-MCTS baseline, over a transition model of the scene."""
+
+from bida.search.config import SearchConfig
+from bida.search.models import HighwayModel, Step, TransitionModel
+from bida.search.search import SearchResult, decide, search
+from bida.search.tree import Tree
+
+__all__ = [
+    "HighwayModel",
+    "SearchConfig",
+    "SearchResult",
+    "Step",
+    "Tree",
+    "TransitionModel",
+    "decide",
+    "search",
+]

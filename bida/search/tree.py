@@ -1,0 +1,98 @@
+"""The search tree as preallocated tensors: ``B`` roots, ``N`` nodes each, ``A`` actions.
+
+mctx's layout in torch: node arrays ``[B, N]``, child (edge) arrays ``[B, N, A]`` and the model
+states ``[B, N]`` in one TensorDict, so a simulation touches every root with a few gathers
+``x[arange(B), index]``. Node 0 is the root; a node's index is its creation order; ``-1`` marks
+"none" (the root's parent and action, a child that is not expanded yet).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, tensorclass
+from torch import Tensor
+
+NONE = -1
+
+
+@tensorclass
+class Tree:
+    """Batch size ``[B]``. Edge statistics (``q``, ``child_visits``) are Q(s, a) and N(s, a)
+    of eq. 10-16; ``value`` is a node's evaluation R when it was created (V_psi(s) or a rollout
+    return; 0 at terminal nodes; the root's V_psi(s_0) for ``bida``)."""
+
+    states: TensorDict  # [B, N] model states
+    parent: Tensor  # [B, N] long
+    action: Tensor  # [B, N] long, the action from the parent
+    level: Tensor  # [B, N] long, depth below the root
+    reward: Tensor  # [B, N] reward of the edge into the node
+    terminal: Tensor  # [B, N] bool
+    value: Tensor  # [B, N]
+    children: Tensor  # [B, N, A] long
+    child_visits: Tensor  # [B, N, A]
+    q: Tensor  # [B, N, A]
+    prior: Tensor  # [B, N, A]
+    n_nodes: Tensor  # [B] long, nodes in use
+    q_low: Tensor  # [B] smallest Q seen (normalisation)
+    q_high: Tensor  # [B] largest Q seen
+
+    @classmethod
+    def empty(cls, root: TensorDict, nodes: int, actions: int, dtype: torch.dtype) -> Tree:
+        """A tree holding only the roots (`root`, batch ``[B]``), room for `nodes` nodes."""
+        b, dev = root.batch_size[0], root.device
+        states = root.unsqueeze(1).expand(b, nodes).clone()
+
+        def full(shape, value, kind=dtype):
+            return torch.full((b, *shape), value, dtype=kind, device=dev)
+
+        return cls(
+            states=states,
+            parent=full((nodes,), NONE, torch.long),
+            action=full((nodes,), NONE, torch.long),
+            level=full((nodes,), 0, torch.long),
+            reward=full((nodes,), 0.0),
+            terminal=full((nodes,), False, torch.bool),
+            value=full((nodes,), 0.0),
+            children=full((nodes, actions), NONE, torch.long),
+            child_visits=full((nodes, actions), 0.0),
+            q=full((nodes, actions), 0.0),
+            prior=full((nodes, actions), 1.0 / actions),
+            n_nodes=full((), 1, torch.long),
+            q_low=full((), float("inf")),
+            q_high=full((), float("-inf")),
+            batch_size=[b],
+            device=dev,
+        )
+
+    def export(self, chosen: Tensor) -> TensorDict:
+        """The tree of one decision for logging and recording: node states, parents, actions,
+        node visits and Q (those of the edge into the node; the root's: all its visits and the
+        visit-weighted mean Q), edge Q / N / prior, and the chosen root action ``[B]``.
+        ``valid`` ``[B, N]`` marks the nodes in use (slots past ``n_nodes`` are scratch)."""
+        b, nodes, actions = self.q.shape
+        valid = torch.arange(nodes, device=self.n_nodes.device) < self.n_nodes[:, None]
+        edge = self.parent.clamp(min=0) * actions + self.action.clamp(min=0)
+        visits = self.child_visits.reshape(b, -1).gather(1, edge)
+        q = self.q.reshape(b, -1).gather(1, edge)
+        root_visits = self.child_visits[:, 0].sum(-1)
+        visits[:, 0] = root_visits
+        q[:, 0] = (self.child_visits[:, 0] * self.q[:, 0]).sum(-1) / root_visits.clamp(min=1)
+        return TensorDict(
+            {
+                "states": self.states,
+                "valid": valid,
+                "parent": self.parent.masked_fill(~valid, NONE),
+                "action": self.action.masked_fill(~valid, NONE),
+                "depth": self.level,
+                "reward": self.reward,
+                "terminal": self.terminal,
+                "visits": visits.masked_fill(~valid, 0),
+                "q": q.masked_fill(~valid, 0),
+                "value": self.value,
+                "child_q": self.q,
+                "child_visits": self.child_visits,
+                "prior": self.prior,
+                "chosen": chosen,
+            },
+            batch_size=self.batch_size,
+        )
