@@ -41,8 +41,14 @@ def main() -> None:
     env_per_step = (time.perf_counter() - start) / args.frames
     print(f"{args.env}: environment {1 / env_per_step:.1f} steps/s (peer, policy forward included)")
     for name in ("sac", "ppo", "trpo"):
-        algo_cfg = compose([f"algo={name}", f"env={args.env}",
-                            f"algo.frames_per_batch={args.frames}", "algo.random_frames=0"])
+        algo_cfg = compose(
+            [
+                f"algo={name}",
+                f"env={args.env}",
+                f"algo.frames_per_batch={args.frames}",
+                "algo.random_frames=0",
+            ]
+        )
         algo = make_algorithm(algo_cfg.algo, spec, env.action_spec_unbatched)
         algo.update(batch.clone())  # warm-up (allocations, first buffer fill)
         start = time.perf_counter()

@@ -62,14 +62,12 @@ class IntersectionEnvConfig(IntersectionConfig, EnvIdentity):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_backend(self.backend, BACKENDS[:1])  # the batched T-intersection is to come
+        _check_backend(self.backend)
 
 
-def _check_backend(backend: str, available: tuple[str, ...] = BACKENDS) -> None:
+def _check_backend(backend: str) -> None:
     require(
-        backend in available,
-        "backend",
-        f"must be one of {', '.join(available)} for this scenario, got {backend!r}",
+        backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}"
     )
 
 

@@ -3,8 +3,8 @@
 The ego leaves the side road, crosses the eastbound lane, and joins the westbound lane past a
 crosswalk. Surrounding vehicles drive IDM on routes straight through both ways and into / out of
 the side road; conflicts are resolved by lane priority (main road over side road), and every
-vehicle stops for pedestrians on the crosswalks of its route. The number of surrounding
-vehicles stays at ``vehicles_count``: one that leaves the map is replaced at an entry.
+vehicle stops for pedestrians on the crosswalks of its route. All surrounding vehicles start
+on the approaches; one that reaches the end of its route leaves the scene.
 """
 
 from __future__ import annotations
@@ -12,10 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from bida.envs.pedestrians import Pedestrian
 from bida.envs.roads import JunctionRoad, TJunction
 from bida.envs.scenario import KMH, Scenario, ScenarioConfig, require_pair
+from bida.envs.spawn import sample_intersection_scene
 from bida.envs.traffic import YieldingVehicle
 from bida.errors import require
 
@@ -106,9 +108,7 @@ class TIntersectionScenario(Scenario):
         self.crosswalks = self.junction.crosswalks(p.crosswalk_width, p.kerb_width)
         self.road.setup_crosswalks(self.crosswalks, p.pedestrian_approach_margin)
         self._make_ego()
-        for _ in range(p.vehicles_count):
-            self._spawn()
-        self._make_pedestrians()
+        self._populate()
 
     def _make_ego(self) -> None:
         p = self.params
@@ -124,60 +124,46 @@ class TIntersectionScenario(Scenario):
         self.road.vehicles.append(ego)
         self.controlled_vehicles = [ego]
 
-    def _spawn(self) -> bool:
-        """Put one surrounding vehicle on an approach, `spawn_range` metres before the junction."""
-        p, rng = self.params, self.np_random
-        names = list(RouteWeights.__dataclass_fields__)
-        weights = np.array([getattr(p.routes, k) for k in names])
-        for _ in range(20):
-            name = names[rng.choice(len(names), p=weights / weights.sum())]
-            route = self.junction.routes[name]
-            lane = self.road.network.get_lane(route[0])
-            s = lane.length - float(rng.uniform(*p.spawn_range))
-            desired = float(rng.uniform(*p.sv_speed_kmh)) * KMH
-            speed = desired
-            if name == "side_right_out":  # behind the ego, as fast as the ego: no braking at t=0
-                s = min(s, lane.length - p.ego_start_distance - 2 * p.spawn_gap)
-                speed = min(desired, p.ego_speed_kmh * KMH)
-                if s < 0:
-                    continue
-            if not self._clear(route[0], s):
+    def _populate(self) -> None:
+        """Surrounding vehicles and pedestrians from the scene sampler shared with the batched
+        world (:func:`bida.envs.spawn.sample_intersection_scene`)."""
+        p, junction = self.params, self.junction
+        generator = torch.Generator().manual_seed(int(self.np_random.integers(2**62)))
+        scene = sample_intersection_scene(p, junction, 1, generator)[0]
+        for k in range(p.vehicles_count):
+            if not bool(scene["present"][k]):
                 continue
+            route = list(junction.routes[junction.route_names[int(scene["route"][k])]])
+            lane, s = self.road.network.get_lane(route[0]), float(scene["s"][k])
             vehicle = YieldingVehicle(
-                self.road, lane.position(s, 0.0), lane.heading_at(s), speed, route=list(route)
+                self.road,
+                lane.position(s, 0.0),
+                lane.heading_at(s),
+                float(scene["speed"][k]),
+                route=route,
             )
-            vehicle.target_speed = desired
+            vehicle.target_speed = float(scene["desired"][k])
             vehicle.enable_lane_change = False
             vehicle.destination_lane = route[-1]
-            vehicle.randomize_behavior()
+            vehicle.DELTA = float(scene["delta"][k])
             self.road.vehicles.append(vehicle)
-            return True
-        return False
-
-    def _clear(self, lane_index, s: float) -> bool:
-        lane = self.road.network.get_lane(lane_index)
-        for v in self.road.vehicles:
-            if (
-                v.lane_index == lane_index
-                and abs(lane.local_coordinates(v.position)[0] - s) < self.params.spawn_gap
-            ):
-                return False
-        return True
-
-    def _make_pedestrians(self) -> None:
-        p, rng = self.params, self.np_random
-        for cw in self.crosswalks:
-            for _ in range(p.pedestrians_per_crosswalk):
-                self.road.pedestrians.append(
-                    Pedestrian(
-                        self.road,
-                        cw,
-                        along=float(rng.uniform(0.0, cw.length)),
-                        speed=float(rng.uniform(*p.pedestrian_speed)),
-                        forward=bool(rng.integers(2)),
-                        wait_range=tuple(p.pedestrian_wait),
-                    )
+        for cw, along, speed, forward in zip(
+            scene["walk_crosswalk"].tolist(),
+            scene["walk_along"].tolist(),
+            scene["walk_speed"].tolist(),
+            scene["walk_forward"].tolist(),
+            strict=True,
+        ):
+            self.road.pedestrians.append(
+                Pedestrian(
+                    self.road,
+                    self.crosswalks[cw],
+                    along=along,
+                    speed=speed,
+                    forward=forward,
+                    wait_range=tuple(self.params.pedestrian_wait),
                 )
+            )
 
     def step(self, action):
         result = super().step(action)

@@ -8,6 +8,7 @@ arms ``W``, ``E``, ``S``; ``Wj`` / ``Ej`` / ``Sj`` are the mouths of the junctio
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from highway_env.road.lane import CircularLane, LineType, StraightLane
@@ -60,6 +61,24 @@ class TJunction:
     def ego_route(self) -> list[LaneIndex]:
         """Left turn from the side road onto the westbound lane, crossing the eastbound lane."""
         return [("S", "Sj", 0), ("Sj", "Wj", 0), ("Wj", "W", 0)]
+
+    @property
+    def route_names(self) -> tuple[str, ...]:
+        """Surrounding-vehicle routes in a fixed order (their index is a route's id)."""
+        return tuple(self.routes)
+
+    def lane_length(self, lane: LaneIndex) -> float:
+        return float(self._lengths[lane])
+
+    @cached_property
+    def _lengths(self) -> dict[LaneIndex, float]:
+        net = self.network(speed_limit=1.0)
+        return {
+            (a, b, i): lane.length
+            for a, ends in net.graph.items()
+            for b, lanes in ends.items()
+            for i, lane in enumerate(lanes)
+        }
 
     @property
     def routes(self) -> dict[str, list[LaneIndex]]:

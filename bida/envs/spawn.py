@@ -80,3 +80,73 @@ def sample_highway_scene(p, batch: int, generator: torch.Generator) -> TensorDic
         },
         batch_size=[batch],
     )
+
+
+TRIES = 20  # draws per surrounding vehicle at the T before the slot stays empty
+
+
+def sample_intersection_scene(p, junction, batch: int, generator: torch.Generator) -> TensorDict:
+    """``[batch]`` initial scenes of the T: per SV slot a route (index into
+    ``TJunction.route_names``), its position ``s`` on the route's first lane, start and desired
+    speed, IDM delta and whether the slot is filled; per pedestrian its crosswalk, position
+    along it, walking speed and direction.
+
+    A vehicle starts ``spawn_range`` metres before the junction, at least ``spawn_gap`` from
+    anyone on its lane (the ego included); one entering from the side road starts behind the
+    ego at most at the ego's speed. A slot whose ``TRIES`` draws all fail stays empty.
+    """
+    names = junction.route_names
+    weights = torch.tensor([float(getattr(p.routes, k)) for k in names], dtype=torch.float64)
+    first = [junction.routes[k][0] for k in names]
+    entries = sorted(set(first) | {junction.ego_route[0]})
+    lane_key = torch.tensor([entries.index(lane) for lane in first])
+    length = torch.tensor([junction.lane_length(lane) for lane in first], dtype=torch.float64)
+    side = torch.tensor([k == "side_right_out" for k in names])
+    ego_s = junction.lane_length(junction.ego_route[0]) - p.ego_start_distance
+    ego_key = entries.index(junction.ego_route[0])
+    ego_speed = p.ego_speed_kmh * KMH
+    rows = torch.arange(batch)
+    placed_key = [torch.full((batch,), ego_key)]
+    placed_s = [torch.full((batch,), ego_s, dtype=torch.float64)]
+    columns: dict[str, list[torch.Tensor]] = {k: [] for k in ("route", "s", "speed", "desired")}
+    present = []
+    for _ in range(p.vehicles_count):
+        route = torch.multinomial(weights.expand(batch, -1), TRIES, True, generator=generator)
+        s = length[route] - _uniform((batch, TRIES), *p.spawn_range, generator)
+        desired = _uniform((batch, TRIES), *p.sv_speed_kmh, generator) * KMH
+        speed = desired.clone()
+        behind_ego = side[route]
+        s = torch.where(behind_ego, s.clamp(max=ego_s - 2 * p.spawn_gap), s)
+        speed = torch.where(behind_ego, speed.clamp(max=ego_speed), speed)
+        keys, where = torch.stack(placed_key, -1), torch.stack(placed_s, -1)
+        clash = (lane_key[route][..., None] == keys[:, None]) & (
+            (s[..., None] - where[:, None]).abs() < p.spawn_gap
+        )
+        ok = ~clash.any(-1) & ~(behind_ego & (s < 0))
+        found = ok.any(-1)
+        pick = ok.double().argmax(-1)
+        chosen = {"route": route, "s": s, "speed": speed, "desired": desired}
+        for key, values in chosen.items():
+            columns[key].append(values[rows, pick])
+        present.append(found)
+        placed_key.append(torch.where(found, lane_key[route[rows, pick]], -2))
+        placed_s.append(columns["s"][-1])
+    crosswalks = junction.crosswalks(p.crosswalk_width, p.kerb_width)
+    per = p.pedestrians_per_crosswalk
+    walk_cw = torch.arange(len(crosswalks)).repeat_interleave(per).expand(batch, -1)
+    cw_length = torch.tensor([cw.length for cw in crosswalks], dtype=torch.float64)
+    m = walk_cw.shape[-1]
+    scene = {
+        key: torch.stack(values, -1) if values else torch.zeros(batch, 0, dtype=torch.float64)
+        for key, values in columns.items()
+    }
+    scene["route"] = scene["route"].long()
+    scene["present"] = (
+        torch.stack(present, -1) if present else torch.zeros(batch, 0, dtype=torch.bool)
+    )
+    scene["delta"] = _uniform((batch, p.vehicles_count), *MODEL.delta_range, generator)
+    scene["walk_crosswalk"] = walk_cw.clone()
+    scene["walk_along"] = _uniform((batch, m), 0.0, 1.0, generator) * cw_length[walk_cw]
+    scene["walk_speed"] = _uniform((batch, m), *p.pedestrian_speed, generator)
+    scene["walk_forward"] = torch.rand((batch, m), generator=generator) < 0.5
+    return TensorDict(scene, batch_size=[batch])

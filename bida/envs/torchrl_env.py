@@ -80,11 +80,11 @@ def make_env(
         )
     backend = cfg.env.get("backend", "highway_env")
     config = scenario_config(cfg.env, cfg.get("reward"))
-    if backend == "torch" and name == "highway":
-        from bida.envs.world.torchrl_env import HighwayWorldEnv
+    if backend == "torch":
+        from bida.envs.world.torchrl_env import WorldEnv
 
-        params = highway_config(config)
-        return HighwayWorldEnv(params, batch=num_envs, device=device, seed=seed or 0)
+        params = scenario_params(name, config)
+        return WorldEnv(params, batch=num_envs, device=device, seed=seed or 0)
     if backend != "highway_env":
         raise ConfigError("env.backend", f"{backend!r} is not available for {name}")
     factory = partial(make_gym_env, SCENARIOS[name], config)
@@ -96,9 +96,13 @@ def make_env(
     return env
 
 
-def highway_config(config: dict):
-    """The validated highway scenario config of a gymnasium ``config`` dict."""
+def scenario_params(name: str, config: dict):
+    """The validated scenario config (``HighwayConfig`` / ``IntersectionConfig``) of a
+    gymnasium ``config`` dict."""
     from bida.envs.highway import HighwayConfig
+    from bida.envs.intersection import IntersectionConfig
     from bida.envs.scenario import build_config
 
-    return build_config(HighwayConfig, config)
+    return build_config(
+        {"highway": HighwayConfig, "intersection": IntersectionConfig}[name], config
+    )

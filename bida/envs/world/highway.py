@@ -8,18 +8,14 @@ columns of ``[B, N]`` tensors, column 0 the ego. Not modelled: highway-env's col
 
 from __future__ import annotations
 
-import math
-
 import torch
 from tensordict import TensorDict
 from torch import Tensor
 
 from bida.envs.highway import HighwayConfig
-from bida.envs.metrics import box_clearance, count_onsets
 from bida.envs.observation import scenario_observation
-from bida.envs.reward import reward_terms, total_reward
-from bida.envs.scenario import KMH
 from bida.envs.spawn import sample_highway_scene
+from bida.envs.world.base import World
 from bida.envs.world.models import (
     MODEL,
     bicycle_step,
@@ -29,7 +25,6 @@ from bida.envs.world.models import (
     gather,
     idm_acceleration,
     lane_keeping_steering,
-    rectangles_overlap,
     wrap_to_pi,
 )
 
@@ -37,8 +32,10 @@ LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = range(5)
 ON_LANE_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles margin [m]
 
 
-class HighwayWorld:
+class HighwayWorld(World):
     """``B`` highway scenes; `step` takes one meta-action per scene (``[B]`` long)."""
+
+    faster, slower = FASTER, SLOWER
 
     def __init__(
         self,
@@ -48,13 +45,7 @@ class HighwayWorld:
         dtype: torch.dtype = torch.float32,
         seed: int = 0,
     ) -> None:
-        self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype
-        self.generator = torch.Generator().manual_seed(seed)
-        self.n = params.vehicles_count + 1
-        self.target_speeds = (
-            torch.tensor(params.ego_target_speeds_kmh, dtype=dtype, device=device) * KMH
-        )
-        self._eye = torch.eye(self.n, dtype=torch.bool, device=self.device)
+        super().__init__(params, batch, device, dtype, seed)
         self._inf = torch.full(
             (batch, self.n, self.n), float("inf"), dtype=dtype, device=self.device
         )
@@ -66,37 +57,16 @@ class HighwayWorld:
     def _empty_state(self, batch: int | None = None) -> TensorDict:
         """A zeroed state of `batch` scenes (the world's batch size by default)."""
         b = self.batch if batch is None else batch
-        n, f, dev = self.n, self.dtype, self.device
-        zeros = lambda dtype=f: torch.zeros(b, n, dtype=dtype, device=dev)  # noqa: E731
-        return TensorDict(
-            {
-                "x": zeros(),
-                "y": zeros(),
-                "heading": zeros(),
-                "speed": zeros(),
-                "lane": zeros(torch.long),
-                "target_lane": zeros(torch.long),
-                "target_speed": zeros(),
-                "delta": zeros(),
-                "timer": zeros(),
-                "crashed": zeros(torch.bool),
-                "lane_changes": zeros(torch.bool),
-                "steering": zeros(),
-                "accel": zeros(),
-                "speed_index": torch.zeros(b, dtype=torch.long, device=dev),
-                "task_lane": torch.zeros(b, dtype=torch.long, device=dev),
-                "time": torch.zeros(b, dtype=f, device=dev),
-                "sim_time": torch.zeros(b, dtype=f, device=dev),
-                "success": torch.zeros(b, dtype=torch.bool, device=dev),
-                "task_time": torch.full((b,), float("nan"), dtype=f, device=dev),
-                "invasive_actions": torch.zeros(b, dtype=torch.long, device=dev),
-                "hard_braking": zeros(torch.bool),
-                "episode_min_distance": torch.full((b,), float("inf"), dtype=f, device=dev),
-                "last_controls": torch.zeros(b, 2, dtype=f, device=dev),
-            },
-            batch_size=[b],
-            device=dev,
+        fields = self._common_state(b)
+        zeros = lambda dtype: torch.zeros(b, self.n, dtype=dtype, device=self.device)  # noqa: E731
+        fields.update(
+            lane=zeros(torch.long),
+            target_lane=zeros(torch.long),
+            timer=zeros(self.dtype),
+            lane_changes=zeros(torch.bool),
+            task_lane=torch.zeros(b, dtype=torch.long, device=self.device),
         )
+        return self._state(fields, b)
 
     def reset(self, mask: Tensor | None = None) -> None:
         """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
@@ -131,11 +101,6 @@ class HighwayWorld:
         self.state[mask] = fresh
         self._cache = None
 
-    def _speed_index(self, speed: Tensor) -> Tensor:
-        ts = self.target_speeds
-        x = (speed - ts[0]) / (ts[-1] - ts[0])
-        return torch.round(x * (ts.numel() - 1)).clamp(0, ts.numel() - 1).long()
-
     # --- neighbours, IDM, MOBIL ------------------------------------------------------------
     def _geometry(self) -> dict[str, Tensor]:
         """Pairwise quantities of the current positions, computed once per simulation step:
@@ -167,11 +132,6 @@ class HighwayWorld:
     def _current_neighbours(self) -> tuple[Tensor, Tensor]:
         """Neighbours on the current lanes, cached until the vehicles move."""
         return self._geometry()["current"]
-
-    def _work(self, condition: Tensor) -> bool:
-        """Whether optional work is needed: on the CPU skip it when `condition` is all false; on
-        an accelerator always do it (asking would synchronise the device)."""
-        return self.device.type != "cpu" or bool(condition.any())
 
     def _vehicles(self, index: Tensor | None = None) -> dict[str, Tensor]:
         """The IDM inputs of the vehicles `index` [B, N] points at (None: each vehicle itself;
@@ -286,39 +246,11 @@ class HighwayWorld:
         s["x"], s["y"], s["heading"], s["speed"] = bicycle_step(
             s["x"], s["y"], s["heading"], s["speed"], steering, accel, dt
         )
+        self._apply_impacts()
         s["timer"] = s["timer"] + dt
         s["lane"] = torch.round(s["y"] / self.p.lane_width).clamp(0, self.p.lanes - 1).long()
         self._cache = None
-        s["crashed"] = s["crashed"] | self._in_contact()
-
-    def _in_contact(self) -> Tensor:
-        """Vehicles whose rectangle overlaps another's [B, N]. On the CPU only the pairs whose
-        centres are within a diagonal are tested; on an accelerator all pairs (no host sync)."""
-        s = self.state
-        x, y, h = s["x"], s["y"], s["heading"]
-        if self.device.type != "cpu":
-            pairs = rectangles_overlap(
-                x[:, :, None],
-                y[:, :, None],
-                h[:, :, None],
-                x[:, None],
-                y[:, None],
-                h[:, None],
-                MODEL.length,
-                MODEL.width,
-            )
-            return (pairs & ~self._eye).any(-1)
-        reach = math.hypot(MODEL.length, MODEL.width)
-        close = ((x[:, None] - x[:, :, None]).abs() < reach) & (
-            (y[:, None] - y[:, :, None]).abs() < reach
-        )
-        b, i, j = (close & ~self._eye).nonzero(as_tuple=True)
-        hit = rectangles_overlap(
-            x[b, i], y[b, i], h[b, i], x[b, j], y[b, j], h[b, j], MODEL.length, MODEL.width
-        )
-        contact = torch.zeros_like(s["crashed"])
-        contact[b[hit], i[hit]] = True
-        return contact
+        self._collide(dt)
 
     # --- decisions ---------------------------------------------------------------------------
     def _apply_meta_action(self, action: Tensor) -> None:
@@ -327,33 +259,11 @@ class HighwayWorld:
         lane = torch.where(action == LANE_LEFT, (lane - 1).clamp(min=0), lane)
         lane = torch.where(action == LANE_RIGHT, (lane + 1).clamp(max=p.lanes - 1), lane)
         s["target_lane"][:, 0] = lane
-        index = self._speed_index(s["speed"][:, 0])
-        index = torch.where(
-            action == FASTER, index + 1, torch.where(action == SLOWER, index - 1, s["speed_index"])
-        )
-        changed = (action == FASTER) | (action == SLOWER)
-        index = index.clamp(0, self.target_speeds.numel() - 1)
-        s["speed_index"] = torch.where(changed, index, s["speed_index"])
-        s["target_speed"][:, 0] = torch.where(
-            changed, self.target_speeds[s["speed_index"]], s["target_speed"][:, 0]
-        )
+        self._apply_speed_action(action)
 
-    def step(self, action: Tensor) -> dict[str, Tensor]:
-        """One decision in every scene; returns observation, reward, done flags and info."""
-        p, s = self.p, self.state
-        frames = p.simulation_frequency // p.policy_frequency
-        dt = 1.0 / p.simulation_frequency
-        self._apply_meta_action(action.to(self.device))
-        acc = _Accumulator(self.batch, self.dtype, self.device)
-        running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
-        for _ in range(frames):
-            steering, accel = self._act()
-            self._physics(steering, accel, dt)
-            s["sim_time"] = s["sim_time"] + dt * running
-            self._watch(acc, running)
-            running = running & ~s["crashed"][:, 0] & ~s["success"]
-        s["time"] = s["time"] + 1.0 / p.policy_frequency
-        return self._outcome(acc)
+    def _simulation_step(self, dt: float) -> None:
+        steering, accel = self._act()
+        self._physics(steering, accel, dt)
 
     def _caused_by_ego(self) -> Tensor:
         """Vehicles whose leader, in their lane or the lane they change to, is the ego."""
@@ -365,47 +275,6 @@ class HighwayWorld:
             target_front, _ = self._neighbours(s["target_lane"])
             caused |= changing & (target_front == 0)
         return caused
-
-    def _watch(self, acc: _Accumulator, running: Tensor) -> None:
-        s, p = self.state, self.p
-        ego_box = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0]], -1)
-        boxes = torch.stack([s["x"][:, 1:], s["y"][:, 1:], s["heading"][:, 1:]], -1)
-        size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
-        if self.n > 1:
-            clearance = box_clearance(
-                ego_box, size.expand(self.batch, 2), boxes, size.expand(self.batch, self.n - 1, 2)
-            ).amin(-1)
-        else:
-            clearance = torch.full(
-                (self.batch,), p.sensing_range, dtype=self.dtype, device=self.device
-            )
-        acc.min_distance = torch.where(
-            running, torch.minimum(acc.min_distance, clearance), acc.min_distance
-        )
-        s["episode_min_distance"] = torch.where(
-            running, torch.minimum(s["episode_min_distance"], clearance), s["episode_min_distance"]
-        )
-        near = torch.hypot(s["x"] - s["x"][:, :1], s["y"] - s["y"][:, :1]) <= p.interaction_radius
-        braking = (s["accel"] < 0) & near & ~s["crashed"] & self._caused_by_ego()
-        braking[:, 0] = False
-        hard = braking & (s["accel"] < p.invasive_decel)
-        s["invasive_actions"] = (
-            s["invasive_actions"] + count_onsets(s["hard_braking"], hard) * running
-        )
-        s["hard_braking"] = torch.where(running[:, None], hard, s["hard_braking"])
-        zero = torch.zeros_like(s["accel"])
-        live = running.to(self.dtype)
-        acc.interaction += torch.where(braking, s["accel"], zero).sum(-1) * live
-        acc.accel += s["accel"][:, 0] * live
-        acc.steering += s["steering"][:, 0] * live
-        acc.speed += s["speed"][:, 0] * live
-        acc.substeps += live
-        offroad = self._offroad()
-        acc.offroad |= offroad & running
-        s["crashed"][:, 0] |= offroad & running
-        complete = running & ~s["crashed"][:, 0] & self._task_complete()
-        s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
-        s["success"] = s["success"] | complete
 
     def _offroad(self) -> Tensor:
         s, w = self.state, self.p.lane_width
@@ -423,48 +292,6 @@ class HighwayWorld:
             & (wrap_to_pi(s["heading"][:, 0]).abs() <= p.settle_heading)
         )
 
-    def _outcome(self, acc: _Accumulator) -> dict[str, Tensor]:
-        s, p = self.state, self.p
-        n = acc.substeps.clamp(min=1)
-        controls = torch.stack([acc.accel / n, acc.steering / n], -1)
-        delta = controls - s["last_controls"]
-        s["last_controls"] = controls
-        crashed = s["crashed"][:, 0].clone()
-        terms = reward_terms(
-            p.reward,
-            collided=crashed,
-            completed=s["success"],
-            no_feasible_plan=torch.zeros_like(crashed),
-            min_distance=acc.min_distance.clamp(max=p.sensing_range),
-            offroad=acc.offroad,
-            speed=acc.speed / n,
-            target_speed=p.speed_limit,
-            delta_accel=delta[:, 0],
-            delta_steering=delta[:, 1],
-            interaction_accel=acc.interaction / n,
-        )
-        terminated = crashed | s["success"]
-        truncated = (s["time"] >= p.duration) & ~terminated
-        info = {
-            "crashed": crashed,
-            "success": s["success"].clone(),
-            "timeout": truncated,
-            "no_feasible_plan": torch.zeros_like(crashed),
-            "task_time": s["task_time"].clone(),
-            "invasive_actions": s["invasive_actions"].clone(),
-            "min_distance": acc.min_distance,
-            "episode_min_distance": s["episode_min_distance"].clone(),
-            "speed": s["speed"][:, 0].clone(),
-        }
-        info.update({f"reward_{k}": v for k, v in terms.items()})
-        return {
-            "observation": self.observe(),
-            "reward": total_reward(p.reward, terms),
-            "terminated": terminated,
-            "truncated": truncated,
-            **info,
-        }
-
     # --- observation -------------------------------------------------------------------------
     def observe(self) -> Tensor:
         s, p = self.state, self.p
@@ -475,25 +302,9 @@ class HighwayWorld:
         ego = torch.stack([s["x"][:, 0], y, s["heading"][:, 0], s["speed"][:, 0]], -1)
         rest = [s[key][:, 1:] for key in ("x", "y", "heading", "speed")]
         others = torch.stack([*rest, torch.zeros_like(rest[0])], -1)
-        present = torch.ones_like(s["crashed"][:, 1:])
+        present = s["present"][:, 1:]
         heading = wrap_to_pi(s["heading"][:, 0])
         return scenario_observation(p, ego, others, present, task, heading).to(torch.float32)
-
-
-class _Accumulator:
-    """What a decision's simulation steps add up to, per scene."""
-
-    def __init__(self, batch: int, dtype: torch.dtype, device: torch.device) -> None:
-        z = lambda: torch.zeros(batch, dtype=dtype, device=device)  # noqa: E731
-        self.min_distance = torch.full((batch,), float("inf"), dtype=dtype, device=device)
-        self.interaction, self.accel, self.steering, self.speed, self.substeps = (
-            z(),
-            z(),
-            z(),
-            z(),
-            z(),
-        )
-        self.offroad = torch.zeros(batch, dtype=torch.bool, device=device)
 
 
 # --- converters: highway-env scene <-> world state -----------------------------------------

@@ -30,6 +30,7 @@ class ModelConstants:
     kp_a: float = ControlledVehicle.KP_A
     kp_heading: float = ControlledVehicle.KP_HEADING
     kp_lateral: float = ControlledVehicle.KP_LATERAL
+    tau_pursuit: float = ControlledVehicle.TAU_PURSUIT
     max_steering: float = ControlledVehicle.MAX_STEERING_ANGLE
     acc_max: float = SurroundingVehicle.ACC_MAX
     comfort_acc_max: float = SurroundingVehicle.COMFORT_ACC_MAX
@@ -142,18 +143,110 @@ def rectangles_overlap(
     hj: Tensor,
     length: float,
     width: float,
+    other_size: tuple[float, float] | None = None,
 ) -> Tensor:
-    """Whether rectangles i and j (equal ``length x width``) overlap, elementwise over
-    broadcastable tensors: the separating-axis test on the four edge normals, with strict
-    separation as highway-env's polygon test."""
+    """Whether rectangles i (``length x width``) and j (`other_size`, the same by default)
+    overlap, elementwise over broadcastable tensors: the separating-axis test on the four edge
+    normals, with strict separation as highway-env's polygon test."""
+    length_j, width_j = other_size or (length, width)
     dx, dy = xj - xi, yj - yi
     rel = hj - hi
     c, s = torch.cos(rel).abs(), torch.sin(rel).abs()
-    reach_u = length / 2 + length / 2 * c + width / 2 * s  # along a length axis
-    reach_v = width / 2 + length / 2 * s + width / 2 * c  # along a width axis
+    reaches = (
+        (
+            hi,
+            length / 2 + length_j / 2 * c + width_j / 2 * s,
+            width / 2 + length_j / 2 * s + width_j / 2 * c,
+        ),
+        (
+            hj,
+            length_j / 2 + length / 2 * c + width / 2 * s,
+            width_j / 2 + length / 2 * s + width / 2 * c,
+        ),
+    )
     separated = torch.zeros_like(dx, dtype=torch.bool)
-    for h in (hi, hj):
+    for h, reach_u, reach_v in reaches:
         cos_h, sin_h = torch.cos(h), torch.sin(h)
         separated = separated | ((dx * cos_h + dy * sin_h).abs() > reach_u)
         separated = separated | ((-dx * sin_h + dy * cos_h).abs() > reach_v)
     return ~separated
+
+
+def corners_inside(
+    xi: Tensor,
+    yi: Tensor,
+    hi: Tensor,
+    xj: Tensor,
+    yj: Tensor,
+    hj: Tensor,
+    length: float,
+    width: float,
+) -> Tensor:
+    """highway-env's ``rotated_rectangles_intersect`` for two ``length x width`` rectangles:
+    whether a corner, edge midpoint or the centre of one lies in the other, with its
+    point-in-rectangle test (which rotates the offset by +angle) kept as it is."""
+    half_l, half_w = length / 2, width / 2
+    local = torch.tensor(
+        [
+            [-half_l, -half_w],
+            [-half_l, half_w],
+            [half_l, half_w],
+            [half_l, -half_w],
+            [0.0, 0.0],
+            [-half_l, 0.0],
+            [half_l, 0.0],
+            [0.0, -half_w],
+            [0.0, half_w],
+        ],
+        dtype=xi.dtype,
+        device=xi.device,
+    )
+
+    def inside(xa, ya, ha, xb, yb, hb):
+        ca, sa = torch.cos(ha)[..., None], torch.sin(ha)[..., None]
+        px = xa[..., None] + ca * local[:, 0] - sa * local[:, 1] - xb[..., None]
+        py = ya[..., None] + sa * local[:, 0] + ca * local[:, 1] - yb[..., None]
+        cb, sb = torch.cos(hb)[..., None], torch.sin(hb)[..., None]
+        u, v = cb * px - sb * py, sb * px + cb * py
+        return ((u.abs() <= half_l) & (v.abs() <= half_w)).any(-1)
+
+    return inside(xi, yi, hi, xj, yj, hj) | inside(xj, yj, hj, xi, yi, hi)
+
+
+def polygon_collision(
+    a: tuple[Tensor, Tensor, Tensor],
+    b: tuple[Tensor, Tensor, Tensor],
+    displacement_a: Tensor,
+    displacement_b: Tensor,
+    length: float,
+    width: float,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """highway-env's ``are_polygons_intersecting`` for pairs of ``length x width`` boxes
+    ``(x, y, heading)`` moving by ``displacement [..., 2]``: (intersecting now, will intersect,
+    the translation ``[..., 2]`` that separates a from b)."""
+    corners_a, corners_b = box_corners(*a, length, width), box_corners(*b, length, width)
+    normals = []
+    for corners in (corners_a, corners_b):
+        edge = corners.roll(-1, dims=-2) - corners
+        normal = torch.stack([-edge[..., 1], edge[..., 0]], -1)
+        normals.append(normal / normal.norm(dim=-1, keepdim=True))
+    normals = torch.cat(normals, -2)  # [..., 8, 2]
+    proj_a = normals @ corners_a.transpose(-1, -2)  # [..., 8, 4]
+    proj_b = normals @ corners_b.transpose(-1, -2)
+    min_a, max_a = proj_a.amin(-1), proj_a.amax(-1)
+    min_b, max_b = proj_b.amin(-1), proj_b.amax(-1)
+    intersecting = (_interval_distance(min_a, max_a, min_b, max_b) <= 0).all(-1)
+    swept = (normals * (displacement_a - displacement_b)[..., None, :]).sum(-1)
+    min_a = min_a + swept.clamp(max=0)
+    max_a = max_a + swept.clamp(min=0)
+    distance = _interval_distance(min_a, max_a, min_b, max_b)
+    will_intersect = (distance <= 0).all(-1)
+    k = distance.abs().argmin(-1, keepdim=True)
+    axis = normals.gather(-2, k[..., None].expand(*k.shape, 2)).squeeze(-2)
+    centre = torch.stack([a[0] - b[0], a[1] - b[1]], -1)
+    axis = torch.where(((centre * axis).sum(-1) > 0)[..., None], axis, -axis)
+    return intersecting, will_intersect, distance.gather(-1, k).abs() * axis
+
+
+def _interval_distance(min_a: Tensor, max_a: Tensor, min_b: Tensor, max_b: Tensor) -> Tensor:
+    return torch.where(min_a < min_b, min_b - max_a, min_a - max_b)

@@ -1,4 +1,4 @@
-"""The batched world as a TorchRL ``EnvBase`` with ``batch_size=[B]`` and auto-reset."""
+"""The batched worlds as a TorchRL ``EnvBase`` with ``batch_size=[B]`` and auto-reset."""
 
 from __future__ import annotations
 
@@ -8,28 +8,35 @@ from torchrl.data import Categorical, Composite, OneHot, Unbounded
 from torchrl.envs import EnvBase
 
 from bida.envs.highway import HighwayConfig
+from bida.envs.intersection import IntersectionConfig
 from bida.envs.observation import FEATURES
 from bida.envs.torchrl_env import INFO_KEYS
 from bida.envs.world.highway import HighwayWorld
+from bida.envs.world.intersection import IntersectionWorld
+
+WORLDS = {HighwayConfig: (HighwayWorld, 5), IntersectionConfig: (IntersectionWorld, 3)}
+"""Scenario config type -> (world, number of meta-actions: the highway's five, the T's three
+longitudinal ones, in highway-env's order)."""
 
 
-class HighwayWorldEnv(EnvBase):
-    """``B`` highway scenes; the same observation, one-hot meta-actions, reward and info keys as
-    the highway-env scenario wrapped by :func:`bida.envs.make_env`. Finished scenes are redrawn
-    by TorchRL's partial reset (``_reset`` mask)."""
+class WorldEnv(EnvBase):
+    """``B`` scenes of a batched world; the same observation, one-hot meta-actions, reward and
+    info keys as the highway-env scenario wrapped by :func:`bida.envs.make_env`. Finished scenes
+    are redrawn by TorchRL's partial reset (``_reset`` mask)."""
 
     batch_locked = True
 
     def __init__(
         self,
-        params: HighwayConfig,
+        params: HighwayConfig | IntersectionConfig,
         batch: int,
         device: str | torch.device = "cpu",
         dtype: torch.dtype = torch.float32,
         seed: int = 0,
     ) -> None:
         super().__init__(batch_size=torch.Size([batch]), device=device)
-        self.world = HighwayWorld(params, batch, device=device, dtype=dtype, seed=seed)
+        world_class, actions = WORLDS[type(params)]
+        self.world = world_class(params, batch, device=device, dtype=dtype, seed=seed)
         shape = (batch, params.observed_objects + 1, len(FEATURES))
         self.observation_spec = Composite(
             observation=Unbounded(shape, device=device),
@@ -40,7 +47,7 @@ class HighwayWorldEnv(EnvBase):
             shape=(batch,),
             device=device,
         )
-        self.action_spec = OneHot(5, shape=(batch, 5), device=device)
+        self.action_spec = OneHot(actions, shape=(batch, actions), device=device)
         self.reward_spec = Unbounded((batch, 1), device=device)
         flag = Categorical(2, shape=(batch, 1), dtype=torch.bool, device=device)
         self.done_spec = Composite(

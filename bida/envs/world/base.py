@@ -1,0 +1,302 @@
+"""What both batched worlds share: the decision loop, per-step watching, reward and info.
+
+A world holds ``B`` scenes as a TensorDict of ``[B, N]`` road-user columns (column 0 the ego)
+plus ``[B]`` episode fields. Subclasses draw scenes (`reset`), step the traffic one simulation
+step (`_simulation_step`), and define the task (`_task_complete`, `_offroad`, `observe`). The
+watching and the reward are those of :class:`bida.envs.scenario.Scenario`, on tensors.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.metrics import box_clearance, count_onsets
+from bida.envs.reward import reward_terms, total_reward
+from bida.envs.scenario import KMH
+from bida.envs.world.models import MODEL, polygon_collision
+
+
+class World:
+    """Base of the batched worlds; `step` takes one meta-action per scene (``[B]`` long)."""
+
+    faster: int
+    slower: int
+
+    def __init__(self, params, batch: int, device, dtype: torch.dtype, seed: int) -> None:
+        self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype
+        self.generator = torch.Generator().manual_seed(seed)
+        self.n = params.vehicles_count + 1
+        self.target_speeds = (
+            torch.tensor(params.ego_target_speeds_kmh, dtype=dtype, device=device) * KMH
+        )
+        self._eye = torch.eye(self.n, dtype=torch.bool, device=self.device)
+        self._upper = torch.ones_like(self._eye).triu(1)
+        pairs = self._upper.nonzero(as_tuple=True)
+        scenes = torch.arange(batch, device=self.device)[:, None].expand(-1, pairs[0].numel())
+        self._all_pairs = (scenes, pairs[0].expand_as(scenes), pairs[1].expand_as(scenes))
+
+    # --- state -----------------------------------------------------------------------------
+    def _common_state(self, batch: int) -> dict[str, Tensor]:
+        """Fields every world has, zeroed, for `batch` scenes."""
+        n, f, dev = self.n, self.dtype, self.device
+        zeros = lambda dtype=f: torch.zeros(batch, n, dtype=dtype, device=dev)  # noqa: E731
+        return {
+            "x": zeros(),
+            "y": zeros(),
+            "heading": zeros(),
+            "speed": zeros(),
+            "target_speed": zeros(),
+            "delta": zeros(),
+            "crashed": zeros(torch.bool),
+            "impact": torch.zeros(batch, n, 2, dtype=f, device=dev),
+            "impacted": zeros(torch.bool),
+            "present": torch.ones(batch, n, dtype=torch.bool, device=dev),
+            "steering": zeros(),
+            "accel": zeros(),
+            "hard_braking": zeros(torch.bool),
+            "speed_index": torch.zeros(batch, dtype=torch.long, device=dev),
+            "time": torch.zeros(batch, dtype=f, device=dev),
+            "sim_time": torch.zeros(batch, dtype=f, device=dev),
+            "success": torch.zeros(batch, dtype=torch.bool, device=dev),
+            "task_time": torch.full((batch,), float("nan"), dtype=f, device=dev),
+            "invasive_actions": torch.zeros(batch, dtype=torch.long, device=dev),
+            "episode_min_distance": torch.full((batch,), float("inf"), dtype=f, device=dev),
+            "last_controls": torch.zeros(batch, 2, dtype=f, device=dev),
+        }
+
+    def _state(self, fields: dict[str, Tensor], batch: int) -> TensorDict:
+        return TensorDict(fields, batch_size=[batch], device=self.device)
+
+    def _speed_index(self, speed: Tensor) -> Tensor:
+        ts = self.target_speeds
+        x = (speed - ts[0]) / (ts[-1] - ts[0])
+        return torch.round(x * (ts.numel() - 1)).clamp(0, ts.numel() - 1).long()
+
+    def _work(self, condition: Tensor) -> bool:
+        """Whether optional work is needed: on the CPU skip it when `condition` is all false; on
+        an accelerator always do it (asking would synchronise the device)."""
+        return self.device.type != "cpu" or bool(condition.any())
+
+    # --- decisions ---------------------------------------------------------------------------
+    def _apply_speed_action(self, action: Tensor) -> None:
+        """FASTER / SLOWER: the next target speed up / down from the current speed
+        (highway-env's ``MDPVehicle``)."""
+        s = self.state
+        index = self._speed_index(s["speed"][:, 0])
+        faster, slower = action == self.faster, action == self.slower
+        index = torch.where(faster, index + 1, torch.where(slower, index - 1, s["speed_index"]))
+        changed = faster | slower
+        index = index.clamp(0, self.target_speeds.numel() - 1)
+        s["speed_index"] = torch.where(changed, index, s["speed_index"])
+        s["target_speed"][:, 0] = torch.where(
+            changed, self.target_speeds[s["speed_index"]], s["target_speed"][:, 0]
+        )
+
+    def _apply_meta_action(self, action: Tensor) -> None:
+        self._apply_speed_action(action)
+
+    def step(self, action: Tensor) -> dict[str, Tensor]:
+        """One decision in every scene; returns observation, reward, done flags and info."""
+        p, s = self.p, self.state
+        frames = p.simulation_frequency // p.policy_frequency
+        dt = 1.0 / p.simulation_frequency
+        self._apply_meta_action(action.to(self.device))
+        acc = _Accumulator(self.batch, self.dtype, self.device)
+        running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
+        for _ in range(frames):
+            self._simulation_step(dt)
+            s["sim_time"] = s["sim_time"] + dt * running
+            self._watch(acc, running)
+            running = running & ~s["crashed"][:, 0] & ~s["success"]
+        s["time"] = s["time"] + 1.0 / p.policy_frequency
+        self._end_of_decision()
+        return self._outcome(acc)
+
+    def _simulation_step(self, dt: float) -> None:
+        raise NotImplementedError
+
+    def _end_of_decision(self) -> None:
+        """Hook after the simulation steps of a decision (the T removes departed vehicles)."""
+
+    # --- physics shared by both worlds -------------------------------------------------------
+    def _apply_impacts(self) -> None:
+        """Last step's collision impulses push the vehicles apart and crash them (highway-env's
+        ``Vehicle.step``)."""
+        s = self.state
+        s["x"] = s["x"] + s["impact"][..., 0]
+        s["y"] = s["y"] + s["impact"][..., 1]
+        s["crashed"] = s["crashed"] | s["impacted"]
+        s["impact"] = torch.zeros_like(s["impact"])
+        s["impacted"] = torch.zeros_like(s["impacted"])
+
+    def _collide(self, dt: float) -> None:
+        """highway-env's ``Road.step`` collisions between vehicles: boxes that overlap crash;
+        boxes that will overlap within `dt` get half the separating translation each, applied at
+        the next step (the later pair wins, as highway-env overwrites ``impact``). On the CPU
+        only pairs passing highway-env's distance pre-check are tested; on an accelerator all."""
+        s = self.state
+        x, y, h, v = s["x"], s["y"], s["heading"], s["speed"]
+        both = s["present"][:, :, None] & s["present"][:, None] & self._upper
+        diagonal = math.hypot(MODEL.length, MODEL.width)
+        near = torch.hypot(x[:, None] - x[:, :, None], y[:, None] - y[:, :, None]) <= (
+            diagonal + v[:, :, None] * dt
+        )
+        if self.device.type == "cpu":
+            b, i, j = (both & near).nonzero(as_tuple=True)
+            valid = torch.ones_like(b, dtype=torch.bool)
+        else:
+            b, i, j = (index.flatten() for index in self._all_pairs)
+            valid = (both & near)[b, i, j]
+        velocity = torch.stack([v * torch.cos(h), v * torch.sin(h)], -1) * dt
+        intersecting, will, translation = polygon_collision(
+            (x[b, i], y[b, i], h[b, i]),
+            (x[b, j], y[b, j], h[b, j]),
+            velocity[b, i],
+            velocity[b, j],
+            MODEL.length,
+            MODEL.width,
+        )
+        hit, will = intersecting & valid, will & valid
+        crashed = torch.zeros_like(s["crashed"])
+        crashed[b, i] |= hit
+        crashed[b, j] |= hit
+        s["crashed"] = s["crashed"] | crashed
+        vehicle, partner = torch.cat([i, j]), torch.cat([j, i])
+        scene, push = torch.cat([b, b]), torch.cat([translation, -translation]) / 2
+        partner = torch.where(torch.cat([will, will]), partner, -1)
+        winner = torch.full((self.batch * self.n,), -1, dtype=torch.long, device=self.device)
+        flat = scene * self.n + vehicle
+        winner = winner.scatter_reduce(0, flat, partner, "amax")
+        chosen = (partner >= 0) & (winner[flat] == partner)
+        impact = s["impact"].reshape(-1, 2)
+        impact[flat[chosen]] = push[chosen]
+        impacted = torch.zeros(self.batch * self.n, dtype=torch.bool, device=self.device)
+        impacted[flat[chosen]] = True
+        s["impact"] = impact.reshape(self.batch, self.n, 2)
+        s["impacted"] = impacted.reshape(self.batch, self.n)
+
+    # --- watching ----------------------------------------------------------------------------
+    def _other_boxes(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Boxes (x, y, heading) ``[B, M, 3]``, sizes ``[B, M, 2]`` and presence ``[B, M]`` of
+        every road user but the ego (the T adds its pedestrians)."""
+        s = self.state
+        boxes = torch.stack([s["x"][:, 1:], s["y"][:, 1:], s["heading"][:, 1:]], -1)
+        size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
+        return boxes, size.expand(self.batch, self.n - 1, 2), s["present"][:, 1:]
+
+    def _clearance(self) -> Tensor:
+        """Gap [m] from the ego's box to the nearest other road user's (sensing range if none)."""
+        s, p = self.state, self.p
+        boxes, sizes, present = self._other_boxes()
+        far = torch.full((self.batch,), p.sensing_range, dtype=self.dtype, device=self.device)
+        if boxes.shape[1] == 0:
+            return far
+        ego_box = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0]], -1)
+        size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
+        gaps = box_clearance(ego_box, size.expand(self.batch, 2), boxes, sizes)
+        return torch.where(present, gaps, torch.full_like(gaps, float("inf"))).amin(-1)
+
+    def _caused_by_ego(self) -> Tensor:
+        raise NotImplementedError
+
+    def _offroad(self) -> Tensor:
+        raise NotImplementedError
+
+    def _task_complete(self) -> Tensor:
+        raise NotImplementedError
+
+    def _watch(self, acc: _Accumulator, running: Tensor) -> None:
+        s, p = self.state, self.p
+        clearance = self._clearance()
+        acc.min_distance = torch.where(
+            running, torch.minimum(acc.min_distance, clearance), acc.min_distance
+        )
+        s["episode_min_distance"] = torch.where(
+            running, torch.minimum(s["episode_min_distance"], clearance), s["episode_min_distance"]
+        )
+        near = torch.hypot(s["x"] - s["x"][:, :1], s["y"] - s["y"][:, :1]) <= p.interaction_radius
+        braking = (s["accel"] < 0) & near & s["present"] & ~s["crashed"] & self._caused_by_ego()
+        braking[:, 0] = False
+        hard = braking & (s["accel"] < p.invasive_decel)
+        s["invasive_actions"] = (
+            s["invasive_actions"] + count_onsets(s["hard_braking"], hard) * running
+        )
+        s["hard_braking"] = torch.where(running[:, None], hard, s["hard_braking"])
+        zero = torch.zeros_like(s["accel"])
+        live = running.to(self.dtype)
+        acc.interaction += torch.where(braking, s["accel"], zero).sum(-1) * live
+        acc.accel += s["accel"][:, 0] * live
+        acc.steering += s["steering"][:, 0] * live
+        acc.speed += s["speed"][:, 0] * live
+        acc.substeps += live
+        offroad = self._offroad()
+        acc.offroad |= offroad & running
+        s["crashed"][:, 0] |= offroad & running
+        complete = running & ~s["crashed"][:, 0] & self._task_complete()
+        s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
+        s["success"] = s["success"] | complete
+
+    def _outcome(self, acc: _Accumulator) -> dict[str, Tensor]:
+        s, p = self.state, self.p
+        n = acc.substeps.clamp(min=1)
+        controls = torch.stack([acc.accel / n, acc.steering / n], -1)
+        delta = controls - s["last_controls"]
+        s["last_controls"] = controls
+        crashed = s["crashed"][:, 0].clone()
+        terms = reward_terms(
+            p.reward,
+            collided=crashed,
+            completed=s["success"],
+            no_feasible_plan=torch.zeros_like(crashed),
+            min_distance=acc.min_distance.clamp(max=p.sensing_range),
+            offroad=acc.offroad,
+            speed=acc.speed / n,
+            target_speed=p.speed_limit,
+            delta_accel=delta[:, 0],
+            delta_steering=delta[:, 1],
+            interaction_accel=acc.interaction / n,
+        )
+        terminated = crashed | s["success"]
+        truncated = (s["time"] >= p.duration) & ~terminated
+        info = {
+            "crashed": crashed,
+            "success": s["success"].clone(),
+            "timeout": truncated,
+            "no_feasible_plan": torch.zeros_like(crashed),
+            "task_time": s["task_time"].clone(),
+            "invasive_actions": s["invasive_actions"].clone(),
+            "min_distance": acc.min_distance,
+            "episode_min_distance": s["episode_min_distance"].clone(),
+            "speed": s["speed"][:, 0].clone(),
+        }
+        info.update({f"reward_{k}": v for k, v in terms.items()})
+        return {
+            "observation": self.observe(),
+            "reward": total_reward(p.reward, terms),
+            "terminated": terminated,
+            "truncated": truncated,
+            **info,
+        }
+
+    def observe(self) -> Tensor:
+        raise NotImplementedError
+
+
+class _Accumulator:
+    """What a decision's simulation steps add up to, per scene."""
+
+    def __init__(self, batch: int, dtype: torch.dtype, device: torch.device) -> None:
+        z = lambda: torch.zeros(batch, dtype=dtype, device=device)  # noqa: E731
+        self.min_distance = torch.full((batch,), float("inf"), dtype=dtype, device=device)
+        self.interaction, self.accel, self.steering, self.speed, self.substeps = (
+            z(),
+            z(),
+            z(),
+            z(),
+            z(),
+        )
+        self.offroad = torch.zeros(batch, dtype=torch.bool, device=device)

@@ -1,0 +1,677 @@
+"""The T-intersection as a batched torch world: ``B`` scenes stepped at once.
+
+Same road (:class:`bida.envs.roads.TJunction`, its lanes as tensors), scene sampler
+(:func:`bida.envs.spawn.sample_intersection_scene`), vehicle models, priority regulation,
+pedestrians, observation, reward and metrics as
+:class:`bida.envs.intersection.TIntersectionScenario`. Vehicles drive highway-env's
+``ControlledVehicle`` along their routes (curved lanes included); their lane is highway-env's
+closest lane by position and heading; ``RegulatedRoad``'s rule (every half second: predict
+everyone 3 s ahead at constant speed along their routes, and stop the lower-priority one of each
+conflicting pair) and our crosswalk stops decide who yields. Vehicles that reach the end of their
+route leave: their column is marked absent and parked far away.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.intersection import IntersectionConfig
+from bida.envs.observation import scenario_observation
+from bida.envs.pedestrians import Pedestrian
+from bida.envs.roads import JunctionRoad, TJunction
+from bida.envs.spawn import sample_intersection_scene
+from bida.envs.traffic import YieldingVehicle
+from bida.envs.world.base import World
+from bida.envs.world.lanes import LaneTable
+from bida.envs.world.models import (
+    MODEL,
+    bicycle_step,
+    clip_actions,
+    corners_inside,
+    desired_gap,
+    idm_acceleration,
+    lane_keeping_steering,
+    rectangles_overlap,
+    wrap_to_pi,
+)
+
+SLOWER, IDLE, FASTER = range(3)
+ROUTE = 3  # lanes per route; ``route_pos == ROUTE``: the route is used up
+PARKED = 1.0e4  # where departed vehicles wait [m]
+NEIGHBOUR_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles margin [m]
+PREDICTION_TIMES = torch.arange(0.25, 3.0, 0.25).tolist()  # RegulatedRoad.is_conflict_possible
+CONFLICT_SCALE = (1.5, 0.9)  # ... its rectangles: 1.5 x length, 0.9 x width
+
+
+class IntersectionWorld(World):
+    """``B`` T-intersection scenes; `step` takes one longitudinal meta-action per scene."""
+
+    faster, slower = FASTER, SLOWER
+
+    def __init__(
+        self,
+        params: IntersectionConfig,
+        batch: int,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(params, batch, device, dtype, seed)
+        p = params
+        self.junction = TJunction(
+            p.lane_width, p.lane_width + p.corner_radius, p.arm_length, p.side_length
+        )
+        network = self.junction.network(p.speed_limit)
+        self.lanes = LaneTable(network, dtype, self.device)
+        ids = self.lanes.index
+        long = lambda rows: torch.tensor(rows, dtype=torch.long, device=self.device)  # noqa: E731
+        self.routes = long([[ids[lane] for lane in r] for r in self.junction.routes.values()])
+        self.ego_route = long([ids[lane] for lane in self.junction.ego_route])
+        nodes = sorted({node for lane in ids for node in lane[:2]})
+        self.lane_from = long([nodes.index(lane[0]) for lane in ids])
+        self.lane_to = long([nodes.index(lane[1]) for lane in ids])
+        self.next_by_road = long([self._only_successor(network, lane) for lane in ids])
+        self.crosswalks = self.junction.crosswalks(p.crosswalk_width, p.kerb_width)
+        road = JunctionRoad(network=network)
+        road.setup_crosswalks(self.crosswalks, p.pedestrian_approach_margin)
+        stops = torch.full((len(ids), len(self.crosswalks)), float("nan"), dtype=dtype)
+        for lane, entries in road.crosswalk_stops.items():
+            for cw, stop in entries:
+                stops[ids[lane], [c.name for c in self.crosswalks].index(cw.name)] = stop
+        self.stops = stops.to(self.device)
+        cw = torch.tensor(
+            [[*c.start, *c.direction, c.length, c.road_from, c.road_to] for c in self.crosswalks],
+            dtype=dtype,
+            device=self.device,
+        ).reshape(len(self.crosswalks), 7)
+        self.cw_start, self.cw_dir = cw[:, :2], cw[:, 2:4]
+        self.cw_length, self.cw_from, self.cw_to = cw[:, 4], cw[:, 5], cw[:, 6]
+        self.walkers = len(self.crosswalks) * p.pedestrians_per_crosswalk
+        self.times = torch.tensor(PREDICTION_TIMES, dtype=dtype, device=self.device)
+        self._sv = torch.ones(self.n, dtype=torch.bool, device=self.device)
+        self._sv[0] = False
+        self.state = self._empty_state()
+        self.reset()
+
+    def _only_successor(self, network, lane) -> int:
+        """The lane highway-env's ``next_lane`` falls back to past a route's end: the one lane
+        leaving the end node (the lane itself where there is none or several)."""
+        after = [
+            (lane[1], b, i)
+            for b, ls in network.graph.get(lane[1], {}).items()
+            for i, _ in enumerate(ls)
+        ]
+        return self.lanes.index[after[0] if len(after) == 1 else lane]
+
+    # --- state -----------------------------------------------------------------------------
+    def _empty_state(self, batch: int | None = None) -> TensorDict:
+        b = self.batch if batch is None else batch
+        n, m, f, dev = self.n, self.walkers, self.dtype, self.device
+        fields = self._common_state(b)
+        fields.update(
+            lane=torch.zeros(b, n, dtype=torch.long, device=dev),
+            target_lane=torch.zeros(b, n, dtype=torch.long, device=dev),
+            route=torch.zeros(b, n, ROUTE, dtype=torch.long, device=dev),
+            route_pos=torch.zeros(b, n, dtype=torch.long, device=dev),
+            yielding=torch.zeros(b, n, dtype=torch.bool, device=dev),
+            yield_to=torch.full((b, n), -1, dtype=torch.long, device=dev),
+            road_steps=torch.zeros(b, dtype=torch.long, device=dev),
+            walk_crosswalk=torch.zeros(b, m, dtype=torch.long, device=dev),
+            walk_hit=torch.zeros(b, m, dtype=torch.bool, device=dev),
+            walk_forward=torch.zeros(b, m, dtype=torch.bool, device=dev),
+            **{
+                f"walk_{key}": torch.zeros(b, m, dtype=f, device=dev)
+                for key in ("along", "speed", "wait", "x", "y", "heading", "v")
+            },
+        )
+        return self._state(fields, b)
+
+    def reset(self, mask: Tensor | None = None) -> None:
+        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
+        if mask is None:
+            mask = torch.ones(self.batch, dtype=torch.bool, device=self.device)
+        count = int(mask.sum())
+        if count == 0:
+            return
+        p, lanes = self.p, self.lanes
+        scene = sample_intersection_scene(p, self.junction, count, self.generator).to(self.device)
+        fresh = self._empty_state(count)
+        cast = lambda t: t.to(self.dtype)  # noqa: E731
+        route = torch.cat([self.ego_route.expand(count, 1, ROUTE), self.routes[scene["route"]]], 1)
+        s = torch.cat(
+            [
+                torch.full((count, 1), p.side_length - p.ego_start_distance, dtype=self.dtype),
+                cast(scene["s"]),
+            ],
+            1,
+        ).to(self.device)
+        first = route[..., 0]
+        fresh["route"] = route
+        fresh["x"], fresh["y"] = lanes.position(first, s)
+        fresh["heading"] = lanes.heading_at(first, s)
+        fresh["speed"][:, 0] = p.ego_speed_kmh / 3.6
+        fresh["speed"][:, 1:] = cast(scene["speed"])
+        index = self._speed_index(fresh["speed"][:, 0])
+        fresh["speed_index"] = index
+        fresh["target_speed"][:, 0] = self.target_speeds[index]
+        fresh["target_speed"][:, 1:] = cast(scene["desired"])
+        fresh["delta"][:, 1:] = cast(scene["delta"])
+        fresh["present"][:, 1:] = scene["present"]
+        fresh["lane"] = lanes.closest(fresh["x"], fresh["y"], fresh["heading"])
+        fresh["target_lane"] = fresh["lane"].clone()
+        self._park(fresh, ~fresh["present"])
+        walk = {key: scene[f"walk_{key}"] for key in ("crosswalk", "along", "speed", "forward")}
+        fresh["walk_crosswalk"] = walk["crosswalk"]
+        fresh["walk_along"] = cast(walk["along"])
+        fresh["walk_speed"] = cast(walk["speed"])
+        fresh["walk_v"] = cast(walk["speed"])
+        fresh["walk_forward"] = walk["forward"]
+        self._place_walkers(fresh)
+        self.state[mask] = fresh
+
+    @staticmethod
+    def _park(state: TensorDict, gone: Tensor) -> None:
+        for key, value in (("x", PARKED), ("y", PARKED), ("speed", 0.0), ("accel", 0.0)):
+            state[key] = torch.where(gone, torch.full_like(state[key], value), state[key])
+        state["steering"] = torch.where(
+            gone, torch.zeros_like(state["steering"]), state["steering"]
+        )
+
+    def _place_walkers(self, state: TensorDict) -> None:
+        cw = state["walk_crosswalk"]
+        sign = torch.where(state["walk_forward"], 1.0, -1.0).to(self.dtype)
+        state["walk_x"] = self.cw_start[cw, 0] + state["walk_along"] * self.cw_dir[cw, 0]
+        state["walk_y"] = self.cw_start[cw, 1] + state["walk_along"] * self.cw_dir[cw, 1]
+        state["walk_heading"] = torch.atan2(sign * self.cw_dir[cw, 1], sign * self.cw_dir[cw, 0])
+
+    # --- geometry ----------------------------------------------------------------------------
+    def _on_lanes(self, lane: Tensor) -> tuple[Tensor, Tensor]:
+        """(s, r) ``[B, i, j]``: vehicle j's coordinates on vehicle i's lane `lane` [B, N]."""
+        s = self.state
+        return self.lanes.local_coordinates(lane[:, :, None], s["x"][:, None], s["y"][:, None])
+
+    def _front(self, lane: Tensor) -> tuple[Tensor, Tensor]:
+        """Each vehicle's front vehicle on `lane` [B, N] (index, -1 when none) and its
+        coordinate there, as highway-env's ``Road.neighbour_vehicles``."""
+        s = self.state
+        along, across = self._on_lanes(lane)
+        own = along.diagonal(dim1=1, dim2=2)
+        on = self.lanes.on_lane(lane[:, :, None], along, across, NEIGHBOUR_MARGIN)
+        on = on & s["present"][:, None] & ~self._eye & (along >= own[..., None])
+        ahead, front = torch.where(on, along, torch.full_like(along, math.inf)).min(-1)
+        return torch.where(ahead.isfinite(), front, -1), ahead
+
+    def _lane_coordinates(self, lane: Tensor) -> tuple[Tensor, Tensor]:
+        """(s, r) [B, N] of each vehicle on its own lane `lane` [B, N]."""
+        s = self.state
+        return self.lanes.local_coordinates(lane, s["x"], s["y"])
+
+    # --- behaviour -----------------------------------------------------------------------------
+    def _follow_road(self, acting: Tensor) -> None:
+        """highway-env's ``follow_road`` + ``next_lane``: past the end of the target lane, drop
+        it from the route and take the route's next lane (or the road's only successor)."""
+        s, lanes = self.state, self.lanes
+        target, pos, route = s["target_lane"], s["route_pos"], s["route"]
+        along, _ = self._lane_coordinates(target)
+        after = acting & lanes.after_end(target, along)
+        head = route.gather(-1, pos.clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
+        pos = pos + (after & (pos < ROUTE) & (head == target)).long()
+        head = route.gather(-1, pos.clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
+        follows = (pos < ROUTE) & (self.lane_from[head] == self.lane_to[target])
+        s["route_pos"] = pos
+        s["target_lane"] = torch.where(
+            after, torch.where(follows, head, self.next_by_road[target]), target
+        )
+
+    def _steering(self) -> Tensor:
+        """highway-env's ``steering_control`` towards the target lane, curved lanes included."""
+        s, lanes = self.state, self.lanes
+        target = s["target_lane"]
+        along, lateral = self._lane_coordinates(target)
+        ahead = along + s["speed"] * MODEL.tau_pursuit
+        heading_error = wrap_to_pi(s["heading"] - lanes.heading_at(target, ahead))
+        return lane_keeping_steering(lateral, heading_error, s["speed"])
+
+    def _idm(self, front: Tensor, along: Tensor) -> Tensor:
+        """IDM towards `front` [B, N] at coordinate `along` on each vehicle's current lane
+        (highway-env measures every gap on the current lane)."""
+        s = self.state
+        own, _ = self._lane_coordinates(s["lane"])
+        gather = lambda key: s[key].gather(-1, front.clamp(min=0))  # noqa: E731
+        return idm_acceleration(
+            s["delta"],
+            s["speed"],
+            s["target_speed"].clamp(min=0).minimum(self.lanes.speed_limit[s["lane"]]),
+            along - own,
+            gather("speed"),
+            gather("heading") - s["heading"],
+            front >= 0,
+        )
+
+    def _gap_on_current_lane(self, front: Tensor) -> Tensor:
+        s = self.state
+        along, _ = self._on_lanes(s["lane"])
+        return along.gather(-1, front.clamp(min=0)[..., None]).squeeze(-1)
+
+    def _crosswalk_stop(self) -> tuple[Tensor, Tensor]:
+        """(distance to the stop line of the next occupied crosswalk on the current or next
+        lane of the route, whether there is one) [B, N], as ``JunctionRoad``."""
+        s, lanes = self.state, self.lanes
+        lane, route, pos = s["lane"], s["route"], s["route_pos"]
+        slots = torch.arange(ROUTE, device=self.device)
+        in_rest = (route == lane[..., None]) & (slots >= pos[..., None])
+        k = torch.where(in_rest.any(-1), in_rest.long().argmax(-1) + 1, pos)
+        nxt = route.gather(-1, k.clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
+        has_next = k < ROUTE
+        along, _ = self._lane_coordinates(lane)
+        occupied = self._occupied_crosswalks()  # [B, C]
+        distance = torch.stack(
+            [
+                self.stops[lane] - along[..., None],
+                lanes.length[lane][..., None] - along[..., None] + self.stops[nxt],
+            ],
+            -2,
+        )  # [B, N, 2, C]
+        valid = (
+            ~distance.isnan()
+            & (distance > -MODEL.length / 2)
+            & occupied[:, None, None, :]
+            & torch.stack([torch.ones_like(has_next), has_next], -1)[..., None]
+        )
+        flat, ok = distance.flatten(-2), valid.flatten(-2)
+        first = ok.long().argmax(-1, keepdim=True)
+        return flat.gather(-1, first).squeeze(-1).clamp(min=0), ok.any(-1)
+
+    def _occupied_crosswalks(self) -> Tensor:
+        s = self.state
+        cw = s["walk_crosswalk"]
+        along, forward = s["walk_along"], s["walk_forward"]
+        start, end, margin = self.cw_from[cw], self.cw_to[cw], self.p.pedestrian_approach_margin
+        on_road = (start <= along) & (along <= end)
+        coming = (s["walk_v"] != 0) & torch.where(
+            along < start, forward & (start - along <= margin), ~forward & (along - end <= margin)
+        )
+        busy = on_road | coming
+        onehot = torch.nn.functional.one_hot(cw, len(self.crosswalks)).bool()
+        return (onehot & busy[..., None]).any(1)
+
+    def _act(self) -> tuple[Tensor, Tensor]:
+        """Steering and acceleration of every vehicle (highway-env's ``act``)."""
+        s = self.state
+        acting = s["present"] & (~s["crashed"] | ~self._sv)
+        self._follow_road(acting)
+        steering = self._steering()
+        front, along = self._front(s["lane"])
+        accel = self._idm(front, along)
+        changing = s["lane"] != s["target_lane"]
+        if self._work(changing):
+            target_front, _ = self._front(s["target_lane"])
+            target_accel = self._idm(target_front, self._gap_on_current_lane(target_front))
+            accel = torch.where(changing, torch.minimum(accel, target_accel), accel)
+        accel = accel.clamp(-MODEL.acc_max, MODEL.acc_max)
+        distance, stop = self._crosswalk_stop()
+        if self._work(stop):
+            none = torch.full_like(front, -1)
+            free = self._idm(none, torch.zeros_like(distance))
+            standing = desired_gap(
+                s["speed"], torch.zeros_like(distance), torch.zeros_like(distance)
+            )
+            brake = (
+                free
+                - MODEL.comfort_acc_max
+                * (standing / (distance + MODEL.length).clamp(min=1e-2)) ** 2
+            )
+            accel = torch.where(
+                stop, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
+            )
+        ego_accel = MODEL.kp_a * (s["target_speed"][:, 0] - s["speed"][:, 0])
+        accel = torch.cat([ego_accel[:, None], accel[:, 1:]], dim=1)
+        accel = torch.where(s["crashed"] & self._sv, s["accel"], accel)
+        steering = torch.where(s["crashed"] & self._sv, s["steering"], steering)
+        return steering, accel
+
+    def _regulate(self) -> None:
+        """``RegulatedRoad.enforce_road_rules``: release last round's yielders (to the speed
+        limit), then make the lower-priority vehicle of each predicted conflict stop."""
+        s, lanes = self.state, self.lanes
+        release = s["yielding"]
+        s["target_speed"] = torch.where(release, lanes.speed_limit[s["lane"]], s["target_speed"])
+        s["yielding"] = torch.zeros_like(release)
+        x, y, h = self._predict()
+        length, width = MODEL.length * CONFLICT_SCALE[0], MODEL.width * CONFLICT_SCALE[1]
+        xi, yi, hi = x[:, :, None], y[:, :, None], h[:, :, None]
+        xj, yj, hj = x[:, None], y[:, None], h[:, None]
+        near = torch.hypot(xj - xi, yj - yi) <= MODEL.length
+        conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
+        both = s["present"][:, :, None] & s["present"][:, None] & ~self._eye
+        conflict = conflict & both
+        priority = lanes.priority[s["lane"]]
+        dx = s["x"][:, None] - s["x"][:, :, None]
+        dy = s["y"][:, None] - s["y"][:, :, None]
+        ahead = torch.cos(s["heading"])[..., None] * dx + torch.sin(s["heading"])[..., None] * dy
+        pi, pj = priority[:, :, None], priority[:, None]
+        first_yields = (pi < pj) | ((pi == pj) & (ahead > ahead.transpose(1, 2)))  # pair (i, j)
+        upper = torch.ones_like(self._eye).triu(1)
+        yields = conflict & torch.where(upper, first_yields, ~first_yields.transpose(1, 2))
+        yields = yields & self._sv[None, :, None]
+        new = yields.any(-1)
+        last = torch.where(yields, torch.arange(self.n, device=self.device), -1).amax(-1)
+        s["target_speed"] = torch.where(new, torch.zeros_like(s["target_speed"]), s["target_speed"])
+        s["yielding"] = new
+        s["yield_to"] = torch.where(new, last, s["yield_to"])
+
+    def _predict(self) -> tuple[Tensor, Tensor, Tensor]:
+        """``predict_trajectory_constant_speed``: positions and headings [B, N, T] along the
+        rest of each route, from the coordinate on the current lane."""
+        s, lanes = self.state, self.lanes
+        along, _ = self._lane_coordinates(s["lane"])
+        rest = torch.arange(ROUTE, device=self.device) + s["route_pos"][..., None]
+        lanes_ahead = torch.where(
+            rest < ROUTE, s["route"].gather(-1, rest.clamp(max=ROUTE - 1)), -1
+        )
+        used_up = s["route_pos"] >= ROUTE
+        lanes_ahead[..., 0] = torch.where(used_up, s["lane"], lanes_ahead[..., 0])
+        count = torch.where(used_up, 1, ROUTE - s["route_pos"])[..., None]
+        lon = along[..., None] + s["speed"][..., None] * self.times
+        k = torch.zeros_like(lon, dtype=torch.long)
+        current = lanes_ahead[..., :1].expand_as(k)
+        for _ in range(ROUTE - 1):
+            advance = (k + 1 < count) & (lon > lanes.length[current])
+            lon = lon - torch.where(advance, lanes.length[current], torch.zeros_like(lon))
+            k = k + advance.long()
+            current = lanes_ahead.gather(-1, k)
+        x, y = lanes.position(current, lon)
+        return x, y, lanes.heading_at(current, lon)
+
+    def _walk(self, dt: float) -> None:
+        """:class:`bida.envs.pedestrians.Pedestrian` ``step`` for every pedestrian."""
+        s, p = self.state, self.p
+        waiting = s["walk_wait"] > 0
+        wait = (s["walk_wait"] - dt).clamp(min=0)
+        sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
+        along = s["walk_along"] + sign * s["walk_speed"] * dt
+        cw = s["walk_crosswalk"]
+        px = self.cw_start[cw, 0] + along * self.cw_dir[cw, 0]
+        py = self.cw_start[cw, 1] + along * self.cw_dir[cw, 1]
+        slow = s["present"] & (s["speed"] < Pedestrian.STANDING_SPEED)
+        reach = (
+            math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
+        ) / 2
+        gap = torch.hypot(s["x"][:, None] - px[..., None], s["y"][:, None] - py[..., None])
+        blocked = ~waiting & ((gap < reach) & slow[:, None]).any(-1)
+        moving = ~waiting & ~blocked
+        out = moving & ((along < 0) | (along > self.cw_length[cw]))
+        low, high = p.pedestrian_wait
+        draw = low + (high - low) * torch.rand(
+            along.shape, generator=self.generator, dtype=self.dtype
+        )
+        s["walk_v"] = torch.where(
+            waiting,
+            torch.where(wait > 0, 0.0, s["walk_speed"]),
+            torch.where(moving & ~out, s["walk_speed"], 0.0),
+        )
+        s["walk_wait"] = torch.where(
+            waiting, wait, torch.where(out, draw.to(self.device), s["walk_wait"])
+        )
+        along = torch.minimum(along.clamp(min=0), self.cw_length[cw])
+        s["walk_along"] = torch.where(moving, along, s["walk_along"])
+        s["walk_forward"] = s["walk_forward"] ^ out
+        placed = s.select("walk_crosswalk", "walk_along", "walk_forward").clone()
+        self._place_walkers(placed)
+        for key in ("walk_x", "walk_y", "walk_heading"):
+            s[key] = torch.where(moving, placed[key], s[key])
+
+    def _walker_contact(self) -> tuple[Tensor, Tensor]:
+        """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""
+        s = self.state
+        reach = (
+            math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
+        ) / 2
+        xv, yv, hv = s["x"][:, :, None], s["y"][:, :, None], s["heading"][:, :, None]
+        xp, yp, hp = s["walk_x"][:, None], s["walk_y"][:, None], s["walk_heading"][:, None]
+        close = torch.hypot(xp - xv, yp - yv) <= reach
+        touch = close & rectangles_overlap(
+            xv, yv, hv, xp, yp, hp, MODEL.length, MODEL.width, (Pedestrian.LENGTH, Pedestrian.WIDTH)
+        )
+        touch = touch & s["present"][..., None]
+        return touch.any(-1), touch.any(1)
+
+    def _simulation_step(self, dt: float) -> None:
+        s, p = self.state, self.p
+        steering, accel = self._act()
+        s["road_steps"] = s["road_steps"] + 1
+        period = int(p.simulation_frequency / JunctionRoad.REGULATION_FREQUENCY)
+        regulate = s["road_steps"] % period == 0
+        if self._work(regulate):
+            before = s.select("target_speed", "yielding", "yield_to").clone()
+            self._regulate()
+            for key in ("target_speed", "yielding", "yield_to"):
+                s[key] = torch.where(regulate[:, None], s[key], before[key])
+        steering, accel = clip_actions(s["speed"], steering, accel, s["crashed"])
+        low, high = p.ego_accel_limits
+        accel = torch.cat([accel[:, :1].clamp(low, high), accel[:, 1:]], dim=1)
+        gone = ~s["present"]
+        s["steering"] = torch.where(gone, 0.0, steering)
+        s["accel"] = torch.where(gone, 0.0, accel)
+        s["x"], s["y"], s["heading"], s["speed"] = bicycle_step(
+            s["x"], s["y"], s["heading"], s["speed"], s["steering"], s["accel"], dt
+        )
+        self._apply_impacts()
+        s["lane"] = self.lanes.closest(s["x"], s["y"], s["heading"])
+        self._collide(dt)
+        self._walk(dt)
+        vehicles, walkers = self._walker_contact()
+        s["crashed"] = s["crashed"] | vehicles
+        s["walk_hit"] = s["walk_hit"] | walkers
+
+    def _end_of_decision(self) -> None:
+        """Vehicles at the end of their route leave the scene (as the scenario's)."""
+        s, lanes = self.state, self.lanes
+        along, _ = self._lane_coordinates(s["lane"])
+        done = (s["lane"] == s["route"][..., -1]) & (
+            along >= lanes.length[s["lane"]] - MODEL.length
+        )
+        gone = done & s["present"] & self._sv
+        s["present"] = s["present"] & ~gone
+        self._park(s, gone)
+
+    # --- task ----------------------------------------------------------------------------------
+    def _caused_by_ego(self) -> Tensor:
+        s = self.state
+        front, _ = self._front(s["lane"])
+        target_front, _ = self._front(s["target_lane"])
+        return (s["yielding"] & (s["yield_to"] == 0)) | (front == 0) | (target_front == 0)
+
+    def _ego_lane_coordinates(self) -> tuple[Tensor, Tensor, Tensor]:
+        s = self.state
+        lane = s["lane"][:, 0]
+        along, lateral = self.lanes.local_coordinates(lane, s["x"][:, 0], s["y"][:, 0])
+        return lane, along, lateral
+
+    def _offroad(self) -> Tensor:
+        lane, along, lateral = self._ego_lane_coordinates()
+        return ~self.lanes.on_lane(lane, along, lateral)
+
+    def _task_complete(self) -> Tensor:
+        lane, along, _ = self._ego_lane_coordinates()
+        return (lane == self.ego_route[-1]) & (along >= self.p.exit_distance)
+
+    def _other_boxes(self) -> tuple[Tensor, Tensor, Tensor]:
+        s = self.state
+        boxes, sizes, present = super()._other_boxes()
+        walkers = torch.stack([s["walk_x"], s["walk_y"], s["walk_heading"]], -1)
+        size = torch.tensor(
+            [Pedestrian.LENGTH, Pedestrian.WIDTH], dtype=self.dtype, device=self.device
+        )
+        return (
+            torch.cat([boxes, walkers], 1),
+            torch.cat([sizes, size.expand(self.batch, self.walkers, 2)], 1),
+            torch.cat([present, torch.ones_like(s["walk_hit"])], 1),
+        )
+
+    def observe(self) -> Tensor:
+        s, p, lanes = self.state, self.p, self.lanes
+        lane, along, _ = self._ego_lane_coordinates()
+        route = self.ego_route
+        on_route = route[None] == lane[:, None]
+        k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
+        before = torch.cat(
+            [torch.zeros(1, dtype=self.dtype, device=self.device), lanes.length[route].cumsum(0)]
+        )
+        route_lane = route[k]
+        route_s, _ = lanes.local_coordinates(route_lane, s["x"][:, 0], s["y"][:, 0])
+        travelled = before[k] + route_s
+        mouth = lanes.length[route[0]]
+        exit_at = before[ROUTE - 1] + p.exit_distance
+        task = torch.stack(
+            [(exit_at - travelled) / p.sensing_range, (mouth - travelled) / p.sensing_range], -1
+        )
+        heading = wrap_to_pi(s["heading"][:, 0] - lanes.heading_at(lane, along))
+        ego = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0], s["speed"][:, 0]], -1)
+        vehicles = [s[key][:, 1:] for key in ("x", "y", "heading", "speed")]
+        walkers = [s[f"walk_{key}"] for key in ("x", "y", "heading", "v")]
+        others = torch.cat(
+            [
+                torch.stack([*vehicles, torch.zeros_like(vehicles[0])], -1),
+                torch.stack([*walkers, torch.ones_like(walkers[0])], -1),
+            ],
+            1,
+        )
+        present = torch.cat([s["present"][:, 1:], torch.ones_like(s["walk_hit"])], 1)
+        return scenario_observation(p, ego, others, present, task, heading).to(torch.float32)
+
+
+# --- converters: highway-env scene <-> world state -----------------------------------------
+def _full_route(junction: TJunction, remaining: list, destination) -> list:
+    """The whole route a vehicle started on, from what is left of it (highway-env pops the
+    lanes it has finished)."""
+    for route in [junction.ego_route, *junction.routes.values()]:
+        tail = route[len(route) - len(remaining) :] if remaining else []
+        if route[-1] == destination and tail == list(remaining):
+            return list(route)
+    raise ValueError(f"no route of the T ends {remaining} at {destination}")
+
+
+def _crosswalk_index(world: IntersectionWorld, crosswalk) -> int:
+    return [cw.name for cw in world.crosswalks].index(crosswalk.name)
+
+
+def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
+    """Copy a highway-env T-intersection scene (``env.unwrapped``) into scene `index`."""
+    u = env.unwrapped
+    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+    walkers = u.road.pedestrians
+    if len(vehicles) > world.n or len(walkers) != world.walkers:
+        raise ValueError(
+            f"the scene has {len(vehicles)} vehicles and {len(walkers)} pedestrians, the world "
+            f"room for {world.n} and {world.walkers}"
+        )
+    ids, junction = world.lanes.index, world.junction
+    fresh = world._empty_state(1)[0]
+    k = len(vehicles)
+    routes, positions = [], []
+    for v in vehicles:
+        destination = junction.ego_route[-1] if v is u.vehicle else v.destination_lane
+        full = _full_route(junction, list(v.route or []), destination)
+        routes.append([ids[lane] for lane in full])
+        positions.append(ROUTE - len(v.route or []))
+    hard = getattr(u, "_hard_braking", set())
+    columns = {
+        "x": [v.position[0] for v in vehicles],
+        "y": [v.position[1] for v in vehicles],
+        "heading": [v.heading for v in vehicles],
+        "speed": [v.speed for v in vehicles],
+        "target_speed": [v.target_speed for v in vehicles],
+        "delta": [0.0] + [v.DELTA for v in vehicles[1:]],
+        "crashed": [v.crashed for v in vehicles],
+        "steering": [v.action["steering"] for v in vehicles],
+        "accel": [v.action["acceleration"] for v in vehicles],
+        "lane": [ids[v.lane_index] for v in vehicles],
+        "target_lane": [ids[v.target_lane_index] for v in vehicles],
+        "route": routes,
+        "route_pos": positions,
+        "yielding": [bool(getattr(v, "is_yielding", False)) for v in vehicles],
+        "yield_to": [
+            vehicles.index(v.yield_to) if getattr(v, "yield_to", None) in vehicles else -1
+            for v in vehicles
+        ],
+        "hard_braking": [id(v) in hard for v in vehicles],
+    }
+    for key, values in columns.items():
+        fresh[key][:k] = torch.tensor(values, dtype=fresh[key].dtype, device=world.device)
+    fresh["present"][k:] = False
+    IntersectionWorld._park(fresh, ~fresh["present"])
+    walker_columns = {
+        "crosswalk": [_crosswalk_index(world, w.crosswalk) for w in walkers],
+        "along": [w.along for w in walkers],
+        "speed": [w.walking_speed for w in walkers],
+        "forward": [w.forward for w in walkers],
+        "wait": [w.wait for w in walkers],
+        "x": [w.position[0] for w in walkers],
+        "y": [w.position[1] for w in walkers],
+        "heading": [w.heading for w in walkers],
+        "v": [w.speed for w in walkers],
+        "hit": [bool(getattr(w, "hit", False)) for w in walkers],
+    }
+    for key, values in walker_columns.items():
+        field = fresh[f"walk_{key}"]
+        fresh[f"walk_{key}"] = torch.tensor(values, dtype=field.dtype, device=world.device)
+    episode = u.episode
+    fresh["speed_index"] = int(u.vehicle.speed_index)
+    fresh["road_steps"] = int(u.road.steps)
+    fresh["time"], fresh["sim_time"] = float(u.time), float(u.sim_time)
+    fresh["success"], fresh["task_time"] = bool(episode.success), float(episode.task_time)
+    fresh["invasive_actions"] = int(episode.invasive_actions)
+    fresh["episode_min_distance"] = float(episode.min_distance)
+    world.state[index] = fresh
+
+
+def write_scene(world: IntersectionWorld, env, index: int = 0) -> None:
+    """Put scene `index` of `world` into a highway-env T-intersection scenario (its surrounding
+    vehicles are rebuilt; it must have as many pedestrians)."""
+    u = env.unwrapped
+    s = world.state[index].to("cpu")
+    names = {i: lane for lane, i in world.lanes.index.items()}
+    walkers = u.road.pedestrians
+    if len(walkers) != world.walkers:
+        raise ValueError(f"the scene has {len(walkers)} pedestrians, the world {world.walkers}")
+    ego = u.vehicle
+    vehicles = [ego]
+    for i in range(1, world.n):
+        if bool(s["present"][i]):
+            vehicles.append(YieldingVehicle(u.road, [0.0, 0.0]))
+    columns = [i for i in range(world.n) if bool(s["present"][i])]
+    for v, i in zip(vehicles, columns, strict=True):
+        route = [names[int(lane)] for lane in s["route"][i]]
+        v.position = torch.stack([s["x"][i], s["y"][i]]).double().numpy()
+        v.heading, v.speed = float(s["heading"][i]), float(s["speed"][i])
+        v.target_speed = float(s["target_speed"][i])
+        v.crashed = bool(s["crashed"][i])
+        v.route = route[int(s["route_pos"][i]) :]
+        v.lane_index = names[int(s["lane"][i])]
+        v.lane = u.road.network.get_lane(v.lane_index)
+        v.target_lane_index = names[int(s["target_lane"][i])]
+        v.action = {"steering": float(s["steering"][i]), "acceleration": float(s["accel"][i])}
+        if v is not ego:
+            v.DELTA = float(s["delta"][i])
+            v.enable_lane_change = False
+            v.destination_lane = route[-1]
+            v.is_yielding = bool(s["yielding"][i])
+            v.yield_timer = 0
+    for v, i in zip(vehicles, columns, strict=True):
+        partner = int(s["yield_to"][i])
+        if partner in columns:
+            v.yield_to = vehicles[columns.index(partner)]
+    u.road.vehicles = vehicles
+    for w, j in zip(walkers, range(world.walkers), strict=True):
+        w.crosswalk = u.crosswalks[int(s["walk_crosswalk"][j])]
+        w.along, w.walking_speed = float(s["walk_along"][j]), float(s["walk_speed"][j])
+        w.forward, w.wait = bool(s["walk_forward"][j]), float(s["walk_wait"][j])
+        w.position = torch.stack([s["walk_x"][j], s["walk_y"][j]]).double().numpy()
+        w.heading, w.speed = float(s["walk_heading"][j]), float(s["walk_v"][j])
+    ego.speed_index = int(s["speed_index"])
+    u.road.steps = int(s["road_steps"])

@@ -1,0 +1,111 @@
+"""A highway-env road network as tensors: straight and circular lanes, vectorised.
+
+Lanes are numbered in the network's iteration order (the order highway-env's
+``get_closest_lane_index`` scans them, so ties resolve alike). Every function takes lane ids
+and positions of any matching batch shape; the formulas are those of ``StraightLane`` and
+``CircularLane``.
+"""
+
+from __future__ import annotations
+
+import torch
+from highway_env.road.lane import AbstractLane, CircularLane, StraightLane
+from highway_env.road.road import RoadNetwork
+from torch import Tensor
+
+from bida.envs.world.models import wrap_to_pi
+
+LANE_LENGTH_MARGIN = AbstractLane.VEHICLE_LENGTH  # highway-env's on-lane / after-end margin [m]
+
+
+class LaneTable:
+    """Parameters of every lane of `network` as ``[L]`` tensors; ``index[(from, to, id)]`` is a
+    lane's id."""
+
+    def __init__(self, network: RoadNetwork, dtype: torch.dtype, device: torch.device) -> None:
+        self.index: dict[tuple[str, str, int], int] = {}
+        rows = []
+        for a, ends in network.graph.items():
+            for b, lanes in ends.items():
+                for i, lane in enumerate(lanes):
+                    self.index[(a, b, i)] = len(rows)
+                    rows.append(_lane_row(lane))
+        table = torch.tensor(rows, dtype=dtype, device=device)
+        (
+            self.is_arc,
+            self.start_x,
+            self.start_y,
+            self.dir_x,
+            self.dir_y,
+            self.radius,
+            self.phase,
+            self.sense,
+            self.length,
+            self.width,
+            self.priority,
+            self.speed_limit,
+        ) = table.unbind(-1)
+        self.is_arc = self.is_arc.bool()
+        self.heading0 = torch.atan2(self.dir_y, self.dir_x)
+        self.count = len(rows)
+
+    def local_coordinates(self, lane: Tensor, x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
+        """(longitudinal, lateral) of points (x, y) in lanes `lane` (broadcast)."""
+        dx, dy = x - self.start_x[lane], y - self.start_y[lane]
+        ux, uy = self.dir_x[lane], self.dir_y[lane]
+        straight_s, straight_r = dx * ux + dy * uy, -dx * uy + dy * ux
+        phase, sense, radius = self.phase[lane], self.sense[lane], self.radius[lane]
+        phi = phase + wrap_to_pi(torch.atan2(dy, dx) - phase)
+        arc_s = sense * (phi - phase) * radius
+        arc_r = sense * (radius - torch.hypot(dx, dy))
+        arc = self.is_arc[lane]
+        return torch.where(arc, arc_s, straight_s), torch.where(arc, arc_r, straight_r)
+
+    def position(self, lane: Tensor, s: Tensor, lateral: Tensor | float = 0.0):
+        """World (x, y) of lane coordinates."""
+        ux, uy = self.dir_x[lane], self.dir_y[lane]
+        sx = self.start_x[lane] + s * ux - lateral * uy
+        sy = self.start_y[lane] + s * uy + lateral * ux
+        phi = self.sense[lane] * s / self.radius[lane].clamp(min=1e-9) + self.phase[lane]
+        reach = self.radius[lane] - lateral * self.sense[lane]
+        ax = self.start_x[lane] + reach * torch.cos(phi)
+        ay = self.start_y[lane] + reach * torch.sin(phi)
+        arc = self.is_arc[lane]
+        return torch.where(arc, ax, sx), torch.where(arc, ay, sy)
+
+    def heading_at(self, lane: Tensor, s: Tensor) -> Tensor:
+        phi = self.sense[lane] * s / self.radius[lane].clamp(min=1e-9) + self.phase[lane]
+        arc_heading = phi + torch.pi / 2 * self.sense[lane]
+        return torch.where(self.is_arc[lane], arc_heading, self.heading0[lane].expand_as(s))
+
+    def on_lane(self, lane: Tensor, s: Tensor, r: Tensor, margin: float = 0.0) -> Tensor:
+        return (
+            (r.abs() <= self.width[lane] / 2 + margin)
+            & (s >= -LANE_LENGTH_MARGIN)
+            & (s < self.length[lane] + LANE_LENGTH_MARGIN)
+        )
+
+    def after_end(self, lane: Tensor, s: Tensor) -> Tensor:
+        return s > self.length[lane] - LANE_LENGTH_MARGIN / 2
+
+    def closest(self, x: Tensor, y: Tensor, heading: Tensor) -> Tensor:
+        """highway-env's ``get_closest_lane_index``: the lane minimising |lateral| + distance
+        beyond its ends + |heading error| (first lane on ties)."""
+        lanes = torch.arange(self.count, device=x.device)
+        s, r = self.local_coordinates(lanes, x[..., None], y[..., None])
+        angle = wrap_to_pi(heading[..., None] - self.heading_at(lanes, s)).abs()
+        beyond = (s - self.length).clamp(min=0) + (-s).clamp(min=0)
+        return (r.abs() + beyond + angle).argmin(-1)
+
+
+def _lane_row(lane) -> list[float]:
+    """``[is_arc, start/centre x, y, direction x, y, radius, start phase, sense, length, width,
+    priority, speed limit]``."""
+    common = [lane.length, lane.width, lane.priority, lane.speed_limit]
+    if isinstance(lane, CircularLane):
+        cx, cy = lane.center
+        return [1.0, cx, cy, 1.0, 0.0, lane.radius, lane.start_phase, lane.direction, *common]
+    if isinstance(lane, StraightLane):
+        (sx, sy), (ux, uy) = lane.start, lane.direction
+        return [0.0, sx, sy, ux, uy, 1.0, 0.0, 1.0, *common]
+    raise TypeError(f"no tensor form for {type(lane).__name__}")

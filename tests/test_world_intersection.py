@@ -1,0 +1,166 @@
+"""The batched torch T-intersection against highway-env itself, from the same converted scenes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+import bida.envs  # noqa: F401
+from bida.config import compose
+from bida.envs import make_env
+from bida.envs.intersection import IntersectionConfig
+from bida.envs.world.intersection import IntersectionWorld, load_scene, write_scene
+
+# float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
+# controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of
+# seconds: the tolerances leave room for that, far below anything a metric could notice.
+POSITION_TOL, SPEED_TOL = 1e-3, 1e-3
+
+
+def twin(seed: int, **config):
+    env = gym.make("bida/t-intersection-v0", config={"vehicles_count": 10, **config})
+    env.reset(seed=seed)
+    world = IntersectionWorld(env.unwrapped.params, batch=1, dtype=torch.float64)
+    load_scene(world, env)
+    return env, world
+
+
+def road_users(env, world):
+    """(reference, ours): rows x, y, speed of every vehicle present, then every pedestrian."""
+    u = env.unwrapped
+    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+    rows = [[*v.position, v.speed] for v in vehicles]
+    rows += [[*w.position, w.speed] for w in u.road.pedestrians]
+    s = world.state
+    present = s["present"][0]
+    ours = torch.cat(
+        [
+            torch.stack([s["x"][0], s["y"][0], s["speed"][0]], -1)[present],
+            torch.stack([s["walk_x"][0], s["walk_y"][0], s["walk_v"][0]], -1),
+        ]
+    )
+    return np.array(rows), ours.numpy()
+
+
+def play(env, world, actions):
+    """Step both with the same actions; yield (info, world outcome) while both run."""
+    for action in actions:
+        _, reward, terminated, truncated, info = env.step(action)
+        out = world.step(torch.tensor([action]))
+        assert bool(out["terminated"][0]) == terminated
+        assert reward == pytest.approx(float(out["reward"][0]), abs=1e-6)
+        yield info, out
+        if terminated or truncated:
+            return
+
+
+def test_traffic_and_pedestrians_agree_with_highway_env_for_five_seconds():
+    yielded = turned = 0
+    for seed in range(4):
+        env, world = twin(seed)
+        rng = np.random.default_rng(seed)
+        actions = rng.choice(3, size=10, p=[0.2, 0.3, 0.5]).tolist()  # 5 s
+        for _, out in play(env, world, actions):
+            if out["terminated"][0]:
+                break  # highway-env stops mid-decision there; the world finishes it
+            reference, ours = road_users(env, world)
+            assert reference.shape == ours.shape
+            assert np.abs(reference[:, :2] - ours[:, :2]).max() < POSITION_TOL
+            assert np.abs(reference[:, 2] - ours[:, 2]).max() < SPEED_TOL
+            yielded += int(world.state["yielding"].sum())
+            turned += int((world.lanes.is_arc[world.state["lane"]] & world.state["present"]).sum())
+    assert yielded > 0 and turned > 0  # priority yielding and curved lanes were exercised
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_collisions_invasive_actions_and_successes_agree(seed):
+    env, world = twin(seed)
+    rng = np.random.default_rng(seed)
+    actions = rng.choice(3, size=60, p=[0.2, 0.3, 0.5]).tolist()
+    *_, (info, out) = play(env, world, actions)
+    assert int(out["invasive_actions"][0]) == info["invasive_actions"]
+    assert bool(out["crashed"][0]) == info["crashed"]
+    assert bool(out["success"][0]) == info["success"]
+
+
+def test_a_world_scene_replays_in_highway_env():
+    world = IntersectionWorld(IntersectionConfig(vehicles_count=8), batch=3, dtype=torch.float64)
+    for action in [1, 2, 2]:
+        world.step(torch.full((3,), action))
+    env = gym.make("bida/t-intersection-v0", config={"vehicles_count": 8})
+    env.reset(seed=0)
+    write_scene(world, env, index=2)
+    for action in [2, 1]:
+        env.step(action)
+        world.step(torch.full((3,), action))
+    reference, _ = road_users(env, world)
+    s = world.state
+    present = s["present"][2]
+    ours = torch.cat(
+        [
+            torch.stack([s["x"][2], s["y"][2]], -1)[present],
+            torch.stack([s["walk_x"][2], s["walk_y"][2]], -1),
+        ]
+    ).numpy()
+    assert np.abs(reference[:, :2] - ours).max() < POSITION_TOL
+
+
+def test_scene_distribution_is_shared_with_highway_env():
+    cfg = IntersectionConfig(vehicles_count=10)
+    world = IntersectionWorld(cfg, batch=512, seed=0)
+    s = world.state
+    present = s["present"][:, 1:]
+    assert present.float().mean() > 0.9
+    desired = s["target_speed"][:, 1:][present] * 3.6
+    assert desired.min() >= 30 and desired.max() <= 60
+    ego_lane = world.lanes.index[world.junction.ego_route[0]]
+    assert (s["lane"][:, 0] == ego_lane).all()
+    first = s["route"][:, 1:, 0]
+    along, _ = world.lanes.local_coordinates(first, s["x"][:, 1:], s["y"][:, 1:])
+    to_mouth = world.lanes.length[first] - along
+    assert to_mouth[present].min() >= cfg.spawn_range[0] - 1e-3
+    # one draw from highway-env's scenario: its vehicles follow the same routes and ranges
+    env = gym.make("bida/t-intersection-v0", config={"vehicles_count": 10})
+    env.reset(seed=0)
+    speeds = [v.target_speed * 3.6 for v in env.unwrapped.road.vehicles[1:]]
+    assert min(speeds) >= 30 and max(speeds) <= 60
+
+
+def test_torchrl_intersection_world_env_auto_resets_and_is_seeded():
+    cfg = compose(["env=intersection", "env.backend=torch", "env.vehicles_count=6"])
+    env = make_env(cfg, num_envs=8, seed=3)
+    check_env_specs(env)
+    assert env.action_spec.shape == (8, 3)
+    rollouts = []
+    for _ in range(2):
+        env = make_env(cfg, num_envs=8, seed=3)
+        torch.manual_seed(0)
+        rollouts.append(env.rollout(40, break_when_any_done=False))
+    td = rollouts[0]
+    assert td["next", "done"].sum() > 0
+    torch.testing.assert_close(td["next", "reward"], rollouts[1]["next", "reward"])
+
+
+def test_world_batches_are_independent():
+    cfg = IntersectionConfig(vehicles_count=8)
+    world = IntersectionWorld(cfg, batch=4, dtype=torch.float64, seed=1)
+    single = IntersectionWorld(cfg, batch=1, dtype=torch.float64)
+    single.state[0] = world.state[2].clone()
+    for action in [2, 2, 1, 0, 2]:
+        world.step(torch.full((4,), action))
+        single.step(torch.tensor([action]))
+    torch.testing.assert_close(single.state["x"][0], world.state["x"][2])
+    torch.testing.assert_close(single.state["walk_x"][0], world.state["walk_x"][2])
+
+
+def test_observations_agree_with_highway_env():
+    env, world = twin(3)
+    for action in [2, 1, 2, 2]:
+        obs, _, terminated, _, _ = env.step(action)
+        world.step(torch.tensor([action]))
+        if terminated:
+            break
+        np.testing.assert_allclose(world.observe()[0].numpy(), obs, atol=1e-5)
