@@ -1,4 +1,5 @@
-"""The batched tree search: hand-built tensor MDPs with known values, and the highway model."""
+"""The batched tree search: hand-built tensor MDPs with known values, waves of walkers, and the
+constant-velocity models of the highway and the T-intersection."""
 
 from __future__ import annotations
 
@@ -11,12 +12,15 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from bida.envs.highway import HighwayConfig
+from bida.envs.intersection import IntersectionConfig
 from bida.envs.observation import FEATURES
+from bida.envs.world import intersection as junction
 from bida.envs.world.highway import IDLE, LANE_LEFT, LANE_RIGHT, SLOWER, HighwayWorld
+from bida.envs.world.intersection import IntersectionWorld
 from bida.errors import ConfigError
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.networks import NetworkSpec
-from bida.search import HighwayModel, SearchConfig, Step, search
+from bida.search import HighwayModel, IntersectionModel, Root, SearchConfig, Step, search
 
 CONF = Path(__file__).resolve().parents[1] / "conf" / "search" / "default.yaml"
 
@@ -24,22 +28,23 @@ CONF = Path(__file__).resolve().parents[1] / "conf" / "search" / "default.yaml"
 class TableMDP:
     """A deterministic MDP given as tables: ``next_state[s, a]``, ``reward[s, a]``,
     ``terminal[s]``; the observation is the one-hot state, so a value / prior function is a
-    table lookup ``observation @ table``."""
+    table lookup ``observation @ table``. No context."""
 
     def __init__(self, next_state: torch.Tensor, reward: torch.Tensor, terminal: torch.Tensor):
         self.next_state, self.reward, self.terminal = next_state, reward, terminal
         self.n_states, self.n_actions = next_state.shape
 
-    def root(self, states: list[int]) -> TensorDict:
-        return TensorDict({"s": torch.tensor(states)}, batch_size=[len(states)])
+    def root(self, states: list[int]) -> Root:
+        b = [len(states)]
+        return Root(TensorDict({}, batch_size=b), TensorDict({"s": torch.tensor(states)}, b))
 
-    def observe(self, state: TensorDict) -> torch.Tensor:
+    def observe(self, context: TensorDict, state: TensorDict) -> torch.Tensor:
         return torch.nn.functional.one_hot(state["s"], self.n_states).double()
 
-    def step(self, state: TensorDict, action: torch.Tensor) -> Step:
+    def step(self, context: TensorDict, state: TensorDict, action: torch.Tensor) -> Step:
         s, nxt = state["s"], self.next_state[state["s"], action]
         out = TensorDict({"s": nxt}, batch_size=state.batch_size)
-        return Step(out, self.reward[s, action], self.terminal[nxt], self.observe(out))
+        return Step(out, self.reward[s, action], self.terminal[nxt], self.observe(context, out))
 
 
 def tree_mdp(actions: int, depth: int, seed: int = 0) -> TableMDP:
@@ -65,15 +70,16 @@ def optimal_root_q(mdp: TableMDP, gamma: float) -> torch.Tensor:
 
 
 def zero_value(observation: torch.Tensor) -> torch.Tensor:
-    return torch.zeros(observation.shape[0], dtype=observation.dtype)
+    return torch.zeros(observation.shape[:-1], dtype=observation.dtype)
 
 
 def uniform_prior(actions: int):
-    return lambda observation: torch.full((observation.shape[0], actions), 1.0 / actions)
+    return lambda observation: torch.full((*observation.shape[:-1], actions), 1.0 / actions)
 
 
+@pytest.mark.parametrize("parallel", [1, 16])
 @pytest.mark.parametrize("method", ["bida", "mcts"])
-def test_root_q_converges_to_the_optimal_values(method):
+def test_root_q_converges_to_the_optimal_values(method, parallel):
     """Q is a mean of returns of real paths (rewards >= 0, leaf value 0): a lower bound of Q*
     that rises to it as the search settles on the best path, first for the best action."""
     mdp = tree_mdp(actions=3, depth=3)
@@ -82,7 +88,9 @@ def test_root_q_converges_to_the_optimal_values(method):
     best = int(truth.argmax())
     errors = []
     for budget in (100, 1000, 2000):
-        config = SearchConfig(method=method, simulations=budget, max_depth=3, gamma=gamma)
+        config = SearchConfig(
+            method=method, simulations=budget, parallel=parallel, max_depth=3, gamma=gamma
+        )
         result = search(mdp, mdp.root([0]), config, uniform_prior(3), zero_value)
         q, visited = result.tree.q[0, 0], result.tree.child_visits[0, 0] > 0
         assert (q[visited] <= truth[visited] + 1e-9).all()
@@ -92,7 +100,8 @@ def test_root_q_converges_to_the_optimal_values(method):
     assert errors[2] < 0.15 * truth[best]
 
 
-def test_perfect_value_depth_one_picks_the_optimal_action():
+@pytest.mark.parametrize("parallel", [1, 4])
+def test_perfect_value_depth_one_picks_the_optimal_action(parallel):
     # greedy on the immediate reward picks action 0; with V* action 1 is best; the prior leans
     # to action 0
     gamma = 0.9
@@ -101,7 +110,7 @@ def test_perfect_value_depth_one_picks_the_optimal_action():
     mdp = TableMDP(next_state, reward, torch.zeros(5, dtype=torch.bool))
     v_star = torch.tensor([0.0, 0.0, 2.0, 0.4, 1.2], dtype=torch.float64)
     prior_table = torch.tensor([[0.4, 0.2, 0.2, 0.2]] * 5, dtype=torch.float64)
-    config = SearchConfig(simulations=20, max_depth=1, gamma=gamma)
+    config = SearchConfig(simulations=20, parallel=parallel, max_depth=1, gamma=gamma)
     result = search(mdp, mdp.root([0]), config, lambda o: o @ prior_table, lambda o: o @ v_star)
     q, visits = result.tree.q[0, 0], result.tree.child_visits[0, 0]
     expected = reward[0] + gamma * v_star[1:]
@@ -112,15 +121,16 @@ def test_perfect_value_depth_one_picks_the_optimal_action():
     assert float(visits.sum()) == config.simulations
 
 
-def test_terminal_leaves_back_up_zero_not_the_value_function():
+@pytest.mark.parametrize("parallel", [1, 16])
+def test_terminal_leaves_back_up_zero_not_the_value_function(parallel):
     # action 0 ends the episode (reward -1); the value function says 100 everywhere, which is
     # exact in state 2 (reward 10 forever at gamma 0.9)
     reward = torch.tensor([[-1.0, 0.5], [0.0, 0.0], [10.0, 10.0]], dtype=torch.float64)
     next_state = torch.tensor([[1, 2], [1, 1], [2, 2]])
     mdp = TableMDP(next_state, reward, torch.tensor([False, True, False]))
     gamma = 0.9
-    config = SearchConfig(simulations=30, max_depth=4, gamma=gamma, c=50.0)
-    hundred = lambda o: torch.full((o.shape[0],), 100.0, dtype=o.dtype)  # noqa: E731
+    config = SearchConfig(simulations=30, parallel=parallel, max_depth=4, gamma=gamma, c=50.0)
+    hundred = lambda o: torch.full(o.shape[:-1], 100.0, dtype=o.dtype)  # noqa: E731
     tree = search(mdp, mdp.root([0]), config, uniform_prior(2), hundred).tree
     assert float(tree.child_visits[0, 0, 0]) > 1  # the terminal edge was backed up repeatedly
     assert float(tree.q[0, 0, 0]) == -1.0
@@ -132,44 +142,171 @@ def test_terminal_leaves_back_up_zero_not_the_value_function():
     assert not tree.terminal[0, parents].any()  # nothing is expanded below a terminal node
 
 
-# --- the highway model -------------------------------------------------------------------------
-def highway_nets(params: HighwayConfig, model: HighwayModel, root: TensorDict, seed: int = 0):
+@pytest.mark.parametrize("method", ["bida", "mcts"])
+def test_a_wave_spreads_its_walkers_by_virtual_loss_within_the_budget(method):
+    """One wave of as many walkers as actions from a fresh root tries every action once; a
+    budget that is no multiple of the wave is still spent exactly."""
+    mdp = tree_mdp(actions=4, depth=3)
+    first = SearchConfig(method=method, simulations=4, parallel=4, max_depth=3)
+    tree = search(mdp, mdp.root([0]), first, uniform_prior(4), zero_value).tree
+    assert torch.equal(tree.child_visits[0, 0], torch.ones(4, dtype=tree.child_visits.dtype))
+    assert int(tree.n_nodes[0]) == 5
+    config = replace(first, simulations=23, parallel=5)
+    tree = search(mdp, mdp.root([0]), config, uniform_prior(4), zero_value).tree
+    assert float(tree.child_visits[0, 0].sum()) == 23
+    size = int(tree.n_nodes[0])
+    assert size <= 24 and (tree.parent[0, 1:size] >= 0).all()
+
+
+# --- the scenario models -----------------------------------------------------------------------
+def nets(model, root: Root, seed: int = 0):
     """Untrained policy and value networks of the default shape (real modules)."""
     torch.manual_seed(seed)
-    obs_shape = tuple(model.observe(root).shape[1:])
+    obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
     spec = NetworkSpec(obs_shape, model.n_actions, (256, 256))
     return PolicyNet(spec).eval(), StateValueNet(spec).eval()
 
 
-def test_highway_model_steps_the_ego_and_keeps_the_others_at_constant_velocity():
+def moved_by_constant_velocity(world, t: float) -> None:
+    """Every road user but the ego (and pedestrians) moved t seconds at constant velocity."""
+    s = world.state
+    prefixes = ["", "walk_"] if "walk_x" in s.keys() else [""]
+    for prefix in prefixes:
+        speed = s[f"{prefix}speed" if not prefix else "walk_v"]
+        heading = s[f"{prefix}heading"]
+        sl = slice(1, None) if not prefix else slice(None)
+        s[f"{prefix}x"][:, sl] += (speed * torch.cos(heading) * t)[:, sl]
+        s[f"{prefix}y"][:, sl] += (speed * torch.sin(heading) * t)[:, sl]
+
+
+SCENES = {
+    "highway": (HighwayWorld, HighwayModel, HighwayConfig(vehicles_count=6), [LANE_LEFT, IDLE]),
+    "intersection": (
+        IntersectionWorld,
+        IntersectionModel,
+        IntersectionConfig(),
+        [junction.FASTER, junction.SLOWER],
+    ),
+}
+
+
+@pytest.mark.parametrize("scenario", SCENES)
+def test_at_the_world_step_the_model_moves_the_ego_as_the_world(scenario):
+    """With dt the world's own step the ego's equations are the world's: same ego after each
+    of three decisions, and the input state is left as it was."""
+    world_class, model_class, params, actions = SCENES[scenario]
+    world = world_class(params, batch=2, seed=3)
+    model = model_class(world, dt=1.0 / params.simulation_frequency)
+    root = model.root(world)
+    state, action = root.state[:, None], torch.tensor(actions)
+    for _ in range(3):
+        out = model.step(root.context, state, action[:, None])
+        assert not world.step(action)["terminated"].any()
+        for key in ("x", "y", "heading", "speed"):
+            assert torch.allclose(out.state[key][:, 0], world.state[key][:, 0], atol=1e-4), key
+        state = out.state
+    assert torch.equal(root.state["x"], model.root(world_class(params, 2, seed=3)).state["x"])
+    assert out.reward.shape == out.terminal.shape == (2, 1)
+
+
+@pytest.mark.parametrize("scenario", SCENES)
+def test_the_others_keep_their_velocity_in_the_models_observation(scenario):
+    """The observation of a node 1.5 s below the root is the world's observation of the scene
+    with the ego there and everyone else moved 1.5 s at constant velocity."""
+    world_class, model_class, params, actions = SCENES[scenario]
+    world = world_class(params, batch=2, seed=4)
+    model = model_class(world, dt=0.125)
+    root = model.root(world)
+    state = root.state[:, None]
+    for _ in range(3):
+        state = model.step(root.context, state, torch.tensor(actions)[:, None]).state
+    assert torch.allclose(state["time"], torch.full_like(state["time"], 1.5))
+    observation = model.observe(root.context, state)
+    moved_by_constant_velocity(world, 1.5)
+    for key in ("x", "y", "heading", "speed"):
+        world.state[key][:, 0] = state[key][:, 0]
+    assert observation.shape == (2, 1, params.observed_objects + 1, len(FEATURES))
+    assert torch.allclose(observation[:, 0], world.observe(), atol=1e-5)
+
+
+def test_highway_lane_change_and_speed_meta_actions_set_the_ego_targets():
     params = HighwayConfig(vehicles_count=5)
     world = HighwayWorld(params, batch=2, seed=3)
-    model = HighwayModel(params, dt=0.1)
+    model = HighwayModel(world, dt=0.125)
     root = model.root(world)
-    out = model.step(root, torch.tensor([LANE_LEFT, IDLE]))
-    interval = 1.0 / params.policy_frequency
-    s0, s1 = root, out.state
-    expected_x = s0["x"][:, 1:] + s0["speed"][:, 1:] * torch.cos(s0["heading"][:, 1:]) * interval
-    assert torch.allclose(s1["x"][:, 1:], expected_x, atol=1e-3)
-    assert torch.equal(s1["speed"][:, 1:], s0["speed"][:, 1:])
-    assert int(s1["target_lane"][0, 0]) == max(int(s0["target_lane"][0, 0]) - 1, 0)
-    assert out.observation.shape == (2, params.observed_objects + 1, len(FEATURES))
-    assert torch.equal(root["x"], model.root(world)["x"])  # the input was not modified
-    assert out.reward.shape == out.terminal.shape == (2,)
+    out = model.step(root.context, root.state[:, None], torch.tensor([[LANE_LEFT], [SLOWER]]))
+    lane = root.state["target_lane"]
+    assert int(out.state["target_lane"][0, 0]) == max(int(lane[0]) - 1, 0)
+    assert int(out.state["target_lane"][1, 0]) == int(lane[1])
+    assert float(out.state["target_speed"][1, 0]) < float(root.state["target_speed"][1])
+
+
+def junction_scene(sv_x: float, sv_speed: float = 12.0) -> IntersectionWorld:
+    """The ego 8 m before the side road's mouth at 20 km/h; one eastbound vehicle at x = sv_x
+    on the lane the ego's left turn crosses (from sv_x = -30 at 12 m/s it reaches the ego's path
+    when the ego does under IDLE or FASTER); pedestrians far away."""
+    world = IntersectionWorld(IntersectionConfig(vehicles_count=1), batch=1)
+    s = world.state
+    s["y"][0, 0] = 17.5
+    s["x"][0, 1], s["y"][0, 1], s["heading"][0, 1] = sv_x, 1.75, 0.0
+    s["speed"][0, 1] = sv_speed
+    s["present"][0, 1] = True
+    for key, value in (("walk_x", 1e4), ("walk_y", 1e4), ("walk_v", 0.0)):
+        s[key] = torch.full_like(s[key], value)
+    return world
+
+
+def test_crossing_the_oncoming_vehicle_is_a_terminal_collision():
+    world = junction_scene(sv_x=-30.0)
+    model = IntersectionModel(world, dt=0.125)
+    root = model.root(world)
+    state, crashed = root.state[:, None], []
+    for _ in range(6):
+        out = model.step(root.context, state, torch.tensor([[junction.FASTER]]))
+        crashed.append(bool(out.terminal))
+        state = out.state
+        if crashed[-1]:
+            break
+    assert crashed[-1] and not any(crashed[:-1])
+    assert float(out.reward) < world.p.reward.collision_value * world.p.reward.success + 1
+    free = model.root(junction_scene(sv_x=-150.0))
+    state = free.state[:, None]
+    for _ in range(6):
+        out = model.step(free.context, state, torch.tensor([[junction.FASTER]]))
+        assert not bool(out.terminal)
+        state = out.state
+
+
+@pytest.mark.parametrize("method", ["bida", "mcts"])
+def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(method):
+    """bida with untrained networks, mcts with rollouts: the first decision is not FASTER (the
+    action whose return is the lowest, as it collides), and closed loop in the world (the
+    vehicle has priority and keeps going) the ego does not collide in the next 3 s."""
+    world = junction_scene(sv_x=-30.0)
+    config = replace(SearchConfig(), method=method, simulations=60, rollout_horizon=2)
+    model = IntersectionModel(world, dt=config.model_dt)
+    prior, value = nets(model, model.root(world))
+    first = search(model, model.root(world), config, prior, value)
+    assert int(first.action) != junction.FASTER
+    assert int(first.tree.q[0, 0].argmin()) == junction.FASTER
+    for decision in range(6):
+        action = search(model, model.root(world), config, prior, value, seed=decision).action
+        out = world.step(action)
+        assert not bool(out["crashed"][0]), f"collision at decision {decision}"
 
 
 @pytest.mark.parametrize("method", ["bida", "mcts"])
 def test_batched_search_equals_single_root_searches(method):
     params = HighwayConfig(vehicles_count=6)
     world = HighwayWorld(params, batch=3, seed=1)
-    model = HighwayModel(params, dt=0.1)
-    config = SearchConfig(method=method, simulations=25, max_depth=4, rollout_horizon=2)
+    model = HighwayModel(world, dt=0.125)
+    config = SearchConfig(method=method, simulations=25, parallel=4, max_depth=4, rollout_horizon=2)
     root = model.root(world)
-    prior, value = highway_nets(params, model, root)
+    prior, value = nets(model, root)
     seeds = torch.tensor([11, 12, 13])
     batched = search(model, root, config, prior, value, seed=seeds)
     for i in range(3):
-        single = search(model, root[i : i + 1], config, prior, value, seed=seeds[i : i + 1])
+        single = search(model, model.root(world, i), config, prior, value, seed=seeds[i : i + 1])
         assert torch.equal(single.action, batched.action[i : i + 1])
         for key in ("parent", "action", "child_visits", "n_nodes"):
             assert torch.equal(getattr(single.tree, key)[0], getattr(batched.tree, key)[i]), key
@@ -203,8 +340,8 @@ def test_a_standing_leader_makes_both_searches_change_right_or_brake(method):
     traffic) the ego does not collide in the 2 s it would take to reach it."""
     params, world = blocked_scene()
     config = replace(SearchConfig(), method=method, simulations=40, rollout_horizon=2)
-    model = HighwayModel(params, dt=config.model_dt)
-    prior, value = highway_nets(params, model, model.root(world))
+    model = HighwayModel(world, dt=config.model_dt)
+    prior, value = nets(model, model.root(world))
     first = search(model, model.root(world), config, prior, value).action
     assert int(first) in (LANE_RIGHT, SLOWER)
     for decision in range(4):
@@ -216,10 +353,10 @@ def test_a_standing_leader_makes_both_searches_change_right_or_brake(method):
 def test_export_holds_one_decision_tree():
     params = HighwayConfig(vehicles_count=4)
     world = HighwayWorld(params, batch=2, seed=5)
-    model = HighwayModel(params, dt=0.1)
+    model = HighwayModel(world, dt=0.125)
     config = SearchConfig(simulations=12)
     root = model.root(world)
-    result = search(model, root, config, *highway_nets(params, model, root))
+    result = search(model, root, config, *nets(model, root))
     tree = result.tree.export(result.action)
     assert torch.equal(tree["chosen"], result.action)
     assert tree["states"].batch_size == torch.Size([2, config.simulations + 1])
@@ -235,9 +372,12 @@ def test_config_file_builds_the_dataclass_and_bad_values_name_their_key():
     assert cfg == SearchConfig()
     with pytest.raises(ConfigError, match="simulations"):
         SearchConfig(simulations=0)
+    with pytest.raises(ConfigError, match="parallel"):
+        SearchConfig(parallel=0)
     with pytest.raises(ConfigError, match="decision"):
         SearchConfig(decision="best")
+    world = HighwayWorld(HighwayConfig(vehicles_count=1), batch=1)
     with pytest.raises(ConfigError, match="model_dt"):
-        HighwayModel(HighwayConfig(vehicles_count=1), dt=0.3)
+        HighwayModel(world, dt=0.3)
     with pytest.raises(ConfigError, match="model_dt"):
-        HighwayModel(HighwayConfig(vehicles_count=1), dt=1 / 3)
+        HighwayModel(world, dt=1.0)

@@ -2,12 +2,14 @@
 the plain-MCTS baseline, over a transition model of the scene."""
 
 from bida.search.config import SearchConfig
-from bida.search.models import HighwayModel, Step, TransitionModel
+from bida.search.models import HighwayModel, IntersectionModel, Root, Step, TransitionModel
 from bida.search.search import SearchResult, decide, search
 from bida.search.tree import Tree
 
 __all__ = [
     "HighwayModel",
+    "IntersectionModel",
+    "Root",
     "SearchConfig",
     "SearchResult",
     "Step",

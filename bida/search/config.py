@@ -14,6 +14,7 @@ class SearchConfig:
 
     method: str = "bida"
     simulations: int = 100
+    parallel: int = 16
     max_depth: int = 8
     c: float = 1.5
     ucb_c: float = 1.414
@@ -21,7 +22,7 @@ class SearchConfig:
     rollout_horizon: int = 4
     normalize_q: bool = True
     decision: str = "visits"
-    model_dt: float = 0.1
+    model_dt: float = 0.125
 
     METHODS: ClassVar[tuple[str, ...]] = ("bida", "mcts")
     DECISIONS: ClassVar[tuple[str, ...]] = ("visits", "q")
@@ -33,6 +34,7 @@ class SearchConfig:
             f"must be one of {', '.join(self.METHODS)}, got {self.method!r}",
         )
         require(self.simulations >= 1, "simulations", f"must be >= 1, got {self.simulations}")
+        require(self.parallel >= 1, "parallel", f"must be >= 1, got {self.parallel}")
         require(self.max_depth >= 1, "max_depth", f"must be >= 1, got {self.max_depth}")
         require(self.c >= 0, "c", f"must be >= 0, got {self.c}")
         require(self.ucb_c >= 0, "ucb_c", f"must be >= 0, got {self.ucb_c}")

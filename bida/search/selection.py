@@ -1,8 +1,16 @@
-"""Which edge a simulation follows from a node: BIDA's PUCT score (eq. 10-11) or UCB1 (mcts).
+"""Which edge each walker of a wave follows from its node: BIDA's PUCT score (eq. 10-11) or
+UCB1 (mcts), with virtual loss among the walkers that meet at a node.
 
-Every function works on one row of edges per root, ``[B, A]``, with Q as the search gives it
-(min-max normalised over the root's tree with ``normalize_q``, MuZero's rule, so that ``c`` does
-not depend on the reward scale).
+Every function works on rows of edges ``[..., A]``, with Q as the search gives it (min-max
+normalised over the root's tree with ``normalize_q``, MuZero's rule, so that ``c`` does not
+depend on the reward scale).
+
+Virtual loss: the ``k`` walkers of a wave at one node are ranked by walker index; an edge that
+``j`` earlier walkers took counts ``j`` more visits, each returning the loss value (the lowest
+Q of the tree: 0 when normalised), and the walker of rank ``r`` takes the ``r``-th best
+(j, edge) slot of the node. This is the sequential virtual-loss rule computed at once, with every
+walker seeing the node's visit total the last of them would (its visits + k - 1). One walker per
+wave is plain PUCT / UCB1.
 """
 
 from __future__ import annotations
@@ -11,17 +19,15 @@ import torch
 from torch import Tensor
 
 
-def puct_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float) -> Tensor:
-    """Eq. 10-11: ``Q + c pi U``, ``U = sqrt(log(1 + sum_a N) / (N + 1))``. Unvisited edges
-    carry the Q the caller gives them (the node's own value estimate: first-play value)."""
-    total = visits.sum(-1, keepdim=True)
+def puct_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tensor) -> Tensor:
+    """Eq. 10-11: ``Q + c pi U``, ``U = sqrt(log(1 + sum_a N) / (N + 1))`` (`total` is
+    ``sum_a N``). Unvisited edges carry the Q the caller gives them (first-play value)."""
     return q + c * prior * torch.sqrt(torch.log1p(total) / (visits + 1.0))
 
 
-def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float) -> Tensor:
+def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tensor) -> Tensor:
     """UCB1, ``Q + c sqrt(log(sum_a N) / N)``; unvisited edges score +inf (each is tried once,
     in the order :func:`select` breaks ties). `prior` is unused (uniform)."""
-    total = visits.sum(-1, keepdim=True)
     bonus = c * torch.sqrt(torch.log(total.clamp(min=1.0)) / visits.clamp(min=1.0))
     return torch.where(visits > 0, q + bonus, torch.full_like(q, float("inf")))
 
@@ -29,8 +35,30 @@ def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float) -> Tensor:
 SCORES = {"bida": puct_scores, "mcts": ucb1_scores}
 
 
-def select(scores: Tensor, prior: Tensor) -> Tensor:
-    """The best-scoring action ``[B]``; ties go to the larger prior, then the lower index
-    (deterministic, so a search is reproducible and batched equals single-root)."""
-    best = scores == scores.amax(-1, keepdim=True)
-    return torch.where(best, prior, torch.full_like(prior, -1.0)).argmax(-1)
+def select(
+    method: str,
+    q: Tensor,
+    visits: Tensor,
+    prior: Tensor,
+    c: float,
+    loss: Tensor,
+    rank: Tensor,
+    count: Tensor,
+    slots: int,
+) -> Tensor:
+    """The action ``[...]`` of walkers at nodes with edge rows `q`, `visits`, `prior`
+    ``[..., A]``: the slot of rank `rank` ``[...]`` among the ``slots x A`` (virtual visits,
+    edge) slots, `count` ``[...]`` walkers at the node, under the loss value `loss` (broadcast to
+    ``[...]``). Ties go to the larger prior, then fewer virtual visits, then the lower action
+    (deterministic: a search is reproducible, batched equals single-root)."""
+    j = torch.arange(slots, dtype=q.dtype, device=q.device)[:, None]
+    n = visits[..., None, :] + j
+    virtual = (q * visits)[..., None, :] + loss[..., None, None] * j
+    q_j = torch.where(n > 0, virtual / n.clamp(min=1.0), q[..., None, :])
+    total = (visits.sum(-1) + count - 1)[..., None, None]
+    scores = SCORES[method](q_j, n, prior[..., None, :], c, total).flatten(-2)
+    ties = prior[..., None, :].expand_as(q_j).flatten(-2)
+    order = ties.sort(dim=-1, descending=True, stable=True).indices
+    ranked = scores.gather(-1, order).sort(dim=-1, descending=True, stable=True).indices
+    order = order.gather(-1, ranked)
+    return order.gather(-1, rank[..., None]).squeeze(-1) % q.shape[-1]

@@ -2,6 +2,7 @@
 method: bida          # bida: PUCT with the policy network's prior, leaves valued by the value network
                       # mcts: UCB1, uniform prior, leaves valued by random rollouts
 simulations: 100      # budget: simulations (= new nodes at most) per decision
+parallel: 16          # wave size: simulations per root run at once, spread by virtual loss (1: sequential)
 max_depth: 8          # deepest node, in decisions below the root (0.5 s each at 2 Hz)
 c: 1.5                # eq. 10: weight of the prior-scaled exploration term (bida)
 ucb_c: 1.414          # UCB1's exploration constant (mcts)
@@ -9,4 +10,4 @@ gamma: 0.95           # discount; match the value network's training gamma (SAC 
 rollout_horizon: 4    # mcts: random-action decisions simulated after a new leaf (no bootstrap)
 normalize_q: true     # selection sees Q min-max normalised over the root's tree (MuZero style)
 decision: visits      # root's chosen child: visits (most visited, ties by Q) or q (highest Q)
-model_dt: 0.1         # transition model's integration step [s]; divides 1 / policy_frequency
+model_dt: 0.125       # transition model's ego integration step [s]; divides 1 / policy_frequency

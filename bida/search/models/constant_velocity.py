@@ -1,0 +1,229 @@
+"""The lean T(s, a) of eq. 13 both scenarios share: every road user but the ego keeps its
+velocity, the ego follows the meta-action with the worlds' controllers for one decision.
+
+The others in closed form: a road user at (x, y) with speed v and heading h at the root is at
+(x + v cos(h) t, y + v sin(h) t) at time t below it (the worlds' bicycle model with zero
+controls), so a node stores only the ego and t, and the others live once per root in the
+context. The ego integrates the worlds' equations (speed P-controller, scenario steering,
+highway-env's action clipping, the ego's acceleration limits, kinematic bicycle) at a coarse
+``dt`` (a few substeps per decision, not the world's 1 / simulation_frequency). At every substep
+the ego's box is tested against the others' (the worlds' rectangle test), off-road and the task;
+the clearance feeds the reward; a collision or completion stops the decision's averages, as in
+the world. The reward is the worlds' (eq. 3-8 on per-decision averages) with interaction 0: no
+one reacts to the ego under constant velocity. Terminal: collision, off-road, task complete.
+
+Substep size: two boxes' Minkowski sum spans at least 7 m across; at ``dt`` = 0.125 s a 2 x 60
+km/h closing speed moves them 4.2 m per substep, so only grazing contacts can fall between
+substeps.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.metrics import box_clearance
+from bida.envs.observation import scenario_observation
+from bida.envs.reward import reward_terms, total_reward
+from bida.envs.world.base import World
+from bida.envs.world.models import MODEL, bicycle_step, clip_actions, rectangles_overlap
+from bida.errors import require
+from bida.search.models.protocol import Root, Step
+
+OTHERS = ("x", "y", "heading", "speed", "vx", "vy", "length", "width", "pedestrian", "present")
+"""Context fields ``[B, M]`` of the road users other than the ego, at the root."""
+
+
+class ConstantVelocityModel:
+    """Base of the scenario models, built on the world whose scenes the search plans in (its
+    scenario config, target speeds, device and dtype). Subclasses give the meta-actions, the
+    ego's steering, off-road and task tests, the task features, and the root's others."""
+
+    n_actions: int
+    faster: int
+    slower: int
+
+    def __init__(self, world: World, dt: float) -> None:
+        p = world.p
+        interval = 1.0 / p.policy_frequency
+        substeps = round(interval / dt)
+        require(
+            substeps >= 1 and abs(substeps * dt - interval) < 1e-9,
+            "model_dt",
+            f"must divide the decision interval 1 / policy_frequency ({interval} s), got {dt}",
+        )
+        self.p, self.dt, self.substeps = p, dt, substeps
+        self.device, self.dtype = world.device, world.dtype
+        self.target_speeds = world.target_speeds
+        self.size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
+
+    # --- roots -------------------------------------------------------------------------------
+    def root(self, source: World | TensorDict, index: Tensor | int | None = None) -> Root:
+        """Roots from the scenes of a world (or a world's state ``[B]``): all, or those
+        `index` selects."""
+        state = source.state if isinstance(source, World) else source
+        if index is not None:
+            state = state[torch.as_tensor(index, device=state.device).reshape(-1)]
+        b = state.batch_size[0]
+        others = self._others(state)
+        velocity = {"vx": torch.cos(others["heading"]), "vy": torch.sin(others["heading"])}
+        others.update({key: others["speed"] * value for key, value in velocity.items()})
+        context = TensorDict({**others, **self._context(state)}, batch_size=[b])
+        ego = {
+            "x": state["x"][:, 0],
+            "y": state["y"][:, 0],
+            "heading": state["heading"][:, 0],
+            "speed": state["speed"][:, 0],
+            "target_speed": state["target_speed"][:, 0],
+            "speed_index": state["speed_index"],
+            "last_controls": state["last_controls"],
+            "time": torch.zeros(b, dtype=self.dtype, device=self.device),
+            **self._ego(state),
+        }
+        return Root(context, TensorDict(ego, batch_size=[b]).clone())
+
+    def _vehicle_columns(self, state: TensorDict) -> dict[str, Tensor]:
+        """The others' fields of the world's vehicle columns 1.. (boxes of the vehicle size)."""
+        fields = {key: state[key][:, 1:] for key in ("x", "y", "heading", "speed", "present")}
+        zero = torch.zeros_like(fields["x"])
+        fields.update(length=zero + MODEL.length, width=zero + MODEL.width, pedestrian=zero)
+        return fields
+
+    def _others(self, state: TensorDict) -> dict[str, Tensor]:
+        return self._vehicle_columns(state)
+
+    def _context(self, state: TensorDict) -> dict[str, Tensor]:
+        """Scenario fields ``[B]`` of the root (the task)."""
+        return {}
+
+    def _ego(self, state: TensorDict) -> dict[str, Tensor]:
+        """Scenario fields ``[B]`` of the ego (its target lane)."""
+        return {}
+
+    # --- one decision ------------------------------------------------------------------------
+    def observe(self, context: TensorDict, state: TensorDict) -> Tensor:
+        """The worlds' observation ``[B, W, K + 1, F]`` of states ``[B, W]``."""
+        ego = dict(state.items())
+        x, y = self._others_at(context, ego["time"])
+        others = torch.stack(
+            [
+                x,
+                y,
+                *(context[key][:, None].expand_as(x) for key in ("heading", "speed", "pedestrian")),
+            ],
+            -1,
+        )
+        present = context["present"][:, None].expand_as(x)
+        task, heading = self._task_features(context, ego)
+        own = torch.stack([ego["x"], ego["y"], ego["heading"], ego["speed"]], -1)
+        return scenario_observation(self.p, own, others, present, task, heading).float()
+
+    def step(self, context: TensorDict, state: TensorDict, action: Tensor) -> Step:
+        p = self.p
+        ego = dict(state.items())
+        self._speed_action(ego, action)
+        self._meta_action(ego, action)
+        sizes = torch.stack([context["length"], context["width"]], -1)[:, None]
+        present = context["present"][:, None]
+        heading = context["heading"][:, None]
+        low, high = p.ego_accel_limits
+        running = torch.ones_like(action, dtype=torch.bool)
+        crashed, success, offroad = (torch.zeros_like(running) for _ in range(3))
+        min_distance = torch.full_like(ego["x"], float("inf"))
+        sums = torch.zeros(4, *action.shape, dtype=self.dtype, device=self.device)
+        for _ in range(self.substeps):
+            steering, accel = self._controls(context, ego)
+            steering, accel = clip_actions(ego["speed"], steering, accel, torch.zeros_like(running))
+            accel = accel.clamp(low, high)
+            ego["x"], ego["y"], ego["heading"], ego["speed"] = bicycle_step(
+                ego["x"], ego["y"], ego["heading"], ego["speed"], steering, accel, self.dt
+            )
+            ego["time"] = ego["time"] + self.dt
+            x, y = self._others_at(context, ego["time"])
+            hit = rectangles_overlap(
+                ego["x"][..., None],
+                ego["y"][..., None],
+                ego["heading"][..., None],
+                x,
+                y,
+                heading,
+                MODEL.length,
+                MODEL.width,
+                (context["length"][:, None], context["width"][:, None]),
+            )
+            box = torch.stack([ego["x"], ego["y"], ego["heading"]], -1)
+            gaps = box_clearance(
+                box, self.size, torch.stack([x, y, heading.expand_as(x)], -1), sizes
+            )
+            clearance = torch.where(present, gaps, torch.full_like(gaps, float("inf"))).amin(-1)
+            min_distance = torch.where(
+                running, torch.minimum(min_distance, clearance), min_distance
+            )
+            out, complete = self._watch(context, ego)
+            live = running.to(self.dtype)
+            sums += torch.stack([accel, steering, ego["speed"], torch.ones_like(accel)]) * live
+            offroad |= out & running
+            crashed |= ((hit & present).any(-1) | out) & running
+            success |= running & ~crashed & complete
+            running = running & ~crashed & ~success
+        n = sums[3].clamp(min=1)
+        controls = torch.stack([sums[0] / n, sums[1] / n], -1)
+        delta = controls - ego["last_controls"]
+        ego["last_controls"] = controls
+        zero = torch.zeros_like(min_distance)
+        terms = reward_terms(
+            p.reward,
+            collided=crashed,
+            completed=success,
+            no_feasible_plan=torch.zeros_like(crashed),
+            min_distance=min_distance.clamp(max=p.sensing_range),
+            offroad=offroad,
+            speed=sums[2] / n,
+            target_speed=p.speed_limit,
+            delta_accel=delta[..., 0],
+            delta_steering=delta[..., 1],
+            interaction_accel=zero,
+        )
+        new = TensorDict(ego, batch_size=state.batch_size)
+        reward = total_reward(p.reward, terms)
+        return Step(new, reward, crashed | success, self.observe(context, new))
+
+    def _others_at(self, context: TensorDict, time: Tensor) -> tuple[Tensor, Tensor]:
+        """The others' positions ``[B, W, M]`` at times ``[B, W]`` below the root."""
+        t = time[..., None]
+        return context["x"][:, None] + context["vx"][:, None] * t, context["y"][:, None] + (
+            context["vy"][:, None] * t
+        )
+
+    def _speed_action(self, ego: dict[str, Tensor], action: Tensor) -> None:
+        """FASTER / SLOWER: the next target speed up / down from the current speed (the
+        worlds' rule, highway-env's ``MDPVehicle``)."""
+        ts = self.target_speeds
+        top = ts.numel() - 1
+        index = torch.round((ego["speed"] - ts[0]) / (ts[-1] - ts[0]) * top).clamp(0, top).long()
+        faster, slower = action == self.faster, action == self.slower
+        index = torch.where(faster, index + 1, torch.where(slower, index - 1, ego["speed_index"]))
+        changed = faster | slower
+        ego["speed_index"] = torch.where(changed, index.clamp(0, top), ego["speed_index"])
+        ego["target_speed"] = torch.where(changed, ts[ego["speed_index"]], ego["target_speed"])
+
+    def _meta_action(self, ego: dict[str, Tensor], action: Tensor) -> None:
+        """The scenario's other meta-actions (lane changes)."""
+
+    def _controls(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """Steering and acceleration of the ego (the worlds' controllers)."""
+        accel = MODEL.kp_a * (ego["target_speed"] - ego["speed"])
+        return self._steering(context, ego), accel
+
+    def _steering(self, context: TensorDict, ego: dict[str, Tensor]) -> Tensor:
+        raise NotImplementedError
+
+    def _watch(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """(off-road, task complete) ``[B, W]`` of the ego."""
+        raise NotImplementedError
+
+    def _task_features(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """The observation's task features ``[B, W, 2]`` and the ego's heading relative to its
+        lane / path ``[B, W]``."""
+        raise NotImplementedError

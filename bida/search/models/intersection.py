@@ -1,0 +1,86 @@
+"""T(s, a) at the T-intersection (:class:`bida.envs.world.intersection.IntersectionWorld`)."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.pedestrians import Pedestrian
+from bida.envs.world.intersection import FASTER, ROUTE, SLOWER, IntersectionWorld
+from bida.envs.world.models import MODEL, lane_keeping_steering, wrap_to_pi
+from bida.search.models.constant_velocity import ConstantVelocityModel
+
+
+class IntersectionModel(ConstantVelocityModel):
+    """Longitudinal meta-actions (SLOWER / IDLE / FASTER); the ego drives the world's
+    ``IntersectionWorld.ego_route`` with its route following (past the end of its target lane,
+    the route's next lane) and pure-pursuit lane keeping on the curved lanes; its lane is the
+    world's closest lane by position and heading. Off-road: off that lane; task: ``exit_distance``
+    into the route's last lane (the world's tests). Context: the vehicles (absent ones masked)
+    and the pedestrians, who also keep their velocity (a waiting one stands); ego state: the
+    common fields and the target lane."""
+
+    n_actions = 3
+    faster, slower = FASTER, SLOWER
+
+    def __init__(self, world: IntersectionWorld, dt: float) -> None:
+        super().__init__(world, dt)
+        self.lanes, route = world.lanes, world.ego_route
+        self.route = route
+        self.next_lane = torch.arange(self.lanes.count, device=self.device)
+        self.next_lane[route[:-1]] = route[1:]
+        lengths = self.lanes.length[route]
+        self.before = torch.cat([lengths.new_zeros(1), lengths.cumsum(0)])
+        self.exit_at = float(self.before[ROUTE - 1]) + self.p.exit_distance
+        self.mouth = float(lengths[0])
+
+    def _others(self, state: TensorDict) -> dict[str, Tensor]:
+        vehicles = self._vehicle_columns(state)
+        walkers = {key: state[f"walk_{key}"] for key in ("x", "y", "heading")}
+        one = torch.ones_like(walkers["x"])
+        walkers.update(
+            speed=state["walk_v"],
+            present=torch.ones_like(walkers["x"], dtype=torch.bool),
+            length=one * Pedestrian.LENGTH,
+            width=one * Pedestrian.WIDTH,
+            pedestrian=one,
+        )
+        return {key: torch.cat([vehicles[key], walkers[key]], 1) for key in vehicles}
+
+    def _ego(self, state: TensorDict) -> dict[str, Tensor]:
+        return {"target_lane": state["target_lane"][:, 0]}
+
+    def _steering(self, context: TensorDict, ego: dict[str, Tensor]) -> Tensor:
+        lanes, target = self.lanes, ego["target_lane"]
+        along, _ = lanes.local_coordinates(target, ego["x"], ego["y"])
+        target = torch.where(lanes.after_end(target, along), self.next_lane[target], target)
+        ego["target_lane"] = target
+        along, lateral = lanes.local_coordinates(target, ego["x"], ego["y"])
+        ahead = along + ego["speed"] * MODEL.tau_pursuit
+        heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(target, ahead))
+        return lane_keeping_steering(lateral, heading_error, ego["speed"])
+
+    def _lane(self, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
+        """The ego's closest lane and its (s, r) there."""
+        lane = self.lanes.closest(ego["x"], ego["y"], ego["heading"])
+        along, lateral = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
+        return lane, along, lateral
+
+    def _watch(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        lane, along, lateral = self._lane(ego)
+        offroad = ~self.lanes.on_lane(lane, along, lateral)
+        return offroad, (lane == self.route[-1]) & (along >= self.p.exit_distance)
+
+    def _task_features(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        lanes, route = self.lanes, self.route
+        lane, along, _ = self._lane(ego)
+        on_route = route == lane[..., None]
+        k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
+        route_s, _ = lanes.local_coordinates(route[k], ego["x"], ego["y"])
+        travelled = self.before[k] + route_s
+        scale = self.p.sensing_range
+        task = torch.stack(
+            [(self.exit_at - travelled) / scale, (self.mouth - travelled) / scale], -1
+        )
+        return task, wrap_to_pi(ego["heading"] - lanes.heading_at(lane, along))
