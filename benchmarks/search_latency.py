@@ -1,29 +1,52 @@
 """Decision latency and batched throughput of the search (``bida`` and ``mcts``), one run.
 
-Peer: one highway-env decision step on the same scenario, measured in this run; every figure
-is also printed as a ratio to it. Networks: an untrained PolicyNet / StateValueNet of the
-default hidden sizes (timing only). The network share is the time spent in their forward
-passes (``bida``).
+Peer: one highway-env decision step on the same scenario (``--env``), measured in this run;
+every figure is also given as a ratio to it. The one-root search starts from that env's scene
+(copied into the batched world); the batched search from ``--batch`` scenes of the world.
+Networks: an untrained PolicyNet / StateValueNet of the default hidden sizes (timing only); the
+network share is the time spent in their forward passes (``bida``).
 
-    python benchmarks/search_latency.py [--vehicles 20] [--decisions 20] [--batch 256]
+    python benchmarks/search_latency.py [--env highway|intersection] [--decisions 20]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 import bida.envs  # noqa: F401
 from bida.envs.highway import HighwayConfig
-from bida.envs.world.highway import HighwayWorld, load_scene
+from bida.envs.intersection import IntersectionConfig
+from bida.envs.world import highway, intersection
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
-from bida.search import HighwayModel, SearchConfig, search
+from bida.search import HighwayModel, IntersectionModel, SearchConfig, search
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "search" / "default.yaml"
+SCENARIOS = {
+    "highway": (
+        "bida/highway-v0",
+        HighwayConfig,
+        highway.HighwayWorld,
+        highway.load_scene,
+        HighwayModel,
+    ),
+    "intersection": (
+        "bida/t-intersection-v0",
+        IntersectionConfig,
+        intersection.IntersectionWorld,
+        intersection.load_scene,
+        IntersectionModel,
+    ),
+}
 
 
 class Timed:
@@ -39,14 +62,14 @@ class Timed:
         return out
 
 
-def highway_env_step(vehicles: int, steps: int) -> tuple[float, object]:
+def env_step(env_id: str, vehicles: int, steps: int) -> tuple[float, gym.Env]:
     """Seconds per highway-env decision step (random meta-actions), and the env after reset."""
-    env = gym.make("bida/highway-v0", config={"vehicles_count": vehicles})
+    env = gym.make(env_id, config={"vehicles_count": vehicles})
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     start = time.perf_counter()
     for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(int(rng.integers(5)))
+        _, _, terminated, truncated, _ = env.step(int(rng.integers(env.action_space.n)))
         if terminated or truncated:
             env.reset()
     seconds = (time.perf_counter() - start) / steps
@@ -56,28 +79,35 @@ def highway_env_step(vehicles: int, steps: int) -> tuple[float, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--vehicles", type=int, default=20)
+    parser.add_argument("--env", choices=sorted(SCENARIOS), default="highway")
+    parser.add_argument("--vehicles", type=int, help="default: the scenario's")
     parser.add_argument("--reference-steps", type=int, default=50)
     parser.add_argument("--decisions", type=int, default=20)
     parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--simulations", type=int, default=100)
+    parser.add_argument("--simulations", type=int)
+    parser.add_argument("--parallel", type=int)
     parser.add_argument("--hidden", type=int, nargs="+", default=AlgoConfig().hidden_sizes)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    peer, env = highway_env_step(args.vehicles, args.reference_steps)
-    print(f"highway-env, {args.vehicles} SVs: {peer * 1e3:.1f} ms per decision step (peer)")
-    params = HighwayConfig(vehicles_count=args.vehicles)
-    single = HighwayWorld(params, batch=1)
+    env_id, config_class, world_class, load_scene, model_class = SCENARIOS[args.env]
+    vehicles = args.vehicles or config_class().vehicles_count
+    params = config_class(vehicles_count=vehicles)
+    peer, env = env_step(env_id, vehicles, args.reference_steps)
+    print(f"highway-env {args.env}, {vehicles} SVs: {peer * 1e3:.1f} ms per decision step (peer)")
+    single = world_class(params, batch=1)
     load_scene(single, env)
-    batched = HighwayWorld(params, batch=args.batch, seed=1)
+    batched = world_class(params, batch=args.batch, seed=1)
+    base = SearchConfig(**OmegaConf.to_container(OmegaConf.load(CONF)))
+    overrides = {"simulations": args.simulations, "parallel": args.parallel}
+    base = replace(base, **{key: value for key, value in overrides.items() if value})
+    print(f"search: {base.simulations} simulations, waves of {base.parallel}, dt {base.model_dt} s")
     for method in ("bida", "mcts"):
-        config = SearchConfig(method=method, simulations=args.simulations)
-        model = HighwayModel(params, dt=config.model_dt)
+        config = replace(base, method=method)
+        model = model_class(single, dt=config.model_dt)
         root = model.root(single)
-        spec = NetworkSpec(
-            tuple(model.observe(root).shape[1:]), model.n_actions, tuple(args.hidden)
-        )
+        obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
+        spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
         policy, value = Timed(PolicyNet(spec).eval()), Timed(StateValueNet(spec).eval())
         search(model, root, config, policy, value)  # warm-up
         policy.seconds = value.seconds = 0.0
@@ -89,19 +119,18 @@ def main() -> None:
         p50, p99 = np.percentile(latencies, [50, 99])
         share = (policy.seconds + value.seconds) / sum(latencies)
         print(
-            f"{method}: one root, {args.simulations} simulations: p50 {p50 * 1e3:.1f} ms, "
-            f"p99 {p99 * 1e3:.1f} ms = {p50 / peer:.1f} highway-env steps; "
-            f"network share {share:.0%}"
+            f"{method}: one root: p50 {p50 * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms "
+            f"= {p50 / peer:.2f} highway-env steps; network share {share:.0%}"
         )
-        roots = model.root(batched)
+        roots = model_class(batched, dt=config.model_dt).root(batched)
         policy.seconds = value.seconds = 0.0
         start = time.perf_counter()
         search(model, roots, config, policy, value)
         seconds = time.perf_counter() - start
-        rate = args.batch * args.simulations / seconds
+        rate = args.batch * config.simulations / seconds
         print(
             f"{method}: B={args.batch}: {rate:,.0f} simulations/s "
-            f"({rate * peer:.1f} simulations per highway-env step); "
+            f"({rate * peer:,.0f} simulations per highway-env step); "
             f"network share {(policy.seconds + value.seconds) / seconds:.0%}"
         )
 

@@ -101,7 +101,8 @@ def decide(tree: Tree, rule: str) -> Tensor:
 @dataclass
 class _Run:
     """One search in progress: the model, networks and settings, and the tree's tensors held
-    directly (updated in place) so that the loops skip the tensorclass's attribute lookups."""
+    directly (updated in place; the node states as their leaves) so that the loops skip the
+    tensorclass's and TensorDict's lookups."""
 
     model: TransitionModel
     config: SearchConfig
@@ -114,13 +115,15 @@ class _Run:
     def __post_init__(self) -> None:
         device = self.seeds.device
         self.t = {f.name: getattr(self.tree, f.name) for f in fields(self.tree)}
+        states = self.tree.states
+        self.states = {key: states.get(key) for key in states.keys(True, True)}
         self.rows = torch.arange(self.tree.batch_size[0], device=device)[:, None]
         self.c = self.config.c if self.config.method == "bida" else self.config.ucb_c
         depth = torch.arange(self.config.max_depth, device=device)
         lag = (depth[None, :] - depth[:, None]).to(self.t["q"].dtype)
         self.discounts = torch.where(lag >= 0, self.config.gamma**lag, torch.zeros_like(lag))
-        walkers = torch.arange(self.config.parallel, device=device)
-        self.earlier = walkers[None, :] < walkers[:, None]  # [w, w']: w' comes before w
+        self.walkers = torch.arange(self.config.parallel, device=device)
+        self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
 
     def wave(self, done: int, width: int) -> None:
         """`width` simulations on every root, `done` of them run before: select, expand,
@@ -140,8 +143,10 @@ class _Run:
         slot = t["n_nodes"][:, None] + position
         creator = (same & expand[:, None, :]).long().argmax(-1)
         leaf = torch.where(unexpanded, slot.gather(1, creator), child)
-        step = self.model.step(self.context, t["states"][rows, node], action)
-        t["states"][rows, slot] = step.state
+        state = {key: value[rows, node] for key, value in self.states.items()}
+        step = self.model.step(self.context, TensorDict(state, node.shape), action)
+        for key, value in step.state.items(True, True):
+            self.states[key][rows, slot] = value
         t["parent"][rows, slot] = node
         t["action"][rows, slot] = action
         t["level"][rows, slot] = length
@@ -168,6 +173,7 @@ class _Run:
         value, terminal = t["value"], t["terminal"]
         offset, scale, loss = self._normalisation()
         earlier = self.earlier[:width, :width]
+        first = torch.full_like(rows, width)  # walkers at each root at depth 0
         node = torch.zeros(rows.shape[0], width, dtype=torch.long, device=rows.device)
         action = torch.zeros_like(node)
         active = torch.ones_like(node, dtype=torch.bool)
@@ -175,15 +181,19 @@ class _Run:
         path_nodes, path_actions = [], []
         # the deepest node after k simulations is at depth <= k: a bound known without a sync
         for depth in range(min(config.max_depth, done + 1)):
-            n = visits[rows, node]
-            edge_q = torch.where(n > 0, q[rows, node], value[rows, node][..., None])
+            at = node[:, :1] if depth == 0 else node  # depth 0: all at the root, one row each
+            n, edge_q, p = visits[rows, at], q[rows, at], prior[rows, at]
+            edge_q = torch.where(n > 0, edge_q, value[rows, at][..., None])
+            if depth == 0:
+                rank, count, slots = self.walkers[:width].expand(*first.shape, width), first, width
+            else:
+                together = (node[:, :, None] == node[:, None, :]) & active[:, None, :]
+                rank, count = (together & earlier).sum(-1)[..., None], together.sum(-1)
+                slots = _most(count, width)
             if scale is not None:
                 edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
-            together = (node[:, :, None] == node[:, None, :]) & active[:, None, :]
-            rank, count = (together & earlier).sum(-1), together.sum(-1)
-            p = prior[rows, node]
-            chosen = select(config.method, edge_q, n, p, self.c, loss, rank, count, width)
-            action = torch.where(active, chosen, action)
+            chosen = select(config.method, edge_q, n, p, self.c, loss, rank, count, slots)
+            action = torch.where(active, chosen.view_as(action), action)
             path_nodes.append(node)
             path_actions.append(action)
             child = children[rows, node, action]
@@ -268,6 +278,12 @@ def _seeds(seed: int | Tensor, batch: int, root: TensorDict) -> Tensor:
     if isinstance(seed, Tensor):
         return seed.to(device=root.device, dtype=torch.long).reshape(batch)
     return seed + torch.arange(batch, device=root.device)
+
+
+def _most(count: Tensor, width: int) -> int:
+    """On the CPU, the most walkers at one node (fewer virtual-visit slots to score); on an
+    accelerator the wave's width (no sync)."""
+    return int(count.max()) if count.device.type == "cpu" else width
 
 
 def _finished(active: Tensor) -> bool:

@@ -46,11 +46,12 @@ def select(
     count: Tensor,
     slots: int,
 ) -> Tensor:
-    """The action ``[...]`` of walkers at nodes with edge rows `q`, `visits`, `prior`
-    ``[..., A]``: the slot of rank `rank` ``[...]`` among the ``slots x A`` (virtual visits,
-    edge) slots, `count` ``[...]`` walkers at the node, under the loss value `loss` (broadcast to
-    ``[...]``). Ties go to the larger prior, then fewer virtual visits, then the lower action
-    (deterministic: a search is reproducible, batched equals single-root)."""
+    """The actions ``[..., R]`` of walkers at nodes with edge rows `q`, `visits`, `prior`
+    ``[..., A]``: the slots of ranks `rank` ``[..., R]`` among the ``slots x A`` (virtual
+    visits, edge) slots (`slots` at least the walkers at the node, `count` ``[...]``), under the
+    loss value `loss` (broadcast to ``[...]``). Ties go to the larger prior, then fewer virtual
+    visits, then the lower action (deterministic: a search is reproducible, batched equals
+    single-root)."""
     j = torch.arange(slots, dtype=q.dtype, device=q.device)[:, None]
     n = visits[..., None, :] + j
     virtual = (q * visits)[..., None, :] + loss[..., None, None] * j
@@ -61,4 +62,4 @@ def select(
     order = ties.sort(dim=-1, descending=True, stable=True).indices
     ranked = scores.gather(-1, order).sort(dim=-1, descending=True, stable=True).indices
     order = order.gather(-1, ranked)
-    return order.gather(-1, rank[..., None]).squeeze(-1) % q.shape[-1]
+    return order.gather(-1, rank) % q.shape[-1]

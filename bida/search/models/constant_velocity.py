@@ -4,8 +4,9 @@ velocity, the ego follows the meta-action with the worlds' controllers for one d
 The others in closed form: a road user at (x, y) with speed v and heading h at the root is at
 (x + v cos(h) t, y + v sin(h) t) at time t below it (the worlds' bicycle model with zero
 controls), so a node stores only the ego and t, and the others live once per root in the
-context. The ego integrates the worlds' equations (speed P-controller, scenario steering,
-highway-env's action clipping, the ego's acceleration limits, kinematic bicycle) at a coarse
+context. The ego integrates the worlds' equations (speed P-controller, scenario steering, the
+ego's acceleration limits, kinematic bicycle; highway-env's action clipping never binds for an
+ego below MAX_SPEED that has not crashed, so it is left out) at a coarse
 ``dt`` (a few substeps per decision, not the world's 1 / simulation_frequency). At every substep
 the ego's box is tested against the others' (the worlds' rectangle test), off-road and the task;
 the clearance feeds the reward; a collision or completion stops the decision's averages, as in
@@ -27,12 +28,12 @@ from bida.envs.metrics import box_clearance
 from bida.envs.observation import scenario_observation
 from bida.envs.reward import reward_terms, total_reward
 from bida.envs.world.base import World
-from bida.envs.world.models import MODEL, bicycle_step, clip_actions, rectangles_overlap
+from bida.envs.world.models import MODEL, bicycle_step, rectangles_overlap
 from bida.errors import require
 from bida.search.models.protocol import Root, Step
 
-OTHERS = ("x", "y", "heading", "speed", "vx", "vy", "length", "width", "pedestrian", "present")
-"""Context fields ``[B, M]`` of the road users other than the ego, at the root."""
+Fields = dict[str, Tensor]
+"""A context or state as a plain dict of its tensors (cheaper to read than a TensorDict)."""
 
 
 class ConstantVelocityModel:
@@ -54,6 +55,7 @@ class ConstantVelocityModel:
             f"must divide the decision interval 1 / policy_frequency ({interval} s), got {dt}",
         )
         self.p, self.dt, self.substeps = p, dt, substeps
+        self.times = dt * torch.arange(1, substeps + 1, dtype=world.dtype, device=world.device)
         self.device, self.dtype = world.device, world.dtype
         self.target_speeds = world.target_speeds
         self.size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
@@ -83,28 +85,30 @@ class ConstantVelocityModel:
         }
         return Root(context, TensorDict(ego, batch_size=[b]).clone())
 
-    def _vehicle_columns(self, state: TensorDict) -> dict[str, Tensor]:
+    def _vehicle_columns(self, state: TensorDict) -> Fields:
         """The others' fields of the world's vehicle columns 1.. (boxes of the vehicle size)."""
         fields = {key: state[key][:, 1:] for key in ("x", "y", "heading", "speed", "present")}
         zero = torch.zeros_like(fields["x"])
         fields.update(length=zero + MODEL.length, width=zero + MODEL.width, pedestrian=zero)
         return fields
 
-    def _others(self, state: TensorDict) -> dict[str, Tensor]:
+    def _others(self, state: TensorDict) -> Fields:
         return self._vehicle_columns(state)
 
-    def _context(self, state: TensorDict) -> dict[str, Tensor]:
+    def _context(self, state: TensorDict) -> Fields:
         """Scenario fields ``[B]`` of the root (the task)."""
         return {}
 
-    def _ego(self, state: TensorDict) -> dict[str, Tensor]:
+    def _ego(self, state: TensorDict) -> Fields:
         """Scenario fields ``[B]`` of the ego (its target lane)."""
         return {}
 
     # --- one decision ------------------------------------------------------------------------
     def observe(self, context: TensorDict, state: TensorDict) -> Tensor:
         """The worlds' observation ``[B, W, K + 1, F]`` of states ``[B, W]``."""
-        ego = dict(state.items())
+        return self._observe(dict(context.items()), dict(state.items()))
+
+    def _observe(self, context: Fields, ego: Fields) -> Tensor:
         x, y = self._others_at(context, ego["time"])
         others = torch.stack(
             [
@@ -121,82 +125,89 @@ class ConstantVelocityModel:
 
     def step(self, context: TensorDict, state: TensorDict, action: Tensor) -> Step:
         p = self.p
-        ego = dict(state.items())
+        context, ego = dict(context.items()), dict(state.items())
         self._speed_action(ego, action)
         self._meta_action(ego, action)
-        sizes = torch.stack([context["length"], context["width"]], -1)[:, None]
-        present = context["present"][:, None]
-        heading = context["heading"][:, None]
         low, high = p.ego_accel_limits
-        running = torch.ones_like(action, dtype=torch.bool)
-        crashed, success, offroad = (torch.zeros_like(running) for _ in range(3))
-        min_distance = torch.full_like(ego["x"], float("inf"))
-        sums = torch.zeros(4, *action.shape, dtype=self.dtype, device=self.device)
+        path = []
         for _ in range(self.substeps):
             steering, accel = self._controls(context, ego)
-            steering, accel = clip_actions(ego["speed"], steering, accel, torch.zeros_like(running))
             accel = accel.clamp(low, high)
             ego["x"], ego["y"], ego["heading"], ego["speed"] = bicycle_step(
                 ego["x"], ego["y"], ego["heading"], ego["speed"], steering, accel, self.dt
             )
-            ego["time"] = ego["time"] + self.dt
-            x, y = self._others_at(context, ego["time"])
-            hit = rectangles_overlap(
-                ego["x"][..., None],
-                ego["y"][..., None],
-                ego["heading"][..., None],
-                x,
-                y,
-                heading,
-                MODEL.length,
-                MODEL.width,
-                (context["length"][:, None], context["width"][:, None]),
+            path.append(
+                torch.stack([ego["x"], ego["y"], ego["heading"], ego["speed"], accel, steering])
             )
-            box = torch.stack([ego["x"], ego["y"], ego["heading"]], -1)
-            gaps = box_clearance(
-                box, self.size, torch.stack([x, y, heading.expand_as(x)], -1), sizes
-            )
-            clearance = torch.where(present, gaps, torch.full_like(gaps, float("inf"))).amin(-1)
-            min_distance = torch.where(
-                running, torch.minimum(min_distance, clearance), min_distance
-            )
-            out, complete = self._watch(context, ego)
-            live = running.to(self.dtype)
-            sums += torch.stack([accel, steering, ego["speed"], torch.ones_like(accel)]) * live
-            offroad |= out & running
-            crashed |= ((hit & present).any(-1) | out) & running
-            success |= running & ~crashed & complete
-            running = running & ~crashed & ~success
-        n = sums[3].clamp(min=1)
-        controls = torch.stack([sums[0] / n, sums[1] / n], -1)
+        # the watch of every substep at once, on the path [B, W * S]
+        b, w, substeps = *action.shape, self.substeps
+        x, y, heading, speed, accel, steering = torch.stack(path, -1).flatten(2).unbind(0)
+        times = (state["time"][..., None] + self.times).flatten(1)
+        pose = {"x": x, "y": y, "heading": heading}
+        hit, clearance = self._contacts(context, pose, times)
+        out, complete = self._watch(context, pose)
+        crash = (hit | out).view(b, w, substeps)
+        win = complete.view(b, w, substeps) & ~crash
+        ended = (crash | win).cumsum(-1)
+        running = (ended - (crash | win).long()) == 0  # no collision or completion before
+        live = running.to(self.dtype)
+        n = live.sum(-1)
+        mean = lambda v: (v.view(b, w, substeps) * live).sum(-1) / n  # noqa: E731
+        crashed, success = (crash & running).any(-1), (win & running).any(-1)
+        far = torch.full_like(clearance, float("inf")).view(b, w, substeps)
+        min_distance = torch.where(running, clearance.view(b, w, substeps), far).amin(-1)
+        controls = torch.stack([mean(accel), mean(steering)], -1)
         delta = controls - ego["last_controls"]
         ego["last_controls"] = controls
-        zero = torch.zeros_like(min_distance)
+        ego["time"] = times.view(b, w, substeps)[..., -1]
         terms = reward_terms(
             p.reward,
             collided=crashed,
             completed=success,
             no_feasible_plan=torch.zeros_like(crashed),
             min_distance=min_distance.clamp(max=p.sensing_range),
-            offroad=offroad,
-            speed=sums[2] / n,
+            offroad=(out.view(b, w, substeps) & running).any(-1),
+            speed=mean(speed),
             target_speed=p.speed_limit,
             delta_accel=delta[..., 0],
             delta_steering=delta[..., 1],
-            interaction_accel=zero,
+            interaction_accel=torch.zeros_like(n),
         )
         new = TensorDict(ego, batch_size=state.batch_size)
         reward = total_reward(p.reward, terms)
-        return Step(new, reward, crashed | success, self.observe(context, new))
+        return Step(new, reward, crashed | success, self._observe(context, ego))
 
-    def _others_at(self, context: TensorDict, time: Tensor) -> tuple[Tensor, Tensor]:
-        """The others' positions ``[B, W, M]`` at times ``[B, W]`` below the root."""
+    def _contacts(self, context: Fields, pose: Fields, time: Tensor) -> tuple[Tensor, Tensor]:
+        """Whether the ego's box at poses ``[B, X]`` overlaps another road user's at the times
+        ``[B, X]``, and its clearance to the nearest (the worlds' rectangle and gap tests)."""
+        x, y = self._others_at(context, time)
+        heading, present = context["heading"][:, None], context["present"][:, None]
+        hit = rectangles_overlap(
+            pose["x"][..., None],
+            pose["y"][..., None],
+            pose["heading"][..., None],
+            x,
+            y,
+            heading,
+            MODEL.length,
+            MODEL.width,
+            (context["length"][:, None], context["width"][:, None]),
+        )
+        box = torch.stack([pose["x"], pose["y"], pose["heading"]], -1)
+        others = torch.stack([x, y, heading.expand_as(x)], -1)
+        sizes = torch.stack([context["length"], context["width"]], -1)[:, None]
+        gaps = box_clearance(box, self.size, others, sizes)
+        gaps = torch.where(present, gaps, torch.full_like(gaps, float("inf")))
+        return (hit & present).any(-1), gaps.amin(-1)
+
+    def _others_at(self, context: Fields, time: Tensor) -> tuple[Tensor, Tensor]:
+        """The others' positions ``[B, X, M]`` at times ``[B, X]`` below the root."""
         t = time[..., None]
         return context["x"][:, None] + context["vx"][:, None] * t, context["y"][:, None] + (
             context["vy"][:, None] * t
         )
 
-    def _speed_action(self, ego: dict[str, Tensor], action: Tensor) -> None:
+    def _speed_action(self, ego: Fields, action: Tensor) -> None:
         """FASTER / SLOWER: the next target speed up / down from the current speed (the
         worlds' rule, highway-env's ``MDPVehicle``)."""
         ts = self.target_speeds
@@ -208,22 +219,22 @@ class ConstantVelocityModel:
         ego["speed_index"] = torch.where(changed, index.clamp(0, top), ego["speed_index"])
         ego["target_speed"] = torch.where(changed, ts[ego["speed_index"]], ego["target_speed"])
 
-    def _meta_action(self, ego: dict[str, Tensor], action: Tensor) -> None:
+    def _meta_action(self, ego: Fields, action: Tensor) -> None:
         """The scenario's other meta-actions (lane changes)."""
 
-    def _controls(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+    def _controls(self, context: Fields, ego: Fields) -> tuple[Tensor, Tensor]:
         """Steering and acceleration of the ego (the worlds' controllers)."""
         accel = MODEL.kp_a * (ego["target_speed"] - ego["speed"])
         return self._steering(context, ego), accel
 
-    def _steering(self, context: TensorDict, ego: dict[str, Tensor]) -> Tensor:
+    def _steering(self, context: Fields, ego: Fields) -> Tensor:
         raise NotImplementedError
 
-    def _watch(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """(off-road, task complete) ``[B, W]`` of the ego."""
+    def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
+        """(off-road, task complete) ``[B, X]`` of the ego at poses (x, y, heading) ``[B, X]``."""
         raise NotImplementedError
 
-    def _task_features(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+    def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
         """The observation's task features ``[B, W, 2]`` and the ego's heading relative to its
         lane / path ``[B, W]``."""
         raise NotImplementedError

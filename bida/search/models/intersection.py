@@ -9,7 +9,7 @@ from torch import Tensor
 from bida.envs.pedestrians import Pedestrian
 from bida.envs.world.intersection import FASTER, ROUTE, SLOWER, IntersectionWorld
 from bida.envs.world.models import MODEL, lane_keeping_steering, wrap_to_pi
-from bida.search.models.constant_velocity import ConstantVelocityModel
+from bida.search.models.constant_velocity import ConstantVelocityModel, Fields
 
 
 class IntersectionModel(ConstantVelocityModel):
@@ -35,7 +35,7 @@ class IntersectionModel(ConstantVelocityModel):
         self.exit_at = float(self.before[ROUTE - 1]) + self.p.exit_distance
         self.mouth = float(lengths[0])
 
-    def _others(self, state: TensorDict) -> dict[str, Tensor]:
+    def _others(self, state: TensorDict) -> Fields:
         vehicles = self._vehicle_columns(state)
         walkers = {key: state[f"walk_{key}"] for key in ("x", "y", "heading")}
         one = torch.ones_like(walkers["x"])
@@ -48,10 +48,12 @@ class IntersectionModel(ConstantVelocityModel):
         )
         return {key: torch.cat([vehicles[key], walkers[key]], 1) for key in vehicles}
 
-    def _ego(self, state: TensorDict) -> dict[str, Tensor]:
+    def _ego(self, state: TensorDict) -> Fields:
         return {"target_lane": state["target_lane"][:, 0]}
 
-    def _steering(self, context: TensorDict, ego: dict[str, Tensor]) -> Tensor:
+    def _steering(self, context: Fields, ego: Fields) -> Tensor:
+        """Route following (past the end of the target lane, the route's next lane), then
+        pure-pursuit lane keeping on the target lane."""
         lanes, target = self.lanes, ego["target_lane"]
         along, _ = lanes.local_coordinates(target, ego["x"], ego["y"])
         target = torch.where(lanes.after_end(target, along), self.next_lane[target], target)
@@ -61,26 +63,26 @@ class IntersectionModel(ConstantVelocityModel):
         heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(target, ahead))
         return lane_keeping_steering(lateral, heading_error, ego["speed"])
 
-    def _lane(self, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
-        """The ego's closest lane and its (s, r) there."""
-        lane = self.lanes.closest(ego["x"], ego["y"], ego["heading"])
-        along, lateral = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
+    def _lane(self, pose: Fields) -> tuple[Tensor, Tensor, Tensor]:
+        """The ego's closest lane at poses ``[B, X]`` and its (s, r) there."""
+        lane = self.lanes.closest(pose["x"], pose["y"], pose["heading"])
+        along, lateral = self.lanes.local_coordinates(lane, pose["x"], pose["y"])
         return lane, along, lateral
 
-    def _watch(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        lane, along, lateral = self._lane(ego)
+    def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
+        lane, along, lateral = self._lane(pose)
         offroad = ~self.lanes.on_lane(lane, along, lateral)
         return offroad, (lane == self.route[-1]) & (along >= self.p.exit_distance)
 
-    def _task_features(self, context: TensorDict, ego: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+    def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
         lanes, route = self.lanes, self.route
-        lane, along, _ = self._lane(ego)
+        lane, along, _ = self._lane(pose)
         on_route = route == lane[..., None]
         k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
-        route_s, _ = lanes.local_coordinates(route[k], ego["x"], ego["y"])
+        route_s, _ = lanes.local_coordinates(route[k], pose["x"], pose["y"])
         travelled = self.before[k] + route_s
         scale = self.p.sensing_range
         task = torch.stack(
             [(self.exit_at - travelled) / scale, (self.mouth - travelled) / scale], -1
         )
-        return task, wrap_to_pi(ego["heading"] - lanes.heading_at(lane, along))
+        return task, wrap_to_pi(pose["heading"] - lanes.heading_at(lane, along))
