@@ -143,7 +143,7 @@ def test_terminal_leaves_back_up_zero_not_the_value_function(parallel):
 
 
 @pytest.mark.parametrize("method", ["bida", "mcts"])
-def test_a_wave_spreads_its_walkers_by_virtual_loss_within_the_budget(method):
+def test_a_wave_spreads_its_walkers_by_virtual_visits_within_the_budget(method):
     """One wave of as many walkers as actions from a fresh root tries every action once; a
     budget that is no multiple of the wave is still spent exactly."""
     mdp = tree_mdp(actions=4, depth=3)
@@ -283,7 +283,7 @@ def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(met
     action whose return is the lowest, as it collides), and closed loop in the world (the
     vehicle has priority and keeps going) the ego does not collide in the next 3 s."""
     world = junction_scene(sv_x=-30.0)
-    config = replace(SearchConfig(), method=method, simulations=60, rollout_horizon=2)
+    config = replace(SearchConfig(), method=method, rollout_horizon=2)
     model = IntersectionModel(world, dt=config.model_dt)
     prior, value = nets(model, model.root(world))
     first = search(model, model.root(world), config, prior, value)

@@ -2,7 +2,7 @@
 
 Simulations run in waves: a wave sends ``parallel`` walkers down each of the ``B`` trees at
 once (a Python loop over depth with an active mask), walkers meeting at a node spread over its
-edges by virtual loss (:mod:`bida.search.selection`), then one batched model call expands every
+edges by virtual visits (:mod:`bida.search.selection`), then one batched model call expands every
 walker's selected edge, one evaluation values the new leaves, and one vectorised backup adds
 all the walked paths. ``simulations`` is the total budget (the last wave takes the remainder);
 ``parallel = 1`` is the sequential algorithm. ``bida`` scores edges with PUCT and the policy
@@ -171,7 +171,7 @@ class _Run:
         t, rows, config = self.t, self.rows, self.config
         q, visits, prior, children = t["q"], t["child_visits"], t["prior"], t["children"]
         value, terminal = t["value"], t["terminal"]
-        offset, scale, loss = self._normalisation()
+        offset, scale = self._normalisation()
         earlier = self.earlier[:width, :width]
         first = torch.full_like(rows, width)  # walkers at each root at depth 0
         node = torch.zeros(rows.shape[0], width, dtype=torch.long, device=rows.device)
@@ -192,7 +192,7 @@ class _Run:
                 slots = _most(count, width)
             if scale is not None:
                 edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
-            chosen = select(config.method, edge_q, n, p, self.c, loss, rank, count, slots)
+            chosen = select(config.method, edge_q, n, p, self.c, rank, count, slots)
             action = torch.where(active, chosen.view_as(action), action)
             path_nodes.append(node)
             path_actions.append(action)
@@ -209,17 +209,16 @@ class _Run:
                 break
         return torch.stack(path_nodes, -1), torch.stack(path_actions, -1), length
 
-    def _normalisation(self) -> tuple[Tensor | None, Tensor | None, Tensor]:
+    def _normalisation(self) -> tuple[Tensor | None, Tensor | None]:
         """Offset and scale ``[B, 1, 1]`` mapping each tree's Q range to [0, 1] (scale 0 until
-        two different Q were seen), or None when Q is not normalised; and the virtual loss's
-        value ``[B, 1]`` (the lowest Q: 0 normalised, the tree's smallest Q seen otherwise)."""
-        low, high = self.t["q_low"], self.t["q_high"]
+        two different Q were seen), or None when Q is not normalised."""
         if not self.config.normalize_q:
-            return None, None, torch.where(low.isfinite(), low, torch.zeros_like(low))[:, None]
+            return None, None
+        low, high = self.t["q_low"], self.t["q_high"]
         seen = high > low
         offset = torch.where(seen, low, torch.zeros_like(low))
         scale = torch.where(seen, 1.0 / (high - low).clamp(min=1e-12), torch.zeros_like(low))
-        return offset[:, None, None], scale[:, None, None], torch.zeros_like(low)[:, None]
+        return offset[:, None, None], scale[:, None, None]
 
     def _backup(
         self, nodes: Tensor, actions: Tensor, length: Tensor, leaf: Tensor, leaf_value: Tensor

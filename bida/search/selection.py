@@ -1,16 +1,18 @@
 """Which edge each walker of a wave follows from its node: BIDA's PUCT score (eq. 10-11) or
-UCB1 (mcts), with virtual loss among the walkers that meet at a node.
+UCB1 (mcts), with virtual visits among the walkers that meet at a node.
 
 Every function works on rows of edges ``[..., A]``, with Q as the search gives it (min-max
 normalised over the root's tree with ``normalize_q``, MuZero's rule, so that ``c`` does not
 depend on the reward scale).
 
-Virtual loss: the ``k`` walkers of a wave at one node are ranked by walker index; an edge that
-``j`` earlier walkers took counts ``j`` more visits, each returning the loss value (the lowest
-Q of the tree: 0 when normalised), and the walker of rank ``r`` takes the ``r``-th best
-(j, edge) slot of the node. This is the sequential virtual-loss rule computed at once, with every
-walker seeing the node's visit total the last of them would (its visits + k - 1). One walker per
-wave is plain PUCT / UCB1.
+Virtual visits (WU-UCT's "unobserved samples", Liu et al. 2020): the ``k`` walkers of a wave at
+one node are ranked by walker index; an edge that ``j`` earlier walkers took counts ``j`` more
+visits in the exploration term, its Q unchanged, and the walker of rank ``r`` takes the ``r``-th
+best (j, edge) slot of the node. This is the sequential rule computed at once, with every walker
+seeing the node's visit total the last of them would (its visits + k - 1). A virtual *loss*
+(pending visits returning the lowest value) was rejected: it drives the walkers off the best
+edges, whose Q it lowers most, and the visit counts then no longer follow the values. One walker
+per wave is plain PUCT / UCB1.
 """
 
 from __future__ import annotations
@@ -41,21 +43,19 @@ def select(
     visits: Tensor,
     prior: Tensor,
     c: float,
-    loss: Tensor,
     rank: Tensor,
     count: Tensor,
     slots: int,
 ) -> Tensor:
     """The actions ``[..., R]`` of walkers at nodes with edge rows `q`, `visits`, `prior`
     ``[..., A]``: the slots of ranks `rank` ``[..., R]`` among the ``slots x A`` (virtual
-    visits, edge) slots (`slots` at least the walkers at the node, `count` ``[...]``), under the
-    loss value `loss` (broadcast to ``[...]``). Ties go to the larger prior, then fewer virtual
+    visits, edge) slots (`slots` at least the walkers at the node, `count` ``[...]``). Ties go
+    to the larger prior, then fewer virtual
     visits, then the lower action (deterministic: a search is reproducible, batched equals
     single-root)."""
     j = torch.arange(slots, dtype=q.dtype, device=q.device)[:, None]
     n = visits[..., None, :] + j
-    virtual = (q * visits)[..., None, :] + loss[..., None, None] * j
-    q_j = torch.where(n > 0, virtual / n.clamp(min=1.0), q[..., None, :])
+    q_j = q[..., None, :].expand_as(n)
     total = (visits.sum(-1) + count - 1)[..., None, None]
     scores = SCORES[method](q_j, n, prior[..., None, :], c, total).flatten(-2)
     ties = prior[..., None, :].expand_as(q_j).flatten(-2)

@@ -2,7 +2,8 @@
 method: bida          # bida: PUCT with the policy network's prior, leaves valued by the value network
                       # mcts: UCB1, uniform prior, leaves valued by random rollouts
 simulations: 100      # budget: simulations (= new nodes at most) per decision
-parallel: 16          # wave size: simulations per root run at once, spread by virtual loss (1: sequential)
+parallel: 16          # wave size: simulations per root run at once, spread by virtual visits (1: sequential);
+                      # a wave deepens the tree by one level at most, so depth <= simulations / parallel
 max_depth: 8          # deepest node, in decisions below the root (0.5 s each at 2 Hz)
 c: 1.5                # eq. 10: weight of the prior-scaled exploration term (bida)
 ucb_c: 1.414          # UCB1's exploration constant (mcts)

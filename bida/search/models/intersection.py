@@ -55,12 +55,14 @@ class IntersectionModel(ConstantVelocityModel):
         """Route following (past the end of the target lane, the route's next lane), then
         pure-pursuit lane keeping on the target lane."""
         lanes, target = self.lanes, ego["target_lane"]
-        along, _ = lanes.local_coordinates(target, ego["x"], ego["y"])
-        target = torch.where(lanes.after_end(target, along), self.next_lane[target], target)
-        ego["target_lane"] = target
-        along, lateral = lanes.local_coordinates(target, ego["x"], ego["y"])
+        both = torch.stack([target, self.next_lane[target]])
+        along, lateral = lanes.local_coordinates(both, ego["x"], ego["y"])
+        after = lanes.after_end(target, along[0])
+        ego["target_lane"], along, lateral = (
+            torch.where(after, v[1], v[0]) for v in (both, along, lateral)
+        )
         ahead = along + ego["speed"] * MODEL.tau_pursuit
-        heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(target, ahead))
+        heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(ego["target_lane"], ahead))
         return lane_keeping_steering(lateral, heading_error, ego["speed"])
 
     def _lane(self, pose: Fields) -> tuple[Tensor, Tensor, Tensor]:
