@@ -79,7 +79,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.train.torch_threads)
-    env = TransformedEnv(make_env(cfg, num_envs=cfg.train.num_envs, seed=cfg.seed), RewardSum())
+    env = TransformedEnv(make_env(cfg, num_envs=env_count(cfg), seed=cfg.seed), RewardSum())
     spec = network_spec(env, cfg)
     action_spec = env.action_spec_unbatched
     algo = make_algorithm(cfg.algo, spec, action_spec)
@@ -181,7 +181,15 @@ def restore(algo, folder: Path, cfg: DictConfig) -> Progress:
     return Progress(int(ckpt["step"]), int(ckpt["episodes"]), float(ckpt["wall_time_s"]))
 
 
-@hydra_main()
+def env_count(cfg: DictConfig) -> int:
+    """``train.num_envs``, by default ``train.world_batch`` scenes of the batched world or one
+    highway-env (each more is a worker process)."""
+    if cfg.train.num_envs is not None:
+        return int(cfg.train.num_envs)
+    return int(cfg.train.world_batch) if cfg.env.backend == "torch" else 1
+
+
+@hydra_main(config_name="training")
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     progress = train(cfg, run_dir)

@@ -80,6 +80,7 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
         "bida.train",
         "algo=ppo",
         "env=highway",
+        "env.backend=highway_env",  # slow enough to be killed mid-run
         "train=smoke",
         "train.steps=100000",
         "train.checkpoint_every=50",

@@ -106,7 +106,8 @@ class TrainConfig:
     """
 
     steps: int = 100_000
-    num_envs: int = 1
+    num_envs: int | None = None
+    world_batch: int = 32
     checkpoint_every: int = 5_000
     resume: bool = False
     progress: bool = True
@@ -115,5 +116,6 @@ class TrainConfig:
     def __post_init__(self) -> None:
         require(self.steps > 0, "steps", f"must be > 0, got {self.steps}")
         require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
-        require(self.num_envs >= 1, "num_envs", "must be >= 1")
+        require(self.num_envs is None or self.num_envs >= 1, "num_envs", "must be >= 1 or null")
+        require(self.world_batch >= 1, "world_batch", "must be >= 1")
         require(self.checkpoint_every > 0, "checkpoint_every", "must be > 0")

@@ -94,6 +94,9 @@ class IntersectionWorld(World):
         self.times = torch.tensor(PREDICTION_TIMES, dtype=dtype, device=self.device)
         self._sv = torch.ones(self.n, dtype=torch.bool, device=self.device)
         self._sv[0] = False
+        self._coords_key: tuple | None = None
+        self._fronts: list[tuple[Tensor, Tensor, tuple[Tensor, Tensor]]] = []
+        self._fronts_epoch: tuple | None = None
         self.state = self._empty_state()
         self.reset()
 
@@ -189,14 +192,50 @@ class IntersectionWorld(World):
         state["walk_heading"] = torch.atan2(sign * self.cw_dir[cw, 1], sign * self.cw_dir[cw, 0])
 
     # --- geometry ----------------------------------------------------------------------------
+    def _coordinates(self) -> tuple[Tensor, Tensor]:
+        """(s, r) ``[B, N, L]`` of every vehicle on every lane, computed once per position
+        update (keyed on the position tensors' identity and version counters)."""
+        s = self.state
+        if not self._same_positions(self._coords_key):
+            lanes = torch.arange(self.lanes.count, device=self.device)
+            self._coords = self.lanes.local_coordinates(lanes, s["x"][..., None], s["y"][..., None])
+            self._coords_key = self._coordinates_key()
+        return self._coords
+
+    def _coordinates_key(self) -> tuple:
+        """The position tensors themselves (held, so their ids stay unique) and their versions."""
+        s = self.state
+        return (s["x"], s["x"]._version, s["y"], s["y"]._version)
+
+    def _same_positions(self, key: tuple | None) -> bool:
+        now = self._coordinates_key()
+        return key is not None and all(
+            a is b if isinstance(a, Tensor) else a == b for a, b in zip(key, now, strict=True)
+        )
+
     def _on_lanes(self, lane: Tensor) -> tuple[Tensor, Tensor]:
         """(s, r) ``[B, i, j]``: vehicle j's coordinates on vehicle i's lane `lane` [B, N]."""
-        s = self.state
-        return self.lanes.local_coordinates(lane[:, :, None], s["x"][:, None], s["y"][:, None])
+        index = lane[:, None, :].expand(-1, self.n, -1)
+        along, across = (c.gather(2, index).transpose(1, 2) for c in self._coordinates())
+        return along, across
 
     def _front(self, lane: Tensor) -> tuple[Tensor, Tensor]:
         """Each vehicle's front vehicle on `lane` [B, N] (index, -1 when none) and its
-        coordinate there, as highway-env's ``Road.neighbour_vehicles``."""
+        coordinate there, as highway-env's ``Road.neighbour_vehicles``; on the CPU remembered
+        until the vehicles move (the watch after a step and the next step ask the same)."""
+        if self.device.type != "cpu":  # comparing would synchronise the device
+            return self._find_front(lane)
+        present = self.state["present"]
+        if not self._same_positions(self._fronts_epoch):
+            self._fronts, self._fronts_epoch = [], self._coordinates_key()
+        for lanes, mask, found in self._fronts:
+            if torch.equal(lanes, lane) and torch.equal(mask, present):
+                return found
+        found = self._find_front(lane)
+        self._fronts.append((lane.clone(), present.clone(), found))
+        return found
+
+    def _find_front(self, lane: Tensor) -> tuple[Tensor, Tensor]:
         s = self.state
         along, across = self._on_lanes(lane)
         own = along.diagonal(dim1=1, dim2=2)
@@ -207,8 +246,8 @@ class IntersectionWorld(World):
 
     def _lane_coordinates(self, lane: Tensor) -> tuple[Tensor, Tensor]:
         """(s, r) [B, N] of each vehicle on its own lane `lane` [B, N]."""
-        s = self.state
-        return self.lanes.local_coordinates(lane, s["x"], s["y"])
+        along, across = (c.gather(2, lane[..., None]).squeeze(-1) for c in self._coordinates())
+        return along, across
 
     # --- behaviour -----------------------------------------------------------------------------
     def _follow_road(self, acting: Tensor) -> None:
@@ -345,10 +384,25 @@ class IntersectionWorld(World):
         length, width = MODEL.length * CONFLICT_SCALE[0], MODEL.width * CONFLICT_SCALE[1]
         xi, yi, hi = x[:, :, None], y[:, :, None], h[:, :, None]
         xj, yj, hj = x[:, None], y[:, None], h[:, None]
-        near = torch.hypot(xj - xi, yj - yi) <= MODEL.length
-        conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
-        both = s["present"][:, :, None] & s["present"][:, None] & ~self._eye
-        conflict = conflict & both
+        both = s["present"][:, :, None] & s["present"][:, None] & self._upper
+        near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
+        if self.device.type == "cpu":  # only the close pairs (highway-env's pre-check)
+            b, i, j, t = near.nonzero(as_tuple=True)
+            hit = corners_inside(
+                x[b, i, t],
+                y[b, i, t],
+                h[b, i, t],
+                x[b, j, t],
+                y[b, j, t],
+                h[b, j, t],
+                length,
+                width,
+            )
+            conflict = torch.zeros_like(both)
+            conflict[b[hit], i[hit], j[hit]] = True
+        else:
+            conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
+        conflict = conflict | conflict.transpose(1, 2)
         priority = lanes.priority[s["lane"]]
         dx = s["x"][:, None] - s["x"][:, :, None]
         dy = s["y"][:, None] - s["y"][:, :, None]
@@ -461,7 +515,7 @@ class IntersectionWorld(World):
             s["x"], s["y"], s["heading"], s["speed"], s["steering"], s["accel"], dt
         )
         self._apply_impacts()
-        s["lane"] = self.lanes.closest(s["x"], s["y"], s["heading"])
+        s["lane"] = self.lanes.closest_from(*self._coordinates(), s["heading"])
         self._collide(dt)
         self._walk(dt)
         vehicles, walkers = self._walker_contact()

@@ -93,6 +93,11 @@ class LaneTable:
         beyond its ends + |heading error| (first lane on ties)."""
         lanes = torch.arange(self.count, device=x.device)
         s, r = self.local_coordinates(lanes, x[..., None], y[..., None])
+        return self.closest_from(s, r, heading)
+
+    def closest_from(self, s: Tensor, r: Tensor, heading: Tensor) -> Tensor:
+        """:meth:`closest` from the coordinates ``[..., L]`` on every lane."""
+        lanes = torch.arange(self.count, device=s.device)
         angle = wrap_to_pi(heading[..., None] - self.heading_at(lanes, s)).abs()
         beyond = (s - self.length).clamp(min=0) + (-s).clamp(min=0)
         return (r.abs() + beyond + angle).argmin(-1)
