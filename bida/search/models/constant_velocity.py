@@ -71,7 +71,7 @@ class ConstantVelocityModel:
         others = self._others(state)
         velocity = {"vx": torch.cos(others["heading"]), "vy": torch.sin(others["heading"])}
         others.update({key: others["speed"] * value for key, value in velocity.items()})
-        context = TensorDict({**others, **self._context(state)}, batch_size=[b])
+        context = TensorDict({**others, **self._context(state)}, batch_size=[b]).clone()
         ego = {
             "x": state["x"][:, 0],
             "y": state["y"][:, 0],
@@ -93,6 +93,7 @@ class ConstantVelocityModel:
         return fields
 
     def _others(self, state: TensorDict) -> Fields:
+        """The road users other than the ego ``[B, M]`` at the root (the T adds pedestrians)."""
         return self._vehicle_columns(state)
 
     def _context(self, state: TensorDict) -> Fields:
