@@ -29,14 +29,18 @@ from bida.envs.highway import HighwayConfig
 from bida.envs.intersection import IntersectionConfig
 from bida.envs.reward import RewardConfig
 from bida.errors import ConfigError, require
+from bida.motion.config import MotionConfig
 from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
+from bida.search.config import SearchConfig
 
 _PACKAGE = Path(__file__).resolve().parent
 CONF_DIR = next(p for p in (_PACKAGE / "conf", _PACKAGE.parent / "conf") if p.is_dir())
 
 BACKENDS = ("highway_env", "torch")
-METHODS = ("rule", "random", "policy")
-"""Decision-makers ``bida.evaluate`` can run (``method=``)."""
+METHODS = ("bida", "mcts", "sac", "rule", "random")
+"""Decision-makers ``bida.evaluate`` can run (``method=``): the search with the trained networks,
+plain MCTS, the trained policy alone (greedy), the rule-based driver, uniform random."""
+NEEDS_CHECKPOINT = ("bida", "sac")
 
 
 @dataclass
@@ -73,10 +77,13 @@ def _check_backend(backend: str) -> None:
 
 @dataclass
 class EvalConfig:
-    """Test episodes: how many, and the seed of the first (episode i uses seed + i)."""
+    """Test episodes: how many, the seed of the first (episode i uses seed + i), and whether on
+    highway-env the ego is driven by the lattice planner + MPC (``closed_loop``) or by
+    highway-env's own controllers."""
 
     episodes: int = 20
     seed: int = 0
+    closed_loop: bool = True
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
@@ -93,6 +100,8 @@ class Config:
     eval: EvalConfig = field(default_factory=EvalConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
 
 
 SCHEMAS = {
@@ -116,7 +125,7 @@ register_schemas()
 
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
-    for key in ("env", "algo", "reward", "eval", "rule", "train"):
+    for key in ("env", "algo", "reward", "eval", "rule", "train", "search", "motion"):
         try:
             OmegaConf.to_object(cfg[key])
         except ConfigError as error:
@@ -129,9 +138,9 @@ def validate(cfg: DictConfig) -> DictConfig:
         f"no method {cfg.method!r} (choose from {', '.join(METHODS)})",
     )
     require(
-        cfg.method != "policy" or bool(cfg.checkpoint),
+        cfg.method not in NEEDS_CHECKPOINT or bool(cfg.checkpoint),
         "checkpoint",
-        "method=policy needs checkpoint=<training run dir>",
+        f"method={cfg.method} needs checkpoint=<training run dir>",
     )
     return cfg
 

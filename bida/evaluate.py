@@ -1,8 +1,11 @@
 """``python -m bida.evaluate``: seeded test episodes of a decision-maker, with the paper's metrics.
 
-Episode ``i`` is seeded ``eval.seed + i`` for every method, so comparisons are paired. Writes
-``episodes.csv`` (one row per episode) and ``results.json`` (one summary per scenario, density
-and method) into the run directory, and prints the summary.
+Episode ``i`` is seeded ``eval.seed + i`` for every method, so comparisons are paired. On
+``env.backend=highway_env`` each episode is a highway-env scenario reset with that seed; on
+``env.backend=torch`` all episodes run at once as the scenes of one batched world seeded with
+``eval.seed`` (scene ``i`` is episode ``eval.seed + i``). Writes ``episodes.csv`` (one row per
+episode) and ``results.json`` (one summary per scenario, density and method) into the run
+directory, and prints the summary.
 """
 
 from __future__ import annotations
@@ -24,13 +27,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from bida.baselines.rule import RuleConfig, RuleDriver, take_over
 from bida.config import hydra_main
+from bida.deciders import make_batched_decider, make_decider
 from bida.envs import SCENARIOS
-from bida.envs.torchrl_env import scenario_config
-from bida.envs.traffic import SurroundingVehicle
-from bida.errors import ConfigError
-from bida.rl import load_agent
+from bida.envs.torchrl_env import scenario_config, scenario_params
+from bida.motion.closed_loop import LowerLevel
 
 
 @dataclass
@@ -49,59 +50,26 @@ class EpisodeResult:
     episode_return: float
     decisions: int
     mean_decision_ms: float
+    tracking_error_m: float = math.nan  # closed loop: RMS lateral distance to the planned path
     error: str = ""
 
 
-def make_decider(cfg: DictConfig) -> Callable[[gym.Env, np.ndarray], int]:
-    """The decision-maker named by ``cfg.method``: (scene, observation) -> meta-action index."""
-    if cfg.method == "rule":
-        rule = RuleConfig(**OmegaConf.to_container(cfg.rule))
-        if rule.direct:
-            return _direct_rule_driver
-        driver = RuleDriver(rule)
-        return lambda env, obs: driver(env)
-    if cfg.method == "random":
-        rng = np.random.default_rng(cfg.eval.seed)
-        return lambda env, obs: int(rng.integers(env.action_space.n))
-    if cfg.method == "policy":
-        policy, _ = load_agent(cfg.checkpoint)
-
-        @torch.no_grad()
-        def greedy(env, obs) -> int:
-            return int(policy(torch.as_tensor(obs)).argmax())
-
-        return greedy
-    raise NotImplementedError(cfg.method)
-
-
-def _direct_rule_driver(env: gym.Env, obs: np.ndarray) -> int:
-    """Hand a fresh episode's ego to highway-env's IDM / MOBIL; the returned action is ignored."""
-    if not isinstance(env.unwrapped.vehicle, SurroundingVehicle):
-        take_over(env)
-    return 0
-
-
 def run_episode(
-    env: gym.Env, decide: Callable, seed: int, method: str, scenario: str
+    env: gym.Env,
+    decide: Callable,
+    seed: int,
+    method: str,
+    scenario: str,
+    lower: LowerLevel | None = None,
 ) -> EpisodeResult:
-    """Drive one seeded episode; a failure inside it is recorded, not raised."""
-    row = EpisodeResult(
-        method=method,
-        scenario=scenario,
-        vehicles_count=int(env.unwrapped.params.vehicles_count),
-        seed=seed,
-        outcome="error",
-        task_time=math.nan,
-        invasive_actions=0,
-        min_distance=math.nan,
-        mean_speed=math.nan,
-        episode_return=0.0,
-        decisions=0,
-        mean_decision_ms=math.nan,
-    )
+    """Drive one seeded episode (through the planner + MPC `lower` when given); a failure
+    inside it is recorded, not raised."""
+    row = _unfinished(method, scenario, int(env.unwrapped.params.vehicles_count), seed)
     decision_time, speed_sum = 0.0, 0.0
     try:
         obs, _ = env.reset(seed=seed)
+        if lower is not None:
+            lower.attach(env, seed)
         done, info = False, {}
         while not done:
             start = time.perf_counter()
@@ -116,13 +84,94 @@ def run_episode(
         traceback.print_exc()
         row.error = f"{type(error).__name__}: {error}"
         return row
-    row.outcome = "collision" if info["crashed"] else "success" if info["success"] else "timeout"
+    _finish(row, info, speed_sum, decision_time)
+    if lower is not None and lower.trace.steps:
+        row.tracking_error_m = float(np.sqrt(np.mean(lower.trace.column("lateral_error") ** 2)))
+    return row
+
+
+def _unfinished(method: str, scenario: str, vehicles: int, seed: int) -> EpisodeResult:
+    """A row that says "error" until the episode is finished."""
+    return EpisodeResult(
+        method=method,
+        scenario=scenario,
+        vehicles_count=vehicles,
+        seed=seed,
+        outcome="error",
+        task_time=math.nan,
+        invasive_actions=0,
+        min_distance=math.nan,
+        mean_speed=math.nan,
+        episode_return=0.0,
+        decisions=0,
+        mean_decision_ms=math.nan,
+    )
+
+
+def _finish(row: EpisodeResult, info, speed_sum: float, decision_time: float) -> None:
+    """Fill a row from an episode's last info (a mapping of scalars)."""
+    if info["crashed"]:
+        row.outcome = "collision"
+    elif info["success"]:
+        row.outcome = "success"
+    elif info.get("no_feasible_plan", False):
+        row.outcome = "no_feasible_plan"
+    else:
+        row.outcome = "timeout"
     row.task_time = float(info["task_time"])
     row.invasive_actions = int(info["invasive_actions"])
     row.min_distance = float(info["episode_min_distance"])
     row.mean_speed = speed_sum / max(row.decisions, 1)
     row.mean_decision_ms = 1e3 * decision_time / max(row.decisions, 1)
-    return row
+
+
+# --- the batched world: every episode at once ----------------------------------------------
+def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
+    """``cfg.eval.episodes`` episodes as the scenes of one batched world, stepped until every
+    scene has ended once; a failure ends the still-running episodes as errors."""
+    from bida.envs.world.torchrl_env import WORLDS
+
+    params = scenario_params(cfg.env.name, scenario_config(cfg.env, cfg.reward))
+    n = cfg.eval.episodes
+    world = WORLDS[type(params)](params, batch=n, seed=cfg.eval.seed)
+    decide = make_batched_decider(cfg, world)
+    rows = [
+        _unfinished(cfg.method, cfg.env.name, params.vehicles_count, cfg.eval.seed + i)
+        for i in range(n)
+    ]
+    running = torch.ones(n, dtype=torch.bool)
+    speed_sum, decision_time = torch.zeros(n, dtype=torch.float64), 0.0
+    try:
+        while running.any():
+            start = time.perf_counter()
+            with torch.no_grad():
+                action = decide(world, world.observe())
+            decision_time += time.perf_counter() - start
+            out = world.step(action)
+            live = running.nonzero().flatten().tolist()
+            speed_sum += out["speed"].double() * running
+            for i in live:
+                rows[i].episode_return += float(out["reward"][i])
+                rows[i].decisions += 1
+            ended = running & (out["terminated"] | out["truncated"])
+            for i in ended.nonzero().flatten().tolist():
+                info = {
+                    key: out[key][i].item()
+                    for key in (
+                        "crashed",
+                        "success",
+                        "task_time",
+                        "invasive_actions",
+                        "episode_min_distance",
+                    )
+                }
+                _finish(rows[i], info, float(speed_sum[i]), decision_time / n)  # batch time shared
+            running &= ~ended
+    except Exception as error:  # noqa: BLE001 - recorded: the sweep goes on
+        traceback.print_exc()
+        for i in running.nonzero().flatten().tolist():
+            rows[i].error = f"{type(error).__name__}: {error}"
+    return rows
 
 
 def summarize(results: list[EpisodeResult]) -> list[dict]:
@@ -176,13 +225,18 @@ def write_results(out_dir: Path, results: list[EpisodeResult]) -> list[dict]:
 
 def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results."""
-    if cfg.env.backend != "highway_env":
-        raise ConfigError("env.backend", "bida.evaluate runs episodes on highway_env for now")
+    if cfg.env.backend == "torch":
+        return write_results(out_dir, run_batched_episodes(cfg))
     decide = make_decider(cfg)
     env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    direct = cfg.method == "rule" and cfg.rule.direct  # highway-env's IDM drives the ego itself
+    lower = (
+        LowerLevel(OmegaConf.to_object(cfg.motion)) if cfg.eval.closed_loop and not direct else None
+    )
     results = []
     for i in range(cfg.eval.episodes):
-        results.append(run_episode(env, decide, cfg.eval.seed + i, cfg.method, cfg.env.name))
+        seed = cfg.eval.seed + i
+        results.append(run_episode(env, decide, seed, cfg.method, cfg.env.name, lower))
     env.close()
     return write_results(out_dir, results)
 

@@ -6,14 +6,18 @@ defaults:
   - env: highway
   - reward: default
   - train: default
+  - search: default
+  - motion: default
   - _self_
 
 seed: 0
-method: rule          # decision-maker for bida.evaluate: rule, random, policy (a trained policy, greedy)
-checkpoint: null      # training run dir whose policy method=policy uses
+method: rule          # decision-maker for bida.evaluate: bida (search + trained networks), mcts,
+                      # sac (a trained policy alone, greedy), rule (MOBIL / IDM), random
+checkpoint: null      # training run dir whose networks method=bida / sac use
 eval:
   episodes: 20
   seed: 0
+  closed_loop: true   # highway_env: the ego driven by the lattice planner + MPC (false: highway-env's controllers)
 
 hydra:
   run:

@@ -26,7 +26,8 @@ def test_evaluate_cli_writes_episodes_and_results(tmp_path):
     assert run.returncode == 0, run.stderr
     rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
     assert [int(r["seed"]) for r in rows] == [5, 6]
-    assert {r["outcome"] for r in rows} <= {"success", "collision", "timeout"}
+    assert {r["outcome"] for r in rows} <= {"success", "collision", "timeout", "no_feasible_plan"}
+    assert all(float(r["tracking_error_m"]) < 0.3 for r in rows)  # driven by planner + MPC
     results = json.loads((tmp_path / "results.json").read_text())
     assert results[0]["episodes"] == 2 and results[0]["method"] == "rule"
     assert results[0]["vehicles_count"] == 6
@@ -55,25 +56,52 @@ def test_rule_driver_completes_an_empty_scene(scenario, request):
     assert info["success"] and np.isfinite(info["task_time"])
 
 
-def test_evaluate_the_trained_policy(tmp_path):
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    """A few hundred SAC steps on the batched T: networks for ``bida`` and ``sac``."""
     from bida.config import compose
     from bida.train import train
 
-    train(
-        compose(["algo=sac", "train=smoke", "train.steps=50", "env=intersection"]), tmp_path / "run"
-    )
+    run_dir = tmp_path_factory.mktemp("smoke") / "run"
+    overrides = ["algo=sac", "train=smoke", "train.steps=50", "env=intersection"]
+    train(compose([*overrides, "env.backend=torch"], "training"), run_dir)
+    return run_dir
+
+
+@pytest.mark.parametrize("method", ["sac", "bida", "mcts"])
+def test_evaluate_trained_networks_and_the_search_on_highway_env(method, smoke_run, tmp_path):
     run = run_cli(
         "bida.evaluate",
-        "method=policy",
-        f"checkpoint={tmp_path / 'run'}",
+        f"method={method}",
+        f"checkpoint={smoke_run}",
         "env=intersection",
+        "env.vehicles_count=6",
         "eval.episodes=1",
-        f"hydra.run.dir={tmp_path / 'eval'}",
+        "eval.closed_loop=false",
+        "search.simulations=32",
+        f"hydra.run.dir={tmp_path}",
         timeout=300,
     )
     assert run.returncode == 0, run.stderr
-    results = json.loads((tmp_path / "eval" / "results.json").read_text())
-    assert results[0]["method"] == "policy" and results[0]["episodes"] == 1
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results[0]["method"] == method and results[0]["episodes"] == 1
+    assert results[0]["errors"] == 0
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_batched_evaluation_runs_every_method(scenario, smoke_run):
+    from bida.config import compose
+    from bida.evaluate import run_batched_episodes
+
+    base = [f"env={scenario}", "env.backend=torch", "eval.episodes=4", "eval.seed=7"]
+    base += ["env.vehicles_count=6", "search.simulations=32"]
+    methods = ["mcts", "rule", "random"]
+    if scenario == "intersection":  # the smoke networks are the T's (3 actions)
+        methods += ["bida", "sac"]
+    for method in methods:
+        rows = run_batched_episodes(compose([*base, f"method={method}", f"checkpoint={smoke_run}"]))
+        assert [r.seed for r in rows] == [7, 8, 9, 10]
+        assert all(r.outcome != "error" and r.decisions >= 1 for r in rows), rows
 
 
 @pytest.mark.parametrize("scenario", ["empty_highway", "empty_intersection"])

@@ -1,6 +1,5 @@
-# The tree search of BIDA (paper Sec. II-B, Algorithm 1) and the plain-MCTS baseline.
-method: bida          # bida: PUCT with the policy network's prior, leaves valued by the value network
-                      # mcts: UCB1, uniform prior, leaves valued by random rollouts
+# The tree search of BIDA (paper Sec. II-B, Algorithm 1) and the plain-MCTS baseline; the root
+# config's `method=bida|mcts` picks which (PUCT + networks, or UCB1 + random rollouts).
 simulations: 100      # budget: simulations (= new nodes at most) per decision
 parallel: 16          # wave size: simulations per root run at once, spread by virtual visits (1: sequential);
                       # a wave deepens the tree by one level at most, so depth <= simulations / parallel

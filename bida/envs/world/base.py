@@ -25,6 +25,7 @@ class World:
 
     faster: int
     slower: int
+    n_actions: int
 
     def __init__(self, params, batch: int, device, dtype: torch.dtype, seed: int) -> None:
         self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype

@@ -36,6 +36,7 @@ class HighwayWorld(World):
     """``B`` highway scenes; `step` takes one meta-action per scene (``[B]`` long)."""
 
     faster, slower = FASTER, SLOWER
+    n_actions = 5
 
     def __init__(
         self,

@@ -51,6 +51,7 @@ class IntersectionWorld(World):
     """``B`` T-intersection scenes; `step` takes one longitudinal meta-action per scene."""
 
     faster, slower = FASTER, SLOWER
+    n_actions = 3
 
     def __init__(
         self,

@@ -14,9 +14,8 @@ from bida.envs.torchrl_env import INFO_KEYS
 from bida.envs.world.highway import HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
 
-WORLDS = {HighwayConfig: (HighwayWorld, 5), IntersectionConfig: (IntersectionWorld, 3)}
-"""Scenario config type -> (world, number of meta-actions: the highway's five, the T's three
-longitudinal ones, in highway-env's order)."""
+WORLDS = {HighwayConfig: HighwayWorld, IntersectionConfig: IntersectionWorld}
+"""Scenario config type -> its batched world."""
 
 
 class WorldEnv(EnvBase):
@@ -35,8 +34,8 @@ class WorldEnv(EnvBase):
         seed: int = 0,
     ) -> None:
         super().__init__(batch_size=torch.Size([batch]), device=device)
-        world_class, actions = WORLDS[type(params)]
-        self.world = world_class(params, batch, device=device, dtype=dtype, seed=seed)
+        self.world = WORLDS[type(params)](params, batch, device=device, dtype=dtype, seed=seed)
+        actions = self.world.n_actions
         shape = (batch, params.observed_objects + 1, len(FEATURES))
         self.observation_spec = Composite(
             observation=Unbounded(shape, device=device),

@@ -1,0 +1,153 @@
+"""The decision-makers ``bida.evaluate`` runs (``method=``), on highway-env or the batched world.
+
+Each picks a meta-action from the same observation (and, for the search and the rule driver,
+the scene itself):
+
+* ``bida``: the tree search with the trained policy as prior and value network at the leaves;
+* ``mcts``: the same tree and model with UCB1, a uniform prior and random rollouts;
+* ``sac``: the trained policy alone, greedy (the paper's SAC baseline with a SAC checkpoint);
+* ``rule``: MOBIL on the highway, IDM + gap acceptance at the T;
+* ``random``: uniform meta-actions.
+
+On highway-env a decider maps ``(env, observation) -> int``; on the batched world
+``(world, observation [B]) -> actions [B]``. The search reads a highway-env scene through
+``load_scene`` into a one-scene world; the rule driver reads a world scene through
+``write_scene`` into a highway-env scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from bida.baselines.rule import RuleConfig, RuleDriver, take_over
+from bida.envs import SCENARIOS
+from bida.envs.torchrl_env import scenario_config
+from bida.envs.traffic import SurroundingVehicle
+from bida.envs.world import highway, intersection
+from bida.envs.world.base import World
+from bida.errors import ConfigError
+from bida.rl import load_agent
+from bida.search import HighwayModel, IntersectionModel, SearchConfig, search
+
+Decider = Callable[[gym.Env, np.ndarray], int]
+BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
+
+MODELS = {"highway": HighwayModel, "intersection": IntersectionModel}
+CONVERTERS = {"highway": highway, "intersection": intersection}
+"""Scenario -> the module with its world's ``load_scene`` / ``write_scene``."""
+
+
+def make_decider(cfg: DictConfig) -> Decider:
+    """``cfg.method`` deciding in a highway-env scenario."""
+    if cfg.method in ("bida", "mcts"):
+        return SceneSearch(cfg)
+    if cfg.method == "rule":
+        rule = RuleConfig(**OmegaConf.to_container(cfg.rule))
+        if rule.direct:
+            return _direct_rule_driver
+        driver = RuleDriver(rule)
+        return lambda env, obs: driver(env)
+    if cfg.method == "random":
+        rng = np.random.default_rng(cfg.eval.seed)
+        return lambda env, obs: int(rng.integers(env.action_space.n))
+    if cfg.method == "sac":
+        policy, _ = load_agent(cfg.checkpoint)
+        return lambda env, obs: int(policy(torch.as_tensor(obs)).argmax())
+    raise ConfigError("method", f"no decision-maker {cfg.method!r}")
+
+
+def make_batched_decider(cfg: DictConfig, world: World) -> BatchedDecider:
+    """``cfg.method`` deciding for every scene of a batched world at once."""
+    if cfg.method in ("bida", "mcts"):
+        return WorldSearch(cfg, world)
+    if cfg.method == "random":
+        generator = torch.Generator().manual_seed(cfg.eval.seed)
+        return lambda w, obs: torch.randint(w.n_actions, (w.batch,), generator=generator)
+    if cfg.method == "sac":
+        policy, _ = load_agent(cfg.checkpoint)
+        return lambda w, obs: policy(obs).argmax(-1)
+    if cfg.method == "rule":
+        return _rule_on_world(cfg)
+    raise ConfigError("method", f"no decision-maker {cfg.method!r}")
+
+
+def _direct_rule_driver(env: gym.Env, obs: np.ndarray) -> int:
+    """Hand a fresh episode's ego to highway-env's IDM / MOBIL; the returned action is ignored."""
+    if not isinstance(env.unwrapped.vehicle, SurroundingVehicle):
+        take_over(env)
+    return 0
+
+
+def _rule_on_world(cfg: DictConfig) -> BatchedDecider:
+    """The rule driver reads highway-env scenes: each world scene is written into one first."""
+    rule = RuleConfig(**OmegaConf.to_container(cfg.rule))
+    if rule.direct:
+        raise ConfigError("rule.direct", "the direct rule driver runs on highway_env only")
+    driver = RuleDriver(rule)
+    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    env.reset(seed=cfg.eval.seed)
+    write = CONVERTERS[cfg.env.name].write_scene
+
+    def decide(world: World, obs: torch.Tensor) -> torch.Tensor:
+        actions = []
+        for index in range(world.batch):
+            write(world, env, index)
+            actions.append(driver(env))
+        return torch.tensor(actions)
+
+    return decide
+
+
+class _Search:
+    """The search's configuration and networks (``bida`` only) for one evaluation."""
+
+    def __init__(self, cfg: DictConfig) -> None:
+        fields = {**OmegaConf.to_container(cfg.search), "method": cfg.method}
+        self.config = SearchConfig(**fields)
+        self.prior = self.value = None
+        if cfg.method == "bida":
+            self.prior, self.value = load_agent(cfg.checkpoint)
+        self.seed = int(cfg.eval.seed) * 1000
+        self.decisions = 0
+
+    def _decide(self, model, world: World) -> torch.Tensor:
+        """One search from every scene of `world`; the seed differs per decision and scene."""
+        seeds = self.seed + self.decisions * world.batch + torch.arange(world.batch)
+        self.decisions += 1
+        root = model.root(world)
+        return search(model, root, self.config, self.prior, self.value, seeds).action
+
+
+class WorldSearch(_Search):
+    """``bida`` / ``mcts`` on the scenes of a batched world."""
+
+    def __init__(self, cfg: DictConfig, world: World) -> None:
+        super().__init__(cfg)
+        self.model = MODELS[cfg.env.name](world, dt=self.config.model_dt)
+
+    def __call__(self, world: World, obs: torch.Tensor) -> torch.Tensor:
+        return self._decide(self.model, world)
+
+
+class SceneSearch(_Search):
+    """``bida`` / ``mcts`` in a highway-env scenario: its scene is read into a one-scene world."""
+
+    def __init__(self, cfg: DictConfig) -> None:
+        super().__init__(cfg)
+        self.scenario = cfg.env.name
+        self.world: World | None = None
+
+    def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
+        if self.world is None:
+            from bida.envs.world.torchrl_env import WORLDS
+
+            params = env.unwrapped.params
+            self.world = WORLDS[type(params)](params, batch=1)
+            self.model = MODELS[self.scenario](self.world, dt=self.config.model_dt)
+        CONVERTERS[self.scenario].load_scene(self.world, env)
+        return int(self._decide(self.model, self.world)[0])
