@@ -17,7 +17,7 @@ from torch import Tensor
 from bida.envs.metrics import box_clearance, count_onsets
 from bida.envs.reward import reward_terms, total_reward
 from bida.envs.scenario import KMH
-from bida.envs.world.models import MODEL, polygon_collision
+from bida.envs.world.models import MODEL, next_target_speed, polygon_collision, speed_index
 
 
 class World:
@@ -73,9 +73,7 @@ class World:
         return TensorDict(fields, batch_size=[batch], device=self.device)
 
     def _speed_index(self, speed: Tensor) -> Tensor:
-        ts = self.target_speeds
-        x = (speed - ts[0]) / (ts[-1] - ts[0])
-        return torch.round(x * (ts.numel() - 1)).clamp(0, ts.numel() - 1).long()
+        return speed_index(self.target_speeds, speed)
 
     def _work(self, condition: Tensor) -> bool:
         """Whether optional work is needed: on the CPU skip it when `condition` is all false; on
@@ -84,17 +82,14 @@ class World:
 
     # --- decisions ---------------------------------------------------------------------------
     def _apply_speed_action(self, action: Tensor) -> None:
-        """FASTER / SLOWER: the next target speed up / down from the current speed
-        (highway-env's ``MDPVehicle``)."""
         s = self.state
-        index = self._speed_index(s["speed"][:, 0])
-        faster, slower = action == self.faster, action == self.slower
-        index = torch.where(faster, index + 1, torch.where(slower, index - 1, s["speed_index"]))
-        changed = faster | slower
-        index = index.clamp(0, self.target_speeds.numel() - 1)
-        s["speed_index"] = torch.where(changed, index, s["speed_index"])
-        s["target_speed"][:, 0] = torch.where(
-            changed, self.target_speeds[s["speed_index"]], s["target_speed"][:, 0]
+        s["speed_index"], s["target_speed"][:, 0] = next_target_speed(
+            self.target_speeds,
+            s["speed"][:, 0],
+            s["speed_index"],
+            s["target_speed"][:, 0],
+            action == self.faster,
+            action == self.slower,
         )
 
     def _apply_meta_action(self, action: Tensor) -> None:

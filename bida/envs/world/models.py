@@ -87,6 +87,30 @@ def idm_acceleration(
     return free - torch.where(has_front, interaction, torch.zeros_like(interaction))
 
 
+def speed_index(target_speeds: Tensor, speed: Tensor) -> Tensor:
+    """highway-env's ``MDPVehicle.speed_to_index``: the nearest of the ego's target speeds."""
+    top = target_speeds.numel() - 1
+    x = (speed - target_speeds[0]) / (target_speeds[-1] - target_speeds[0])
+    return torch.round(x * top).clamp(0, top).long()
+
+
+def next_target_speed(
+    target_speeds: Tensor,
+    speed: Tensor,
+    index: Tensor,
+    target: Tensor,
+    faster: Tensor,
+    slower: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """FASTER / SLOWER (``MDPVehicle``): the target speed one up / down from the one nearest
+    the current speed; otherwise (index, target) unchanged."""
+    nearest = speed_index(target_speeds, speed)
+    moved = torch.where(faster, nearest + 1, nearest - 1).clamp(0, target_speeds.numel() - 1)
+    changed = faster | slower
+    index = torch.where(changed, moved, index)
+    return index, torch.where(changed, target_speeds[index], target)
+
+
 def lane_keeping_steering(lateral: Tensor, heading_error: Tensor, speed: Tensor) -> Tensor:
     """highway-env's ``steering_control`` on a straight lane: `lateral` offset from the target
     lane's centre, `heading_error` = heading - lane heading."""

@@ -28,7 +28,8 @@ from bida.envs.metrics import box_clearance
 from bida.envs.observation import scenario_observation
 from bida.envs.reward import reward_terms, total_reward
 from bida.envs.world.base import World
-from bida.envs.world.models import MODEL, bicycle_step, rectangles_overlap
+from bida.envs.world.models import MODEL, bicycle_step, next_target_speed, rectangles_overlap
+from bida.envs.world.prediction import constant_velocity_positions, velocity
 from bida.errors import require
 from bida.search.models.protocol import Root, Step
 
@@ -69,8 +70,7 @@ class ConstantVelocityModel:
             state = state[torch.as_tensor(index, device=state.device).reshape(-1)]
         b = state.batch_size[0]
         others = self._others(state)
-        velocity = {"vx": torch.cos(others["heading"]), "vy": torch.sin(others["heading"])}
-        others.update({key: others["speed"] * value for key, value in velocity.items()})
+        others["vx"], others["vy"] = velocity(others["heading"], others["speed"])
         context = TensorDict({**others, **self._context(state)}, batch_size=[b]).clone()
         ego = {
             "x": state["x"][:, 0],
@@ -203,22 +203,20 @@ class ConstantVelocityModel:
 
     def _others_at(self, context: Fields, time: Tensor) -> tuple[Tensor, Tensor]:
         """The others' positions ``[B, X, M]`` at times ``[B, X]`` below the root."""
-        t = time[..., None]
-        return context["x"][:, None] + context["vx"][:, None] * t, context["y"][:, None] + (
-            context["vy"][:, None] * t
-        )
+        fields = (context[key][:, None] for key in ("x", "y", "vx", "vy"))
+        return constant_velocity_positions(*fields, time[..., None])
 
     def _speed_action(self, ego: Fields, action: Tensor) -> None:
         """FASTER / SLOWER: the next target speed up / down from the current speed (the
         worlds' rule, highway-env's ``MDPVehicle``)."""
-        ts = self.target_speeds
-        top = ts.numel() - 1
-        index = torch.round((ego["speed"] - ts[0]) / (ts[-1] - ts[0]) * top).clamp(0, top).long()
-        faster, slower = action == self.faster, action == self.slower
-        index = torch.where(faster, index + 1, torch.where(slower, index - 1, ego["speed_index"]))
-        changed = faster | slower
-        ego["speed_index"] = torch.where(changed, index.clamp(0, top), ego["speed_index"])
-        ego["target_speed"] = torch.where(changed, ts[ego["speed_index"]], ego["target_speed"])
+        ego["speed_index"], ego["target_speed"] = next_target_speed(
+            self.target_speeds,
+            ego["speed"],
+            ego["speed_index"],
+            ego["target_speed"],
+            action == self.faster,
+            action == self.slower,
+        )
 
     def _meta_action(self, ego: Fields, action: Tensor) -> None:
         """The scenario's other meta-actions (lane changes)."""
