@@ -1,0 +1,293 @@
+"""``python -m bida.report <dir>``: the paper's Tables II-IV from a multirun of ``bida.evaluate``.
+
+Every ``episodes.csv`` below `dir` is read and its episodes pooled per (scenario, number of SVs,
+method); a run directory with only a ``results.json`` contributes its counts (without
+per-episode values there is no interval for its means). ``<dir>/tables.md`` gets, in the
+paper's layout (rows: scenario and number of SVs, then the average; columns: BIDA, MCTS, SAC,
+MOBIL/IDM), each cell as ``ours [95 % CI]``, with the paper's figure beside it under
+``--paper-figures``, and a line of episode counts per scenario. ``--training <dir>`` adds Fig. 3
+(reward curves of a training multirun, :mod:`bida.plot.curves`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bida.stats import bootstrap_mean, wilson_count
+
+METHODS = {"bida": "BIDA", "mcts": "MCTS", "sac": "SAC", "rule": "MOBIL/IDM"}
+"""The paper's columns, in its order: our method name -> its heading."""
+SCENARIOS = {
+    "highway": ("Multi-lane highway", (10, 20, 30)),
+    "intersection": ("Unsignalized T-intersection", (6, 8, 10)),
+}
+
+# The paper's own figures (Sec. III-C), per table, scenario and number of SVs, in the order of
+# METHODS (BIDA, MCTS, SAC, MOBIL/IDM); each over 200 test episodes.
+PAPER: dict[str, dict[tuple[str, int], tuple[float, ...]]] = {
+    # TABLE II: Comparison of total number of collisions
+    "collisions": {
+        ("highway", 10): (0, 2, 12, 4),
+        ("highway", 20): (1, 8, 21, 10),
+        ("highway", 30): (5, 18, 28, 16),
+        ("intersection", 6): (1, 9, 17, 21),
+        ("intersection", 8): (3, 14, 20, 26),
+        ("intersection", 10): (4, 18, 24, 29),
+    },
+    # TABLE III: lane-changing / intersection-passing time (seconds)
+    "task_time": {
+        ("highway", 10): (6.06, 6.38, 6.15, 6.85),
+        ("highway", 20): (6.29, 6.89, 6.39, 6.72),
+        ("highway", 30): (6.47, 6.73, 6.63, 6.60),
+        ("intersection", 6): (6.79, 8.05, 7.12, 7.39),
+        ("intersection", 8): (9.10, 9.82, 9.43, 9.27),
+        ("intersection", 10): (11.82, 12.85, 12.15, 12.45),
+    },
+    # TABLE IV: Comparison of total number of invasive actions
+    "invasive_actions": {
+        ("highway", 10): (0, 0, 2, 1),
+        ("highway", 20): (0, 3, 6, 1),
+        ("highway", 30): (0, 7, 9, 4),
+        ("intersection", 6): (0, 3, 5, 9),
+        ("intersection", 8): (0, 4, 8, 12),
+        ("intersection", 10): (0, 9, 11, 15),
+    },
+}
+PAPER_AVERAGE = {
+    # the tables' "Average" rows, as printed
+    "collisions": {"highway": (2, 9.33, 20.33, 10), "intersection": (2.67, 13.67, 20.33, 25.33)},
+    "task_time": {"highway": (6.27, 6.67, 6.39, 6.72), "intersection": (9.24, 10.24, 9.57, 9.70)},
+    "invasive_actions": {"highway": (0, 3.33, 5.67, 2), "intersection": (0, 5.33, 8, 12)},
+}
+
+Key = tuple[str, int, str]  # (scenario, vehicles_count, method)
+
+
+@dataclass
+class Cell:
+    """The pooled episodes of one (scenario, number of SVs, method)."""
+
+    episodes: int = 0
+    errors: int = 0
+    collisions: int = 0
+    invasive_actions: int = 0
+    task_times: list[float] = field(default_factory=list)  # successful episodes
+    invasive_per_episode: list[int] = field(default_factory=list)
+    summary_only: int = 0  # episodes known from a results.json alone (counts, no values)
+
+    @property
+    def valid(self) -> int:
+        """Episodes that ran to an outcome (errors are no evidence about the method)."""
+        return self.episodes - self.errors
+
+
+def read_episodes(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def pool(root: Path) -> dict[Key, Cell]:
+    """Every evaluation run below `root`, pooled per (scenario, vehicles_count, method)."""
+    cells: dict[Key, Cell] = {}
+    runs = {p.parent for p in root.rglob("episodes.csv")}
+    for path in sorted(root.rglob("episodes.csv")):
+        for row in read_episodes(path):
+            key = (row["scenario"], int(row["vehicles_count"]), row["method"])
+            cell = cells.setdefault(key, Cell())
+            cell.episodes += 1
+            if row["outcome"] == "error":
+                cell.errors += 1
+                continue
+            cell.collisions += row["outcome"] == "collision"
+            invasive = int(row["invasive_actions"])
+            cell.invasive_actions += invasive
+            cell.invasive_per_episode.append(invasive)
+            if row["outcome"] == "success":
+                cell.task_times.append(float(row["task_time"]))
+    for path in sorted(root.rglob("results.json")):
+        if path.parent in runs:
+            continue
+        for s in json.loads(path.read_text()):
+            cell = cells.setdefault((s["scenario"], int(s["vehicles_count"]), s["method"]), Cell())
+            cell.episodes += s["episodes"]
+            cell.errors += s["errors"]
+            cell.collisions += s["collisions"]
+            cell.invasive_actions += s["invasive_actions"]
+            cell.summary_only += s["episodes"] - s["errors"]
+    return cells
+
+
+# --- one figure per cell: value, interval ------------------------------------------------
+Figure = tuple[float, float, float] | None  # (value, low, high); None: no data
+
+
+def collisions(cell: Cell) -> Figure:
+    """Total collisions, Wilson interval in counts."""
+    if cell.valid <= 0:
+        return None
+    return (cell.collisions, *wilson_count(cell.collisions, cell.valid))
+
+
+def task_time(cell: Cell) -> Figure:
+    """Mean task time of the successful episodes, bootstrap interval."""
+    if not cell.task_times:
+        return None
+    low, high = bootstrap_mean(np.array(cell.task_times))
+    return float(np.mean(cell.task_times)), float(low), float(high)
+
+
+def invasive_actions(cell: Cell) -> Figure:
+    """Total invasive actions: episodes x a bootstrap interval of the mean per episode."""
+    if cell.valid <= 0:
+        return None
+    if cell.summary_only:
+        return float(cell.invasive_actions), math.nan, math.nan
+    n = len(cell.invasive_per_episode)
+    low, high = bootstrap_mean(np.array(cell.invasive_per_episode, dtype=float))
+    return float(cell.invasive_actions), float(low) * n, float(high) * n
+
+
+@dataclass(frozen=True)
+class Table:
+    name: str  # key of PAPER
+    title: str
+    figure: Callable[[Cell], Figure]
+    digits: int
+
+
+TABLES = (
+    Table("collisions", "Table II: total number of collisions", collisions, 0),
+    Table(
+        "task_time",
+        "Table III: lane-changing / intersection-passing time (s, successful episodes)",
+        task_time,
+        2,
+    ),
+    Table("invasive_actions", "Table IV: total number of invasive actions", invasive_actions, 0),
+)
+
+
+def format_figure(figure: Figure, digits: int) -> str:
+    if figure is None:
+        return "-"
+    value, low, high = figure
+    text = f"{value:.{digits}f}"
+    if math.isnan(low):
+        return text
+    return f"{text} [{low:.{digits + 1}f}, {high:.{digits + 1}f}]"
+
+
+def render_table(table: Table, cells: dict[Key, Cell], paper: bool) -> list[str]:
+    """One table as markdown lines, in the paper's layout."""
+    heads = [h for m in METHODS.values() for h in ((m, "paper") if paper else (m,))]
+    lines = [
+        f"### {table.title}",
+        "",
+        "| Scenario | SVs | " + " | ".join(heads) + " |",
+        "|---|---|" + "---|" * len(heads),
+    ]
+    for scenario, (label, densities) in SCENARIOS.items():
+        values: dict[str, list[float]] = {m: [] for m in METHODS}
+        for i, density in enumerate(densities):
+            row = [label if i == 0 else "", str(density)]
+            for j, method in enumerate(METHODS):
+                figure = _figure(table, cells, (scenario, density, method))
+                row.append(format_figure(figure, table.digits))
+                if figure is not None:
+                    values[method].append(figure[0])
+                if paper:
+                    row.append(f"{PAPER[table.name][(scenario, density)][j]:g}")
+            lines.append("| " + " | ".join(row) + " |")
+        row = ["", "Average"]
+        for j, method in enumerate(METHODS):
+            full = len(values[method]) == len(densities)
+            row.append(f"{np.mean(values[method]):.2f}" if full else "-")
+            if paper:
+                row.append(f"{PAPER_AVERAGE[table.name][scenario][j]:g}")
+        lines.append("| " + " | ".join(row) + " |")
+    return [*lines, ""]
+
+
+def _figure(table: Table, cells: dict[Key, Cell], key: Key) -> Figure:
+    cell = cells.get(key)
+    return None if cell is None else table.figure(cell)
+
+
+def episode_counts(cells: dict[Key, Cell]) -> list[str]:
+    """A line per scenario: the episodes behind each cell (valid / run, errors)."""
+    lines = ["### Episodes per cell", ""]
+    for scenario, (label, densities) in SCENARIOS.items():
+        parts = []
+        for density in densities:
+            for method, head in METHODS.items():
+                cell = cells.get((scenario, density, method), Cell())
+                errors = f", {cell.errors} errors" if cell.errors else ""
+                parts.append(f"{density} SVs {head} {cell.valid}/{cell.episodes}{errors}")
+        lines.append(f"- {label}: " + "; ".join(parts))
+    others = sorted({k for k in cells if k[2] not in METHODS or k[0] not in SCENARIOS})
+    if others:
+        lines.append(
+            "- not in the paper's tables: " + ", ".join(f"{s} {v} SVs {m}" for s, v, m in others)
+        )
+    return [*lines, ""]
+
+
+def render(cells: dict[Key, Cell], paper: bool, curves: Path | None = None) -> str:
+    """The whole ``tables.md``."""
+    lines = [
+        "# Evaluation: the paper's Tables II-IV",
+        "",
+        "Each cell: ours [95 % CI] (collisions: Wilson score interval, in counts; times and",
+        "invasive actions: percentile bootstrap, 10 000 resamples). Episodes that ended in an",
+        "error are left out of every count.",
+        "",
+    ]
+    for table in TABLES:
+        lines += render_table(table, cells, paper)
+    lines += episode_counts(cells)
+    if curves is not None:
+        lines += [
+            "### Fig. 3: reward curves (mean, 90 % band over seeds)",
+            "",
+            f"![]({curves.name})",
+            "",
+        ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m bida.report", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("dir", type=Path, help="a (multi)run directory of bida.evaluate")
+    parser.add_argument(
+        "--paper-figures", action="store_true", help="the paper's figure beside each cell"
+    )
+    parser.add_argument("--training", type=Path, help="a training multirun: add Fig. 3")
+    args = parser.parse_args(argv)
+    if not args.dir.is_dir():
+        parser.error(f"no directory {args.dir}")
+    cells = pool(args.dir)
+    if not cells:
+        parser.error(f"no episodes.csv or results.json below {args.dir}")
+    curves = None
+    if args.training is not None:
+        from bida.plot.curves import plot_curves
+
+        curves = args.dir / "curves.png"
+        plot_curves(args.training, curves, curves.with_suffix(".csv"))
+    out = args.dir / "tables.md"
+    out.write_text(render(cells, args.paper_figures, curves))
+    print(f"wrote {out} ({sum(c.episodes for c in cells.values())} episodes, {len(cells)} cells)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,7 @@
+# @package _global_
+# One cell of the paper's tables: the intersection scenario with 10 surrounding vehicles.
+defaults:
+  - override /env: intersection
+
+env:
+  vehicles_count: 10

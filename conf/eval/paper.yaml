@@ -1,0 +1,19 @@
+# @package _global_
+# The paper's evaluation (Sec. III-C, Tables II-IV): 200 seeded test episodes per scenario,
+# number of SVs and method. One command runs all 6 x 4 cells:
+#   python -m bida.evaluate -m +eval=paper checkpoint=<SAC training run dir>
+#   python -m bida.report multirun/paper --paper-figures
+# The scenario and its number of SVs are swept together as one choice of eval/cell (the
+# densities differ per scenario); restrict a sweep on the command line, e.g.
+#   python -m bida.evaluate -m +eval=paper +eval/cell=intersection_6 method=rule,mcts
+eval:
+  episodes: 200
+
+hydra:
+  sweep:
+    dir: multirun/paper
+    subdir: ${env.name}_${env.vehicles_count}/${method}
+  sweeper:
+    params:
+      +eval/cell: highway_10,highway_20,highway_30,intersection_6,intersection_8,intersection_10
+      method: bida,mcts,sac,rule
