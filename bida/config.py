@@ -90,6 +90,17 @@ class EvalConfig:
 
 
 @dataclass
+class RecordConfig:
+    """Rerun recordings of the first `episodes` test episodes (highway-env backend)."""
+
+    enabled: bool = False
+    episodes: int = 1
+
+    def __post_init__(self) -> None:
+        require(self.episodes >= 0, "episodes", f"must be >= 0, got {self.episodes}")
+
+
+@dataclass
 class Config:
     algo: Any = MISSING
     env: Any = MISSING
@@ -98,6 +109,7 @@ class Config:
     method: str = "rule"
     checkpoint: str | None = None
     eval: EvalConfig = field(default_factory=EvalConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     search: SearchConfig = field(default_factory=SearchConfig)
@@ -125,7 +137,7 @@ register_schemas()
 
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
-    for key in ("env", "algo", "reward", "eval", "rule", "train", "search", "motion"):
+    for key in ("env", "algo", "reward", "eval", "record", "rule", "train", "search", "motion"):
         try:
             OmegaConf.to_object(cfg[key])
         except ConfigError as error:

@@ -32,7 +32,7 @@ from bida.envs.world import highway, intersection
 from bida.envs.world.base import World
 from bida.errors import ConfigError
 from bida.rl import load_agent
-from bida.search import HighwayModel, IntersectionModel, SearchConfig, search
+from bida.search import HighwayModel, IntersectionModel, SearchConfig, SearchResult, search
 
 Decider = Callable[[gym.Env, np.ndarray], int]
 BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
@@ -114,13 +114,14 @@ class _Search:
             self.prior, self.value = load_agent(cfg.checkpoint)
         self.seed = int(cfg.eval.seed) * 1000
         self.decisions = 0
+        self.last: SearchResult | None = None  # the latest search, for recordings
 
     def _decide(self, model, world: World) -> torch.Tensor:
         """One search from every scene of `world`; the seed differs per decision and scene."""
         seeds = self.seed + self.decisions * world.batch + torch.arange(world.batch)
         self.decisions += 1
-        root = model.root(world)
-        return search(model, root, self.config, self.prior, self.value, seeds).action
+        self.last = search(model, model.root(world), self.config, self.prior, self.value, seeds)
+        return self.last.action
 
 
 class WorldSearch(_Search):

@@ -32,6 +32,7 @@ from bida.deciders import make_batched_decider, make_decider
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config, scenario_params
 from bida.motion.closed_loop import LowerLevel
+from bida.recording import Recorder
 
 
 @dataclass
@@ -61,21 +62,29 @@ def run_episode(
     method: str,
     scenario: str,
     lower: LowerLevel | None = None,
+    record: Path | None = None,
 ) -> EpisodeResult:
-    """Drive one seeded episode (through the planner + MPC `lower` when given); a failure
-    inside it is recorded, not raised."""
+    """Drive one seeded episode (through the planner + MPC `lower` when given, into a Rerun
+    recording at `record` when given); a failure inside it is recorded, not raised."""
     row = _unfinished(method, scenario, int(env.unwrapped.params.vehicles_count), seed)
     decision_time, speed_sum = 0.0, 0.0
+    recorder = None
     try:
         obs, _ = env.reset(seed=seed)
         if lower is not None:
             lower.attach(env, seed)
+        recorder = Recorder(record, env, lower) if record is not None else None
         done, info = False, {}
         while not done:
             start = time.perf_counter()
             action = decide(env, obs)
             decision_time += time.perf_counter() - start
+            if recorder is not None:
+                last = getattr(decide, "last", None)
+                recorder.decision(None if last is None else last.tree.export(last.action), action)
             obs, reward, terminated, truncated, info = env.step(action)
+            if recorder is not None:
+                recorder.step(env, info, lower)
             row.episode_return += float(reward)
             row.decisions += 1
             speed_sum += float(info["speed"])
@@ -84,6 +93,9 @@ def run_episode(
         traceback.print_exc()
         row.error = f"{type(error).__name__}: {error}"
         return row
+    finally:
+        if recorder is not None:
+            recorder.close()
     _finish(row, info, speed_sum, decision_time)
     if lower is not None and lower.trace.steps:
         row.tracking_error_m = float(np.sqrt(np.mean(lower.trace.column("lateral_error") ** 2)))
@@ -191,6 +203,7 @@ def summarize(results: list[EpisodeResult]) -> list[dict]:
                 "collisions": sum(r.outcome == "collision" for r in rows),
                 "successes": sum(r.outcome == "success" for r in rows),
                 "timeouts": sum(r.outcome == "timeout" for r in rows),
+                "no_feasible_plans": sum(r.outcome == "no_feasible_plan" for r in rows),
                 "errors": sum(r.outcome == "error" for r in rows),
                 "mean_task_time_s": sum(times) / len(times) if times else None,
                 "mean_return": _mean([r.episode_return for r in rows]),
@@ -236,7 +249,11 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     results = []
     for i in range(cfg.eval.episodes):
         seed = cfg.eval.seed + i
-        results.append(run_episode(env, decide, seed, cfg.method, cfg.env.name, lower))
+        record = None
+        if cfg.record.enabled and i < cfg.record.episodes:
+            name = f"{cfg.env.name}_{cfg.env.vehicles_count}_{cfg.method}_seed{seed}.rrd"
+            record = out_dir / "recordings" / name
+        results.append(run_episode(env, decide, seed, cfg.method, cfg.env.name, lower, record))
     env.close()
     return write_results(out_dir, results)
 
@@ -247,7 +264,8 @@ def format_summary(summary: dict) -> str:
     return (
         f"{summary['scenario']} ({summary['vehicles_count']} SVs) {summary['method']}: "
         f"success {summary['successes']}/{n}, collisions {summary['collisions']}/{n}, "
-        f"timeouts {summary['timeouts']}/{n}, errors {summary['errors']}, "
+        f"timeouts {summary['timeouts']}/{n}, no feasible plan {summary['no_feasible_plans']}/{n}, "
+        f"errors {summary['errors']}, "
         f"mean task time {'-' if time_s is None else f'{time_s:.2f} s'}, "
         f"invasive actions {summary['invasive_actions']}, "
         f"mean return {summary['mean_return']:.2f}"

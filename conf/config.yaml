@@ -18,6 +18,9 @@ eval:
   episodes: 20
   seed: 0
   closed_loop: true   # highway_env: the ego driven by the lattice planner + MPC (false: highway-env's controllers)
+record:               # Rerun recordings (highway_env backend): <run dir>/recordings/*.rrd
+  enabled: false
+  episodes: 1         # the first this many episodes
 
 hydra:
   run:

@@ -129,3 +129,28 @@ def test_direct_rule_driver_yields_to_priority_traffic(empty_intersection):
         env.step(1)
         yielded |= bool(getattr(env.vehicle, "is_yielding", False))
     assert yielded  # highway-env's priority regulation makes the side-road ego give way
+
+
+def test_evaluate_records_episodes_for_the_rerun_viewer(tmp_path):
+    import re
+
+    from tests.test_recording import ENTITIES, rrd
+
+    run = run_cli(
+        "bida.evaluate",
+        "method=mcts",
+        "env=intersection",
+        "env.vehicles_count=4",
+        "eval.episodes=2",
+        "record.enabled=true",
+        "record.episodes=1",
+        "search.simulations=16",
+        f"hydra.run.dir={tmp_path}",
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    files = sorted((tmp_path / "recordings").glob("*.rrd"))
+    assert [f.name for f in files] == ["intersection_4_mcts_seed0.rrd"]
+    assert rrd("verify", str(files[0])).returncode == 0
+    entities = set(re.findall(r"/[a-z_/]+", rrd("stats", str(files[0])).stdout))
+    assert set(ENTITIES) <= entities, sorted(set(ENTITIES) - entities)
