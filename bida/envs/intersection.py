@@ -147,11 +147,12 @@ class TIntersectionScenario(Scenario):
             vehicle.destination_lane = route[-1]
             vehicle.DELTA = float(scene["delta"][k])
             self.road.vehicles.append(vehicle)
-        for cw, along, speed, forward in zip(
+        for cw, along, speed, forward, waits in zip(
             scene["walk_crosswalk"].tolist(),
             scene["walk_along"].tolist(),
             scene["walk_speed"].tolist(),
             scene["walk_forward"].tolist(),
+            scene["walk_waits"].tolist(),
             strict=True,
         ):
             self.road.pedestrians.append(
@@ -161,7 +162,7 @@ class TIntersectionScenario(Scenario):
                     along=along,
                     speed=speed,
                     forward=forward,
-                    wait_range=tuple(self.params.pedestrian_wait),
+                    waits=waits,
                 )
             )
 

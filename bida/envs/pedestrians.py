@@ -40,7 +40,10 @@ class Crosswalk:
 
 
 class Pedestrian(RoadObject):
-    """A walker that crosses its crosswalk, waits on the far kerb, and crosses back."""
+    """A walker that crosses its crosswalk, waits on the far kerb, and crosses back.
+
+    The waits on the kerb are drawn when the scene is (`waits`, used in turn, the last one
+    repeated), so the batched world, which draws the same, replays a pedestrian exactly."""
 
     LENGTH = 0.6
     WIDTH = 0.6
@@ -53,13 +56,14 @@ class Pedestrian(RoadObject):
         along: float,
         speed: float,
         forward: bool,
-        wait_range: tuple[float, float],
+        waits: list[float],
     ) -> None:
         self.crosswalk = crosswalk
         self.along = along
         self.walking_speed = speed
         self.forward = forward
-        self.wait_range = wait_range
+        self.waits = list(waits)
+        self.turns = 0
         self.wait = 0.0
         heading = self._heading()
         super().__init__(road, crosswalk.point(along), heading, speed)
@@ -98,7 +102,8 @@ class Pedestrian(RoadObject):
         if not 0.0 <= self.along <= self.crosswalk.length:
             self.along = float(np.clip(self.along, 0.0, self.crosswalk.length))
             self.forward = not self.forward
-            self.wait = float(self.road.np_random.uniform(*self.wait_range))
+            self.wait = float(self.waits[min(self.turns, len(self.waits) - 1)])
+            self.turns += 1
             self.speed = 0.0
         self.position = self.crosswalk.point(self.along)
         self.heading = self._heading()

@@ -83,6 +83,7 @@ def sample_highway_scene(p, batch: int, generator: torch.Generator) -> TensorDic
 
 
 TRIES = 20  # draws per surrounding vehicle at the T before the slot stays empty
+WAITS = 6  # kerb waits drawn per pedestrian (a 30 s episode has room for 2-3)
 
 
 def sample_intersection_scene(p, junction, batch: int, generator: torch.Generator) -> TensorDict:
@@ -149,4 +150,5 @@ def sample_intersection_scene(p, junction, batch: int, generator: torch.Generato
     scene["walk_along"] = _uniform((batch, m), 0.0, 1.0, generator) * cw_length[walk_cw]
     scene["walk_speed"] = _uniform((batch, m), *p.pedestrian_speed, generator)
     scene["walk_forward"] = torch.rand((batch, m), generator=generator) < 0.5
+    scene["walk_waits"] = _uniform((batch, m, WAITS), *p.pedestrian_wait, generator)
     return TensorDict(scene, batch_size=[batch])

@@ -23,7 +23,7 @@ from bida.envs.intersection import IntersectionConfig
 from bida.envs.observation import scenario_observation
 from bida.envs.pedestrians import Pedestrian
 from bida.envs.roads import JunctionRoad, TJunction
-from bida.envs.spawn import sample_intersection_scene
+from bida.envs.spawn import WAITS, sample_intersection_scene
 from bida.envs.traffic import YieldingVehicle
 from bida.envs.world.base import World
 from bida.envs.world.lanes import LaneTable
@@ -127,6 +127,8 @@ class IntersectionWorld(World):
             walk_crosswalk=torch.zeros(b, m, dtype=torch.long, device=dev),
             walk_hit=torch.zeros(b, m, dtype=torch.bool, device=dev),
             walk_forward=torch.zeros(b, m, dtype=torch.bool, device=dev),
+            walk_waits=torch.zeros(b, m, WAITS, dtype=f, device=dev),
+            walk_turns=torch.zeros(b, m, dtype=torch.long, device=dev),
             **{
                 f"walk_{key}": torch.zeros(b, m, dtype=f, device=dev)
                 for key in ("along", "speed", "wait", "x", "y", "heading", "v")
@@ -174,6 +176,7 @@ class IntersectionWorld(World):
         fresh["walk_speed"] = cast(walk["speed"])
         fresh["walk_v"] = cast(walk["speed"])
         fresh["walk_forward"] = walk["forward"]
+        fresh["walk_waits"] = cast(scene["walk_waits"])
         self._place_walkers(fresh)
         self.state[mask] = fresh
 
@@ -444,7 +447,7 @@ class IntersectionWorld(World):
 
     def _walk(self, dt: float) -> None:
         """:class:`bida.envs.pedestrians.Pedestrian` ``step`` for every pedestrian."""
-        s, p = self.state, self.p
+        s = self.state
         waiting = s["walk_wait"] > 0
         wait = (s["walk_wait"] - dt).clamp(min=0)
         sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
@@ -460,21 +463,18 @@ class IntersectionWorld(World):
         blocked = ~waiting & ((gap < reach) & slow[:, None]).any(-1)
         moving = ~waiting & ~blocked
         out = moving & ((along < 0) | (along > self.cw_length[cw]))
-        low, high = p.pedestrian_wait
-        draw = low + (high - low) * torch.rand(
-            along.shape, generator=self.generator, dtype=self.dtype
-        )
+        turn = s["walk_turns"].clamp(max=WAITS - 1)
+        draw = s["walk_waits"].gather(-1, turn[..., None]).squeeze(-1)
         s["walk_v"] = torch.where(
             waiting,
             torch.where(wait > 0, 0.0, s["walk_speed"]),
             torch.where(moving & ~out, s["walk_speed"], 0.0),
         )
-        s["walk_wait"] = torch.where(
-            waiting, wait, torch.where(out, draw.to(self.device), s["walk_wait"])
-        )
+        s["walk_wait"] = torch.where(waiting, wait, torch.where(out, draw, s["walk_wait"]))
         along = torch.minimum(along.clamp(min=0), self.cw_length[cw])
         s["walk_along"] = torch.where(moving, along, s["walk_along"])
         s["walk_forward"] = s["walk_forward"] ^ out
+        s["walk_turns"] = s["walk_turns"] + out.long()
         placed = s.select("walk_crosswalk", "walk_along", "walk_forward").clone()
         self._place_walkers(placed)
         for key in ("walk_x", "walk_y", "walk_heading"):
@@ -671,6 +671,8 @@ def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
         "heading": [w.heading for w in walkers],
         "v": [w.speed for w in walkers],
         "hit": [bool(getattr(w, "hit", False)) for w in walkers],
+        "waits": [(w.waits + w.waits[-1:] * WAITS)[:WAITS] for w in walkers],
+        "turns": [w.turns for w in walkers],
     }
     for key, values in walker_columns.items():
         field = fresh[f"walk_{key}"]
@@ -728,5 +730,6 @@ def write_scene(world: IntersectionWorld, env, index: int = 0) -> None:
         w.forward, w.wait = bool(s["walk_forward"][j]), float(s["walk_wait"][j])
         w.position = torch.stack([s["walk_x"][j], s["walk_y"][j]]).double().numpy()
         w.heading, w.speed = float(s["walk_heading"][j]), float(s["walk_v"][j])
+        w.waits, w.turns = s["walk_waits"][j].tolist(), int(s["walk_turns"][j])
     ego.speed_index = int(s["speed_index"])
     u.road.steps = int(s["road_steps"])
