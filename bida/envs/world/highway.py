@@ -18,6 +18,7 @@ from bida.envs.spawn import sample_highway_scene
 from bida.envs.world.base import World
 from bida.envs.world.models import (
     MODEL,
+    NEIGHBOUR_MARGIN,
     bicycle_step,
     box_corners,
     clip_actions,
@@ -29,7 +30,6 @@ from bida.envs.world.models import (
 )
 
 LANE_LEFT, IDLE, LANE_RIGHT, FASTER, SLOWER = range(5)
-ON_LANE_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles margin [m]
 
 
 class HighwayWorld(World):
@@ -112,7 +112,7 @@ class HighwayWorld(World):
             dx = s["x"][:, None, :] - s["x"][:, :, None]  # [B, i, j] = x_j - x_i
             dx = dx.masked_fill(self._eye, float("inf"))
             lanes = torch.arange(self.p.lanes, device=self.device, dtype=self.dtype) * w
-            on_lane = (s["y"][:, None, :] - lanes[None, :, None]).abs() <= w / 2 + ON_LANE_MARGIN
+            on_lane = (s["y"][:, None, :] - lanes[None, :, None]).abs() <= w / 2 + NEIGHBOUR_MARGIN
             self._cache = {
                 "ahead": torch.where(dx >= 0, dx, self._inf),
                 "behind": torch.where(dx < 0, -dx, self._inf),

@@ -29,6 +29,7 @@ from bida.envs.world.base import World
 from bida.envs.world.lanes import LaneTable
 from bida.envs.world.models import (
     MODEL,
+    NEIGHBOUR_MARGIN,
     bicycle_step,
     clip_actions,
     corners_inside,
@@ -42,7 +43,6 @@ from bida.envs.world.models import (
 SLOWER, IDLE, FASTER = range(3)
 ROUTE = 3  # lanes per route; ``route_pos == ROUTE``: the route is used up
 PARKED = 1.0e4  # where departed vehicles wait [m]
-NEIGHBOUR_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles margin [m]
 PREDICTION_TIMES = torch.arange(0.25, 3.0, 0.25).tolist()  # RegulatedRoad.is_conflict_possible
 CONFLICT_SCALE = (1.5, 0.9)  # ... its rectangles: 1.5 x length, 0.9 x width
 

@@ -45,6 +45,7 @@ class ModelConstants:
 
 
 MODEL = ModelConstants()
+NEIGHBOUR_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles: on a lane within width/2 + this [m]
 
 
 def not_zero(x: Tensor, eps: float = 1e-2) -> Tensor:
