@@ -11,6 +11,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from bida.baselines.rule import RuleDriver
 from bida.envs.highway import HighwayScenario
 from bida.envs.intersection import TIntersectionScenario
+from bida.envs.pedestrians import Pedestrian
 from bida.errors import ConfigError
 from bida.motion.closed_loop import LowerLevel, run_episode
 from bida.motion.config import load_motion_config
@@ -95,6 +96,42 @@ def test_planner_avoids_the_blocked_candidates_only(cfg, lane_path):
     free = planner.plan(lane_path, start, 0.0, SPEED, RoadUsers.none(), EGO_SIZE)
     near = planner.plan(lane_path, start, 0.0, SPEED, ahead, EGO_SIZE)
     assert near.feasible and near.cost > free.cost  # proximity costs
+
+
+def test_target_speed_zero_with_a_stop_line_stops_at_or_before_it(cfg, lane_path):
+    lat = cfg.lattice
+    start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, 5.0, 0.0, 0.0)
+    line = 315.0
+    result = LatticePlanner(lat).plan(
+        lane_path, start, 0.0, 0.0, RoadUsers.none(), EGO_SIZE, lateral=False, stop=line
+    )
+    assert result.feasible and not result.braking
+    front = result.trajectory.x + EGO_SIZE[0] / 2
+    assert front.max() <= line - lat.stop_margin + 1e-6
+    assert front[-1] >= line - lat.stop_margin - max(lat.stop_offsets) - 1e-6  # at the line
+    assert result.trajectory.v[-1] == pytest.approx(0.0, abs=1e-6)
+    assert np.all(np.diff(result.trajectory.x) >= -1e-9)  # never backwards
+    # a line the ego can no longer stop before: the plan is the emergency stop beyond it
+    late = LatticePlanner(lat).plan(
+        lane_path, start, 0.0, 0.0, RoadUsers.none(), EGO_SIZE, lateral=False, stop=303.0
+    )
+    assert late.braking and late.rejected["stop_line"] > 0
+    assert late.trajectory.v[-1] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_emergency_stop_when_no_regular_plan_is_safe(cfg, lane_path):
+    # a standing vehicle 45 m ahead at 20 m/s: no velocity-keeping candidate stops in time
+    # (speed_reach), a full stop at -6 m/s^2 (33 m) does
+    lat = cfg.lattice
+    start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, 20.0, 0.0, 0.0)
+    ahead = standing([345.0], [LANE_WIDTH])
+    result = LatticePlanner(lat).plan(lane_path, start, 0.0, 20.0, ahead, EGO_SIZE)
+    assert result.feasible and result.braking
+    assert result.rejected["collision"] == result.candidates
+    tr = result.trajectory
+    assert tr.v[-1] == pytest.approx(0.0, abs=1e-6)
+    assert tr.acceleration.min() >= lat.accel_limits[0] - 1e-6
+    assert tr.x.max() + EGO_SIZE[0] / 2 < 345.0 - EGO_SIZE[0] / 2 - lat.safety_margin
 
 
 # --- MPC ---------------------------------------------------------------------------------------
@@ -184,6 +221,46 @@ def test_mpc_tracks_the_left_turn_at_the_t_intersection(cfg):
     # the curvature of highway-env's arc jumps at its ends; the steering rate bound lags there
     assert np.abs(trace.column("heading_error")).max() < 0.25
     assert not trace.column("fallback").any()
+
+
+def test_a_slower_target_speed_is_reached_within_two_seconds(cfg):
+    env = empty_highway_at(SPEED * 3.6)
+    lower = LowerLevel(cfg)
+    lower.attach(env)
+    index = env.action_type.actions_indexes
+    env.step(index["SLOWER"])
+    target = float(env.vehicle.target_speed)
+    assert target < SPEED - 1.0
+    for _ in range(3):
+        env.step(index["IDLE"])
+    trace = lower.trace
+    reached = trace.column("t")[np.abs(trace.column("speed") - target) < 0.1]
+    assert len(reached) and reached[0] <= 2.0
+
+
+def test_the_ego_stops_at_the_line_of_an_occupied_crosswalk_then_goes(cfg):
+    env = TIntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+    env.reset(seed=0)
+    side = next(cw for cw in env.crosswalks if cw.name == "side")
+    walker = Pedestrian(env.road, side, side.length / 2, speed=1.2, forward=True, waits=[60.0])
+    walker.wait = 8.0  # stands on the carriageway, in the ego's way, for 8 s
+    env.road.pedestrians.append(walker)
+    lower = LowerLevel(cfg)
+    lower.attach(env)
+    driver, line, lat = RuleDriver(), env.wait_line(), cfg.lattice
+    slower = env.action_type.actions_indexes["SLOWER"]
+    fronts, info, done = [], {}, False
+    while not done:  # target speed 0 while the pedestrian is on the road, then the rule driver
+        action = slower if walker.on_carriageway else driver(env)
+        _, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        if walker.on_carriageway:
+            fronts.append(env.route_progress()[0] + env.vehicle.LENGTH / 2)
+    assert max(fronts) <= line  # at or before the stop line (stop_margin absorbs tracking) ...
+    assert fronts[-1] >= line - lat.stop_margin - max(lat.stop_offsets) - 0.5  # ... not short
+    assert lower.trace.column("speed")[: 10 * len(fronts)].min() < 0.05  # it stood there
+    assert info["success"] and not info["crashed"] and not info["no_feasible_plan"]
+    assert lower.trace.braking_plans == 0
 
 
 def test_no_feasible_plan_is_the_scenarios_outcome(cfg):

@@ -3,8 +3,11 @@ to continuous controls of the ego at every simulation step (20 Hz) of a highway-
 
 :class:`LowerLevel` is an :class:`~bida.envs.traffic.EgoController`: attached to a scenario's
 ego, it plans when a meta-action sets the ego's target lane / speed and tracks the plan at every
-simulation step. When the planner finds no feasible trajectory the scenario is told
-(``no_feasible_plan``: an outcome that ends the episode) and the ego brakes along its lane.
+simulation step. A target speed of 0 stops the ego before the next crosswalk stop line ahead of
+its front on its route (the scenario's ``road.crosswalk_stops``), where there is one. When no
+regular candidate is feasible the ego follows the planner's safe emergency stop; only when no
+safe trajectory exists at all, a stop included, is the scenario told (``no_feasible_plan``: an
+outcome that ends the episode), and the ego brakes along its lane.
 Every simulation step is recorded (:class:`StepRecord`): the tracking error to the plan, the
 controls, the solver status.
 
@@ -74,6 +77,7 @@ class EpisodeTrace:
     steps: list[StepRecord] = field(default_factory=list)
     plans: list[Trajectory] = field(default_factory=list)
     plan_ms: list[float] = field(default_factory=list)
+    braking_plans: int = 0  # decisions answered with an emergency stop
 
     def column(self, name: str) -> np.ndarray:
         return np.array([getattr(r, name) for r in self.steps])
@@ -94,7 +98,7 @@ class LowerLevel:
         self.env: Scenario = env.unwrapped
         self.env.vehicle.controller = self
         self.period = 1.0 / self.env.params.simulation_frequency
-        self.paths: dict[object, ReferencePath] = {}
+        self.paths: dict[object, tuple[ReferencePath, np.ndarray]] = {}
         self.plan: Trajectory | None = None
         self.last_plan: PlanResult | None = None
         self.previous = (0.0, 0.0)
@@ -105,19 +109,22 @@ class LowerLevel:
     def decide(self, ego: EgoVehicle) -> None:
         """Plan for the meta-action just taken; report when nothing is feasible."""
         env = self.env
-        path, lateral = self._path(ego)
+        path, lateral, lines = self._path(ego)
+        start_state = self._start_state(ego, path)
         start = time.perf_counter()
         result = self.planner.plan(
             path,
-            self._start_state(ego, path),
+            start_state,
             0.0,
             float(ego.target_speed),
             self._road_users(),
             (ego.LENGTH, ego.WIDTH),
             lateral=lateral,
             time=env.sim_time,
+            stop=self._stop_line(lines, start_state.s + ego.LENGTH / 2, ego.target_speed),
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
+        self.trace.braking_plans += result.braking
         self.last_plan = result
         self.plan = result.trajectory
         if result.feasible:
@@ -125,9 +132,17 @@ class LowerLevel:
         else:
             env.report_no_feasible_plan()
 
-    def _path(self, ego: EgoVehicle) -> tuple[ReferencePath, bool]:
-        """The reference path of the current decision and whether lateral offsets are sampled:
-        the target lane's centreline on the highway, the ego's route at the T."""
+    @staticmethod
+    def _stop_line(lines: np.ndarray, front: float, target_speed: float) -> float | None:
+        """At target speed 0, the first stop line at or ahead of the ego's `front` [m along the
+        path]; None otherwise or when every line is behind it."""
+        ahead = lines[lines >= front - 1e-6]
+        return float(ahead[0]) if target_speed <= 0 and len(ahead) else None
+
+    def _path(self, ego: EgoVehicle) -> tuple[ReferencePath, bool, np.ndarray]:
+        """The reference path of the current decision, whether lateral offsets are sampled (the
+        target lane's centreline on the highway, the ego's route at the T) and the sorted
+        crosswalk stop lines along it [m]."""
         env, spacing = self.env, self.cfg.lattice.path_spacing
         network = env.road.network
         if isinstance(env, HighwayScenario):
@@ -137,10 +152,20 @@ class LowerLevel:
         else:
             raise TypeError(f"no reference path for {type(env).__name__}")
         if key not in self.paths:
-            self.paths[key] = ReferencePath.from_lanes(
-                [network.get_lane(i) for i in lanes], spacing
-            )
-        return self.paths[key], lateral
+            path = ReferencePath.from_lanes([network.get_lane(i) for i in lanes], spacing)
+            self.paths[key] = path, self._stop_lines(lanes)
+        path, lines = self.paths[key]
+        return path, lateral, lines
+
+    def _stop_lines(self, lanes: list) -> np.ndarray:
+        """Arc lengths [m] of the crosswalk stop lines on `lanes` joined end to end (none on a
+        road without crosswalks)."""
+        stops = getattr(self.env.road, "crosswalk_stops", {})
+        lines, offset = [], 0.0
+        for index in lanes:
+            lines += [offset + stop for _, stop in stops.get(index, [])]
+            offset += self.env.road.network.get_lane(index).length
+        return np.sort(np.array(lines, dtype=float))
 
     def _start_state(self, ego: EgoVehicle, path: ReferencePath) -> FrenetState:
         """Replan from the previous plan while the ego is close to it (a continuous reference),
@@ -270,6 +295,7 @@ def summarize(traces: list[EpisodeTrace]) -> dict[str, float]:
         heading_error_rms_rad=float(np.sqrt(np.mean(heading**2))),
         heading_error_max_rad=float(heading.max()),
         mpc_fallbacks=int(sum(t.column("fallback").sum() for t in traces)),
+        braking_plans=sum(t.braking_plans for t in traces),
         mpc_p50_ms=float(np.percentile(solve, 50)),
         mpc_p99_ms=float(np.percentile(solve, 99)),
         plan_p50_ms=float(np.percentile(plan, 50)),

@@ -34,15 +34,19 @@ class LatticeConfig:
     curve_lateral_accel: float = 3.0
     low_speed: float = 1.0
     safety_margin: float = 0.5
+    stop_margin: float = 0.5
+    stop_offsets: list[float] = field(default_factory=lambda: [0.0, 1.0, 2.0])
+    braking_decels: list[float] = field(default_factory=lambda: [-2.0, -4.0, -6.0])
     circles: int = 3
     ignore_followers: bool = True
     replan_tolerance: float = 0.5
     w_lateral_jerk: float = 1.0
-    w_longitudinal_jerk: float = 0.1
-    w_time: float = 2.0
-    w_lateral_offset: float = 20.0
-    w_speed: float = 1.0
+    w_longitudinal_jerk: float = 0.03
+    w_time: float = 10.0
+    w_lateral_offset: float = 200.0
+    w_speed: float = 20.0
     w_proximity: float = 5.0
+    w_stop_gap: float = 2.0
     proximity_scale: float = 2.0
 
     def __post_init__(self) -> None:
@@ -69,11 +73,20 @@ class LatticeConfig:
         )
         require(self.low_speed > 0, "low_speed", "must be > 0")
         require(self.safety_margin >= 0, "safety_margin", "must be >= 0")
+        require(self.stop_margin >= 0, "stop_margin", "must be >= 0")
+        require(len(self.stop_offsets) >= 1, "stop_offsets", "needs at least one value")
+        require(min(self.stop_offsets) >= 0, "stop_offsets", "must all be >= 0")
+        require(len(self.braking_decels) >= 1, "braking_decels", "needs at least one value")
+        require(
+            all(self.accel_limits[0] <= a < 0 for a in self.braking_decels),
+            "braking_decels",
+            "must lie in [accel_limits[0], 0)",
+        )
         require(self.circles >= 1, "circles", "must be >= 1")
         require(self.replan_tolerance >= 0, "replan_tolerance", "must be >= 0")
         require(self.proximity_scale > 0, "proximity_scale", "must be > 0")
         weights = ("lateral_jerk", "longitudinal_jerk", "time", "lateral_offset", "speed")
-        for name in (*weights, "proximity"):
+        for name in (*weights, "proximity", "stop_gap"):
             require(getattr(self, f"w_{name}") >= 0, f"w_{name}", "must be >= 0")
 
     @property

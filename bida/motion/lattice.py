@@ -4,10 +4,14 @@ From the ego's Frenet state on a :class:`~bida.motion.frenet.ReferencePath` it s
 (lateral offset around the target, end time, end speed around the target speed), joins them with
 quintic lateral ``d(t)`` and quartic longitudinal ``s(t)`` polynomials (velocity keeping), holds
 each end state to a common horizon, and maps every candidate to Cartesian coordinates at once
-(arrays ``[candidates, times]``). Candidates over the speed, acceleration, curvature or lateral
-acceleration limits, or within ``safety_margin`` of another road user's constant-velocity
-prediction at the same time, are rejected; the cheapest of the rest (jerk, end time, deviation
-from the target, proximity) is the plan. When none is left the result says so.
+(arrays ``[candidates, times]``). Given a stop line, quintic ``s(t)`` stops short of it are
+sampled too (position keeping), and candidates crossing it are rejected. Candidates over the
+speed, acceleration, curvature or lateral acceleration limits, or within ``safety_margin`` of
+another road user's constant-velocity prediction at the same time, are rejected; the cheapest of
+the rest (jerk, end time, deviation from the target, proximity) is the plan.
+
+When none is left, constant decelerations to a stop along the path are tried: a plan is
+infeasible only when no safe trajectory exists, a stop included.
 """
 
 from __future__ import annotations
@@ -19,7 +23,14 @@ import numpy as np
 from bida.motion.config import LatticeConfig
 from bida.motion.frenet import ReferencePath
 
-CHECKS = ("speed", "acceleration", "curvature", "lateral_acceleration", "collision")
+CHECKS = (
+    "speed",
+    "acceleration",
+    "curvature",
+    "lateral_acceleration",
+    "collision",
+    "stop_line",
+)
 
 
 @dataclass(frozen=True)
@@ -131,12 +142,15 @@ def body_heading(point: dict[str, np.ndarray], length: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PlanResult:
-    """The chosen trajectory, or ``None`` when no candidate passed every check."""
+    """The chosen trajectory, or ``None`` when no candidate passed every check: neither a
+    regular one nor an emergency stop (``braking``: no regular candidate passed, the plan is the
+    safe stop). `rejected` counts the regular candidates failing each check."""
 
     trajectory: Trajectory | None
     cost: float
     candidates: int
     rejected: dict[str, int] = field(default_factory=dict)
+    braking: bool = False
 
     @property
     def feasible(self) -> bool:
@@ -176,6 +190,43 @@ def quartic(p0: float, v0: float, a0: float, v1: np.ndarray, T: np.ndarray) -> n
     return np.stack([p0 * one, v0 * one, 0.5 * a0 * one, c3, c4, 0 * one], axis=1)
 
 
+def _grid(*sizes: int) -> tuple[np.ndarray, ...]:
+    """Flat indices of every combination of ``range(size)`` for each of `sizes`."""
+    return tuple(a.ravel() for a in np.meshgrid(*map(np.arange, sizes), indexing="ij"))
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """End states ``[C]`` of candidate trajectories: the lateral quintic's end offset and time,
+    the longitudinal polynomial (coefficients ``[C, 6]``, its end time, the speed held after)."""
+
+    d1: np.ndarray
+    lateral_time: np.ndarray
+    s_coeffs: np.ndarray
+    longitudinal_time: np.ndarray
+    hold_speed: np.ndarray
+
+    @classmethod
+    def paired(cls, offsets: np.ndarray, longitudinal: tuple) -> _Candidates:
+        """Every end offset with every longitudinal end state (coefficients, end times, held
+        speeds); the lateral manoeuvre takes as long as the longitudinal one."""
+        coeffs, times, hold = longitudinal
+        k, j = _grid(len(offsets), len(times))
+        return cls(offsets[k], times[j], coeffs[j], times[j], hold[j])
+
+    @classmethod
+    def crossed(
+        cls, offsets: np.ndarray, lateral_times: np.ndarray, longitudinal: tuple
+    ) -> _Candidates:
+        """Every lateral end state (`offsets` x `lateral_times`) with every longitudinal one."""
+        coeffs, times, hold = longitudinal
+        k, i, j = _grid(len(offsets), len(lateral_times), len(times))
+        return cls(offsets[k], lateral_times[i], coeffs[j], times[j], hold[j])
+
+    def __len__(self) -> int:
+        return len(self.d1)
+
+
 class LatticePlanner:
     """Samples, checks and ranks candidate trajectories along a reference path."""
 
@@ -195,26 +246,81 @@ class LatticePlanner:
         *,
         lateral: bool = True,
         time: float = 0.0,
+        stop: float | None = None,
     ) -> PlanResult:
         """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
         `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
-        (longitudinal decisions). Time stamps start at `time`."""
+        (longitudinal decisions). Time stamps start at `time`.
+
+        `stop` [m along `path`] is a line the ego's front must not pass: stops short of it
+        (``stop_margin`` + ``stop_offsets``) are sampled besides velocity keeping, and every
+        candidate crossing it is rejected. When no candidate passes, the plan is the cheapest
+        safe emergency stop along the path (``braking_decels``, the line disregarded:
+        ``braking``); only when every stop is unsafe too is nothing feasible."""
         cfg = self.cfg
         offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
         goal = min(target_speed, self.curve_speed(path, start.s, max(start.s_dot, target_speed)))
+        v0 = max(start.s_dot, 0.0)
+        end_times = np.asarray(cfg.end_times, dtype=float)
+        # the quickest stop, v0 (1 - t / T)^2, never reverses: a stopped ego stays put
+        a0 = max(start.s_ddot, -2.0 * v0 / end_times.min())
         speeds = np.unique(np.clip(goal + np.asarray(cfg.speed_offsets), 0.0, cfg.max_speed))
+        T, v1 = (a.ravel() for a in np.meshgrid(end_times, speeds, indexing="ij"))
         reach = np.asarray(cfg.accel_limits) * cfg.speed_reach
-        d1, T, v1 = (a.ravel() for a in np.meshgrid(offsets, cfg.end_times, speeds, indexing="ij"))
-        t = self.t[None, :]
-        tau = np.minimum(t, T[:, None])
-        moving = t <= T[:, None] + 1e-9
-        d, d_dot, d_ddot, d_jerk = _polynomial(
-            quintic(start.d, start.d_dot, start.d_ddot, d1, T), tau
+        v1 = np.clip(v1, v0 + reach[0] * T, v0 + reach[1] * T)
+        longitudinal = [(quartic(start.s, v0, a0, v1, T), T, v1)]
+        limit = np.inf
+        if stop is not None:
+            limit = stop - ego_size[0] / 2
+            before = cfg.stop_margin + np.asarray(cfg.stop_offsets)
+            T, s1 = (a.ravel() for a in np.meshgrid(end_times, limit - before, indexing="ij"))
+            s1 = np.maximum(s1, start.s)
+            longitudinal.append((quintic(start.s, v0, a0, s1, T), T, np.zeros_like(T)))
+        regular = _Candidates.paired(
+            offsets, tuple(np.concatenate(parts) for parts in zip(*longitudinal, strict=True))
         )
-        s_ddot0 = max(start.s_ddot, -max(start.s_dot, 0.0) / cfg.dt)  # a stopped ego stays put
-        v1 = np.clip(v1, start.s_dot + reach[0] * T, start.s_dot + reach[1] * T)
-        s, s_dot, s_ddot, s_jerk = _polynomial(quartic(start.s, start.s_dot, s_ddot0, v1, T), tau)
-        s = s + v1[:, None] * (t - tau)
+        context = (path, start, target_offset, goal, users, ego_size, time)
+        result = self._best(regular, limit, *context)
+        if result.feasible:
+            return result
+        decel = np.asarray(cfg.braking_decels, dtype=float)
+        coeffs = np.zeros((len(decel), 6))
+        coeffs[:, 0], coeffs[:, 1], coeffs[:, 2] = start.s, v0, decel / 2
+        stops = (coeffs, v0 / -decel, np.zeros(len(decel)))
+        emergency = self._best(_Candidates.crossed(offsets, end_times, stops), np.inf, *context)
+        return PlanResult(
+            emergency.trajectory,
+            emergency.cost,
+            len(regular),
+            result.rejected,
+            braking=emergency.feasible,
+        )
+
+    def _best(
+        self,
+        c: _Candidates,
+        limit: float,
+        path: ReferencePath,
+        start: FrenetState,
+        target_offset: float,
+        goal: float,
+        users: RoadUsers,
+        ego_size: tuple[float, float],
+        time: float,
+    ) -> PlanResult:
+        """Maps candidates `c` to Cartesian trajectories, checks them (the ego's centre stays
+        at or before arc length `limit`, and ends near it: ``w_stop_gap``) and picks the
+        cheapest that passes."""
+        cfg = self.cfg
+        t = self.t[None, :]
+        lateral_time, longitudinal_time = c.lateral_time[:, None], c.longitudinal_time[:, None]
+        d, d_dot, d_ddot, d_jerk = _polynomial(
+            quintic(start.d, start.d_dot, start.d_ddot, c.d1, c.lateral_time),
+            np.minimum(t, lateral_time),
+        )
+        tau = np.minimum(t, longitudinal_time)
+        s, s_dot, s_ddot, s_jerk = _polynomial(c.s_coeffs, tau)
+        s = s + c.hold_speed[:, None] * (t - tau)
         x, y, heading, v, curvature, accel = self._cartesian(
             path, s, s_dot, s_ddot, d, d_dot, d_ddot
         )
@@ -227,26 +333,31 @@ class LatticePlanner:
             "curvature": fast & (np.abs(curvature) > cfg.max_curvature),
             "lateral_acceleration": fast & (v**2 * np.abs(curvature) > cfg.max_lateral_accel),
             "collision": fast & (clearance < cfg.safety_margin),
+            "stop_line": s > limit + 1e-6,
         }
         failed = {k: m.any(axis=1) for k, m in failed.items()}
         ok = ~np.logical_or.reduce(list(failed.values()))
         rejected = {k: int(m.sum()) for k, m in failed.items()}
         if not ok.any():
-            return PlanResult(None, float("inf"), len(T), rejected)
+            return PlanResult(None, float("inf"), len(c), rejected)
         dt = cfg.dt
         proximity = np.exp(-np.maximum(clearance, 0.0) / cfg.proximity_scale).sum(axis=1) * dt
         cost = (
-            cfg.w_lateral_jerk * (np.where(moving, d_jerk, 0.0) ** 2).sum(axis=1) * dt
-            + cfg.w_longitudinal_jerk * (np.where(moving, s_jerk, 0.0) ** 2).sum(axis=1) * dt
-            + cfg.w_time * T
-            + cfg.w_lateral_offset * (d1 - target_offset) ** 2
-            + cfg.w_speed * (v1 - goal) ** 2
+            cfg.w_lateral_jerk * (np.where(t <= lateral_time, d_jerk, 0.0) ** 2).sum(axis=1) * dt
+            + cfg.w_longitudinal_jerk
+            * (np.where(t <= longitudinal_time, s_jerk, 0.0) ** 2).sum(axis=1)
+            * dt
+            + cfg.w_time * np.maximum(c.lateral_time, c.longitudinal_time)
+            + cfg.w_lateral_offset * (c.d1 - target_offset) ** 2
+            + cfg.w_speed * (c.hold_speed - goal) ** 2
             + cfg.w_proximity * proximity
         )
+        if np.isfinite(limit):
+            cost = cost + cfg.w_stop_gap * np.maximum(limit - cfg.stop_margin - s[:, -1], 0.0) ** 2
         cost = np.where(ok, cost, np.inf)
         k = int(np.argmin(cost))
         trajectory = Trajectory(time + self.t, x[k], y[k], heading[k], v[k], curvature[k], accel[k])
-        return PlanResult(trajectory, float(cost[k]), len(T), rejected)
+        return PlanResult(trajectory, float(cost[k]), len(c), rejected)
 
     def curve_speed(self, path: ReferencePath, s0: float, speed: float) -> float:
         """The speed at which the sharpest curve within reach of the horizon is taken with

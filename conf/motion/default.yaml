@@ -14,16 +14,20 @@ lattice:
   curve_lateral_accel: 3.0     # the target speed is capped to take curves ahead with this [m/s^2]
   low_speed: 1.0               # below this [m/s] curvature is not checked, heading follows the path
   safety_margin: 0.5           # reject plans closer than this to a predicted road user [m]
+  stop_margin: 0.5             # at target speed 0 the ego's front stops this far before a stop line [m]
+  stop_offsets: [0.0, 1.0, 2.0]          # sampled stopping points this much further back [m]
+  braking_decels: [-2.0, -4.0, -6.0]     # emergency stops tried when no plan passes [m/s^2]
   circles: 3                   # covering circles per road user for the clearance
   ignore_followers: true       # users right behind the ego in its lane keep their own distance
   replan_tolerance: 0.5        # replan from the previous plan while the ego is this close to it [m]
   w_lateral_jerk: 1.0          # cost: integral of squared lateral jerk
-  w_longitudinal_jerk: 0.1     # ... of squared longitudinal jerk
+  w_longitudinal_jerk: 0.03    # ... of squared longitudinal jerk (a speed step is reached in 1-2 s)
   w_time: 10.0                 # ... per second of manoeuvre
-  w_lateral_offset: 20.0       # ... per squared metre off the target lane's centre
-  w_speed: 1.0                 # ... per squared m/s off the target speed
+  w_lateral_offset: 200.0      # ... per squared metre off the target lane's centre (settle on it)
+  w_speed: 20.0                # ... per squared m/s off the target speed (reach the meta-action's)
   w_proximity: 5.0             # ... of proximity, integral of exp(-clearance / proximity_scale)
   proximity_scale: 2.0         # [m]
+  w_stop_gap: 2.0              # ... per squared metre a stop ends short of its stop line's margin
 mpc:
   horizon: 20                  # N steps
   dt: 0.1                      # [s] per step
