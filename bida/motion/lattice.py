@@ -381,6 +381,7 @@ class LatticePlanner:
         safe = np.maximum(v, 1e-6)
         accel = (a_t * da_t + b_n * db_n) / safe
         curvature = (a_t * db_n - b_n * da_t) / safe**3
+        curvature = np.where(v > self.cfg.low_speed, curvature, kappa)  # slow: along the path
         return x, y, heading, v, curvature, accel
 
     def _clearance(self, x, y, heading, users: RoadUsers, ego_size) -> np.ndarray:
