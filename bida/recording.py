@@ -23,13 +23,13 @@ import gymnasium as gym
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
 from bida.envs import SCENARIOS
 from bida.envs.highway import HighwayScenario
 from bida.envs.pedestrians import Pedestrian
 from bida.motion.closed_loop import LowerLevel
-from bida.motion.config import load_motion_config
 
 EGO, VEHICLE, PEDESTRIAN = (40, 180, 60), (70, 120, 220), (220, 50, 50)
 PLAN, HORIZON, CHOSEN, NODE = (255, 150, 0), (200, 0, 200), (230, 30, 30), (120, 120, 120)
@@ -352,35 +352,24 @@ def blueprint(env) -> rrb.Blueprint:
 
 # --- a recorded MCTS episode -----------------------------------------------------------
 def record_search_episode(
-    scenario: str,
-    path: Path,
-    config: dict | None = None,
-    seed: int = 0,
-    decisions: int = 4,
-    simulations: int = 64,
-    parallel: int = 4,
+    cfg: DictConfig, path: Path, seed: int = 0, decisions: int = 4
 ) -> Recorder:
-    """Record up to `decisions` decisions of plain MCTS (``bida.search``) driving the ego of
-    `scenario` through the planner + MPC; the closed recorder keeps its snapshots."""
-    from bida.deciders import CONVERTERS, MODELS
-    from bida.envs.world.torchrl_env import WORLDS
-    from bida.search import SearchConfig, search
+    """Record up to `decisions` decisions of the search ``cfg.method`` (``bida`` or ``mcts``, as
+    ``bida.evaluate`` runs it) driving the ego through the planner + MPC; the closed recorder
+    keeps its snapshots."""
+    from bida.deciders import make_decider
+    from bida.envs.torchrl_env import scenario_config
 
-    env = gym.make(SCENARIOS[scenario], config=config or {})
-    env.reset(seed=seed)
-    lower = LowerLevel(load_motion_config())
+    decide = make_decider(cfg)
+    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    obs, _ = env.reset(seed=seed)
+    lower = LowerLevel(OmegaConf.to_object(cfg.motion))
     lower.attach(env, seed)
-    params = env.unwrapped.params
-    search_config = SearchConfig(method="mcts", simulations=simulations, parallel=parallel)
-    world = WORLDS[type(params)](params, batch=1)
-    model = MODELS[scenario](world, dt=search_config.model_dt)
     recorder = Recorder(path, env, lower)
-    for k in range(decisions):
-        CONVERTERS[scenario].load_scene(world, env)
-        result = search(model, model.root(world), search_config, seed=seed * 1000 + k)
-        action = int(result.action[0])
-        recorder.decision(result.tree.export(result.action), action)
-        _, _, terminated, truncated, info = env.step(action)
+    for _ in range(decisions):
+        action = decide(env, obs)
+        recorder.decision(decide.last.tree.export(decide.last.action), action)
+        obs, _, terminated, truncated, info = env.step(action)
         recorder.step(env, info, lower)
         if terminated or truncated:
             break
@@ -391,18 +380,20 @@ def record_search_episode(
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
-        prog="python -m bida.recording", description=__doc__.splitlines()[0]
+        prog="python -m bida.recording",
+        description=__doc__.splitlines()[0],
+        epilog="Other arguments are config overrides, e.g. env=highway method=bida checkpoint=DIR",
     )
-    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="intersection")
-    parser.add_argument("--vehicles", type=int, default=None, help="vehicles_count override")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--decisions", type=int, default=6)
     parser.add_argument("--out", type=Path, required=True, help="the .rrd to write")
     parser.add_argument("--png", type=Path, help="draw one decision here")
     parser.add_argument("--decision", type=int, default=-1, help="which decision to draw")
-    args = parser.parse_args(argv)
-    config = {} if args.vehicles is None else {"vehicles_count": args.vehicles}
-    recorder = record_search_episode(args.scenario, args.out, config, args.seed, args.decisions)
+    args, overrides = parser.parse_known_args(argv)
+    from bida.config import compose
+
+    cfg = compose(["method=mcts", *overrides])
+    recorder = record_search_episode(cfg, args.out, args.seed, args.decisions)
     print(f"wrote {args.out} ({len(recorder.decisions)} decisions)")
     if args.png is not None:
         from bida.plot.decision import draw_decision

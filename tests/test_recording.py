@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bida.config import compose
 from bida.plot.decision import draw_decision
 from bida.recording import record_search_episode
 from bida.view import viewer_command
@@ -28,7 +29,7 @@ ENTITIES = [
     "/tree/edges",
     "/tree/chosen",
 ]
-CONFIGS = {"highway": {"vehicles_count": 5}, "intersection": {"vehicles_count": 3}}
+CONFIGS = {"highway": 5, "intersection": 3}  # vehicles
 
 
 def rrd(*args: str) -> subprocess.CompletedProcess:
@@ -40,7 +41,11 @@ def rrd(*args: str) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize("scenario", sorted(CONFIGS))
 def test_recorded_episode_verifies_and_holds_scene_tree_and_mpc(scenario, tmp_path):
     path = tmp_path / f"{scenario}.rrd"
-    recorder = record_search_episode(scenario, path, CONFIGS[scenario], decisions=3)
+    cfg = compose(
+        [f"env={scenario}", f"env.vehicles_count={CONFIGS[scenario]}", "method=mcts"]
+        + ["search.simulations=64", "search.parallel=4"]
+    )
+    recorder = record_search_episode(cfg, path, decisions=3)
     verify = rrd("verify", str(path))
     assert verify.returncode == 0, verify.stderr
     stats = rrd("stats", str(path))
