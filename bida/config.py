@@ -79,11 +79,13 @@ def _check_backend(backend: str) -> None:
 class EvalConfig:
     """Test episodes: how many, the seed of the first (episode i uses seed + i), and whether on
     highway-env the ego is driven by the lattice planner + MPC (``closed_loop``) or by
-    highway-env's own controllers."""
+    highway-env's own controllers; with ``resume`` the episodes a killed run in the same run dir
+    finished are kept, not run again."""
 
     episodes: int = 20
     seed: int = 0
     closed_loop: bool = True
+    resume: bool = True
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")

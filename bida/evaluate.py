@@ -246,16 +246,43 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     lower = (
         LowerLevel(OmegaConf.to_object(cfg.motion)) if cfg.eval.closed_loop and not direct else None
     )
+    done = finished_episodes(out_dir, cfg) if cfg.eval.resume else {}
     results = []
     for i in range(cfg.eval.episodes):
         seed = cfg.eval.seed + i
+        if seed in done:
+            results.append(done[seed])
+            continue
         record = None
         if cfg.record.enabled and i < cfg.record.episodes:
             name = f"{cfg.env.name}_{cfg.env.vehicles_count}_{cfg.method}_seed{seed}.rrd"
             record = out_dir / "recordings" / name
         results.append(run_episode(env, decide, seed, cfg.method, cfg.env.name, lower, record))
+        write_results(out_dir, results)  # after every episode: a killed run leaves its results
     env.close()
     return write_results(out_dir, results)
+
+
+def finished_episodes(out_dir: Path, cfg: DictConfig) -> dict[int, EpisodeResult]:
+    """Episodes of this method, scenario and density that a previous (killed) run in `out_dir`
+    finished without error, by seed: a resumed run keeps them instead of running them again."""
+    path = out_dir / "episodes.csv"
+    if not path.exists():
+        return {}
+    kinds = {f.name: f.type for f in dataclasses.fields(EpisodeResult)}
+    cast = {"int": int, "float": float, "str": str}
+    rows = {}
+    with path.open(newline="") as f:
+        for raw in csv.DictReader(f):
+            row = EpisodeResult(**{k: cast[kinds[k]](v) for k, v in raw.items()})
+            same = (row.method, row.scenario, row.vehicles_count) == (
+                cfg.method,
+                cfg.env.name,
+                cfg.env.vehicles_count,
+            )
+            if same and row.outcome != "error":
+                rows[row.seed] = row
+    return rows
 
 
 def format_summary(summary: dict) -> str:

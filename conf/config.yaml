@@ -18,6 +18,7 @@ eval:
   episodes: 20
   seed: 0
   closed_loop: true   # highway_env: the ego driven by the lattice planner + MPC (false: highway-env's controllers)
+  resume: true        # keep the episodes a killed run in the same run dir finished (highway_env)
 record:               # Rerun recordings (highway_env backend): <run dir>/recordings/*.rrd
   enabled: false
   episodes: 1         # the first this many episodes

@@ -154,3 +154,22 @@ def test_evaluate_records_episodes_for_the_rerun_viewer(tmp_path):
     assert rrd("verify", str(files[0])).returncode == 0
     entities = set(re.findall(r"/[a-z_/]+", rrd("stats", str(files[0])).stdout))
     assert set(ENTITIES) <= entities, sorted(set(ENTITIES) - entities)
+
+
+def test_a_resumed_evaluation_keeps_the_finished_episodes(tmp_path):
+    args = ["method=rule", "env=highway", "env.vehicles_count=5", "eval.closed_loop=false"]
+    first = run_cli("bida.evaluate", *args, "eval.episodes=2", f"hydra.run.dir={tmp_path}")
+    assert first.returncode == 0, first.stderr
+    path = tmp_path / "episodes.csv"
+    rows = list(csv.DictReader(path.open()))
+    rows[0]["episode_return"] = "123.0"  # a mark: kept, not recomputed
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    resumed = run_cli("bida.evaluate", *args, "eval.episodes=3", f"hydra.run.dir={tmp_path}")
+    assert resumed.returncode == 0, resumed.stderr
+    rows = list(csv.DictReader(path.open()))
+    assert [int(r["seed"]) for r in rows] == [0, 1, 2]
+    assert float(rows[0]["episode_return"]) == 123.0 and float(rows[2]["episode_return"]) != 123.0
+    assert json.loads((tmp_path / "results.json").read_text())[0]["episodes"] == 3
