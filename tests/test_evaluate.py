@@ -173,3 +173,29 @@ def test_a_resumed_evaluation_keeps_the_finished_episodes(tmp_path):
     assert [int(r["seed"]) for r in rows] == [0, 1, 2]
     assert float(rows[0]["episode_return"]) == 123.0 and float(rows[2]["episode_return"]) != 123.0
     assert json.loads((tmp_path / "results.json").read_text())[0]["episodes"] == 3
+
+
+def test_paired_seeds_give_every_method_the_same_initial_scenes():
+    import gymnasium as gym
+    import torch
+
+    from bida.config import compose
+    from bida.deciders import make_batched_decider, make_decider
+    from bida.envs import SCENARIOS
+    from bida.envs.torchrl_env import scenario_config, scenario_params
+    from bida.envs.world.torchrl_env import WORLDS
+
+    firsts, worlds = [], []
+    for method in ("rule", "random", "mcts"):
+        cfg = compose(["env=intersection", "env.vehicles_count=6", f"method={method}"])
+        decide = make_decider(cfg)
+        env = gym.make(SCENARIOS["intersection"], config=scenario_config(cfg.env, cfg.reward))
+        obs, _ = env.reset(seed=11)
+        decide(env, obs)  # deciding reads the scene, it does not change it
+        firsts.append(obs)
+        params = scenario_params("intersection", scenario_config(cfg.env, cfg.reward))
+        world = WORLDS[type(params)](params, batch=4, seed=cfg.eval.seed)
+        make_batched_decider(cfg, world)(world, world.observe())
+        worlds.append(world.observe())
+    assert all(np.array_equal(firsts[0], obs) for obs in firsts[1:])
+    assert all(torch.equal(worlds[0], obs) for obs in worlds[1:])
