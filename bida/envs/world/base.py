@@ -36,6 +36,7 @@ class World:
         )
         self._eye = torch.eye(self.n, dtype=torch.bool, device=self.device)
         self._upper = torch.ones_like(self._eye).triu(1)
+        self._sv = ~self._eye[0]  # every column but the ego's
         pairs = self._upper.nonzero(as_tuple=True)
         scenes = torch.arange(batch, device=self.device)[:, None].expand(-1, pairs[0].numel())
         self._all_pairs = (scenes, pairs[0].expand_as(scenes), pairs[1].expand_as(scenes))
@@ -157,9 +158,9 @@ class World:
             MODEL.width,
         )
         hit, will = intersecting & valid, will & valid
-        crashed = torch.zeros_like(s["crashed"])
-        crashed[b, i] |= hit
-        crashed[b, j] |= hit
+        crashed = torch.zeros_like(s["crashed"])  # index_put with repeats: write True only
+        crashed[b[hit], i[hit]] = True
+        crashed[b[hit], j[hit]] = True
         s["crashed"] = s["crashed"] | crashed
         vehicle, partner = torch.cat([i, j]), torch.cat([j, i])
         scene, push = torch.cat([b, b]), torch.cat([translation, -translation]) / 2
@@ -296,3 +297,29 @@ class _Accumulator:
             z(),
         )
         self.offroad = torch.zeros(batch, dtype=torch.bool, device=device)
+
+
+def load_episode(fresh: TensorDict, env, vehicles: list) -> None:
+    """The episode so far of a highway-env scenario (``env.unwrapped``) into a fresh one-scene
+    state: clocks, the ego's speed index and last controls, outcome, invasive-action count and
+    who brakes hard now (`vehicles` in the state's column order)."""
+    u = env.unwrapped
+    episode = u.episode
+    fresh["speed_index"] = int(u.vehicle.speed_index)
+    fresh["time"], fresh["sim_time"] = float(u.time), float(u.sim_time)
+    fresh["success"], fresh["task_time"] = bool(episode.success), float(episode.task_time)
+    fresh["invasive_actions"] = int(episode.invasive_actions)
+    fresh["episode_min_distance"] = float(episode.min_distance)
+    fresh["last_controls"] = torch.tensor(u._last_controls, dtype=fresh["last_controls"].dtype)
+    hard = getattr(u, "_hard_braking", set())
+    braking = torch.tensor([id(v) in hard for v in vehicles], dtype=torch.bool)
+    fresh["hard_braking"][: len(vehicles)] = braking
+
+
+def write_episode(state: TensorDict, env) -> None:
+    """The clocks, speed index and last controls of one world scene into a highway-env
+    scenario (``env.unwrapped``), so its next decision is rewarded as the world's would be."""
+    u = env.unwrapped
+    u.vehicle.speed_index = int(state["speed_index"])
+    u.time, u.sim_time = float(state["time"]), float(state["sim_time"])
+    u._last_controls = tuple(float(c) for c in state["last_controls"])

@@ -15,7 +15,7 @@ from torch import Tensor
 from bida.envs.highway import HighwayConfig
 from bida.envs.observation import scenario_observation
 from bida.envs.spawn import sample_highway_scene
-from bida.envs.world.base import World
+from bida.envs.world.base import World, load_episode, write_episode
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
@@ -193,8 +193,7 @@ class HighwayWorld(World):
             self._vehicles(front_index),
             self._vehicles(rear_index),
         )
-        sv = torch.ones_like(s["crashed"])
-        sv[:, 0] = False
+        sv = self._sv
         active = sv & ~s["crashed"]
         changing = s["lane"] != s["target_lane"]
         if self._work(active & changing):
@@ -315,7 +314,7 @@ def load_scene(world: HighwayWorld, env, index: int = 0) -> None:
     vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
     if len(vehicles) != world.n:
         raise ValueError(f"the scene has {len(vehicles)} vehicles, the world {world.n}")
-    s = world.state
+    fresh = world._empty_state(1)[0]
     columns = {
         "x": [v.position[0] for v in vehicles],
         "y": [v.position[1] for v in vehicles],
@@ -334,11 +333,11 @@ def load_scene(world: HighwayWorld, env, index: int = 0) -> None:
         "accel": [v.action["acceleration"] for v in vehicles],
     }
     for key, values in columns.items():
-        s[key][index] = torch.tensor(values, dtype=s[key].dtype, device=world.device)
-    s["speed_index"][index] = int(u.vehicle.speed_index)
-    s["task_lane"][index] = int(u.target_lane)
-    s["time"][index] = float(u.time)
-    s["sim_time"][index] = float(u.sim_time)
+        fresh[key] = torch.tensor(values, dtype=fresh[key].dtype, device=world.device)
+    load_episode(fresh, env, vehicles)
+    fresh["task_lane"] = int(u.target_lane)
+    world.state[index] = fresh
+    world._cache = None
 
 
 def write_scene(world: HighwayWorld, env, index: int = 0) -> None:
@@ -360,5 +359,5 @@ def write_scene(world: HighwayWorld, env, index: int = 0) -> None:
         if v is not u.vehicle:
             v.DELTA, v.timer = float(s["delta"][i]), float(s["timer"][i])
             v.enable_lane_change = bool(s["lane_changes"][i])
-    u.vehicle.speed_index = int(s["speed_index"])
+    write_episode(s, env)
     u.target_lane = int(s["task_lane"])

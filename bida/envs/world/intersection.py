@@ -23,9 +23,10 @@ from bida.envs.intersection import IntersectionConfig
 from bida.envs.observation import scenario_observation
 from bida.envs.pedestrians import Pedestrian
 from bida.envs.roads import JunctionRoad, TJunction
+from bida.envs.scenario import KMH
 from bida.envs.spawn import WAITS, sample_intersection_scene
 from bida.envs.traffic import YieldingVehicle
-from bida.envs.world.base import World
+from bida.envs.world.base import World, load_episode, write_episode
 from bida.envs.world.lanes import LaneTable
 from bida.envs.world.models import (
     MODEL,
@@ -45,6 +46,9 @@ ROUTE = 3  # lanes per route; ``route_pos == ROUTE``: the route is used up
 PARKED = 1.0e4  # where departed vehicles wait [m]
 PREDICTION_TIMES = torch.arange(0.25, 3.0, 0.25).tolist()  # RegulatedRoad.is_conflict_possible
 CONFLICT_SCALE = (1.5, 0.9)  # ... its rectangles: 1.5 x length, 0.9 x width
+WALKER_REACH = (
+    math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
+) / 2  # centre distance below which a vehicle and a pedestrian may touch (half diagonals)
 
 
 class IntersectionWorld(World):
@@ -93,8 +97,6 @@ class IntersectionWorld(World):
         self.cw_length, self.cw_from, self.cw_to = cw[:, 4], cw[:, 5], cw[:, 6]
         self.walkers = len(self.crosswalks) * p.pedestrians_per_crosswalk
         self.times = torch.tensor(PREDICTION_TIMES, dtype=dtype, device=self.device)
-        self._sv = torch.ones(self.n, dtype=torch.bool, device=self.device)
-        self._sv[0] = False
         self._coords_key: tuple | None = None
         self._fronts: list[tuple[Tensor, Tensor, tuple[Tensor, Tensor]]] = []
         self._fronts_epoch: tuple | None = None
@@ -159,7 +161,7 @@ class IntersectionWorld(World):
         fresh["route"] = route
         fresh["x"], fresh["y"] = lanes.position(first, s)
         fresh["heading"] = lanes.heading_at(first, s)
-        fresh["speed"][:, 0] = p.ego_speed_kmh / 3.6
+        fresh["speed"][:, 0] = p.ego_speed_kmh * KMH
         fresh["speed"][:, 1:] = cast(scene["speed"])
         index = self._speed_index(fresh["speed"][:, 0])
         fresh["speed_index"] = index
@@ -413,8 +415,7 @@ class IntersectionWorld(World):
         ahead = torch.cos(s["heading"])[..., None] * dx + torch.sin(s["heading"])[..., None] * dy
         pi, pj = priority[:, :, None], priority[:, None]
         first_yields = (pi < pj) | ((pi == pj) & (ahead > ahead.transpose(1, 2)))  # pair (i, j)
-        upper = torch.ones_like(self._eye).triu(1)
-        yields = conflict & torch.where(upper, first_yields, ~first_yields.transpose(1, 2))
+        yields = conflict & torch.where(self._upper, first_yields, ~first_yields.transpose(1, 2))
         yields = yields & self._sv[None, :, None]
         new = yields.any(-1)
         last = torch.where(yields, torch.arange(self.n, device=self.device), -1).amax(-1)
@@ -456,11 +457,8 @@ class IntersectionWorld(World):
         px = self.cw_start[cw, 0] + along * self.cw_dir[cw, 0]
         py = self.cw_start[cw, 1] + along * self.cw_dir[cw, 1]
         slow = s["present"] & (s["speed"] < Pedestrian.STANDING_SPEED)
-        reach = (
-            math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
-        ) / 2
         gap = torch.hypot(s["x"][:, None] - px[..., None], s["y"][:, None] - py[..., None])
-        blocked = ~waiting & ((gap < reach) & slow[:, None]).any(-1)
+        blocked = ~waiting & ((gap < WALKER_REACH) & slow[:, None]).any(-1)
         moving = ~waiting & ~blocked
         out = moving & ((along < 0) | (along > self.cw_length[cw]))
         turn = s["walk_turns"].clamp(max=WAITS - 1)
@@ -483,12 +481,9 @@ class IntersectionWorld(World):
     def _walker_contact(self) -> tuple[Tensor, Tensor]:
         """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""
         s = self.state
-        reach = (
-            math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
-        ) / 2
         xv, yv, hv = s["x"][:, :, None], s["y"][:, :, None], s["heading"][:, :, None]
         xp, yp, hp = s["walk_x"][:, None], s["walk_y"][:, None], s["walk_heading"][:, None]
-        close = torch.hypot(xp - xv, yp - yv) <= reach
+        close = torch.hypot(xp - xv, yp - yv) <= WALKER_REACH
         touch = close & rectangles_overlap(
             xv, yv, hv, xp, yp, hp, MODEL.length, MODEL.width, (Pedestrian.LENGTH, Pedestrian.WIDTH)
         )
@@ -634,7 +629,6 @@ def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
         full = _full_route(junction, list(v.route or []), destination)
         routes.append([ids[lane] for lane in full])
         positions.append(ROUTE - len(v.route or []))
-    hard = getattr(u, "_hard_braking", set())
     columns = {
         "x": [v.position[0] for v in vehicles],
         "y": [v.position[1] for v in vehicles],
@@ -654,7 +648,6 @@ def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
             vehicles.index(v.yield_to) if getattr(v, "yield_to", None) in vehicles else -1
             for v in vehicles
         ],
-        "hard_braking": [id(v) in hard for v in vehicles],
     }
     for key, values in columns.items():
         fresh[key][:k] = torch.tensor(values, dtype=fresh[key].dtype, device=world.device)
@@ -677,13 +670,8 @@ def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
     for key, values in walker_columns.items():
         field = fresh[f"walk_{key}"]
         fresh[f"walk_{key}"] = torch.tensor(values, dtype=field.dtype, device=world.device)
-    episode = u.episode
-    fresh["speed_index"] = int(u.vehicle.speed_index)
+    load_episode(fresh, env, vehicles)
     fresh["road_steps"] = int(u.road.steps)
-    fresh["time"], fresh["sim_time"] = float(u.time), float(u.sim_time)
-    fresh["success"], fresh["task_time"] = bool(episode.success), float(episode.task_time)
-    fresh["invasive_actions"] = int(episode.invasive_actions)
-    fresh["episode_min_distance"] = float(episode.min_distance)
     world.state[index] = fresh
 
 
@@ -731,5 +719,5 @@ def write_scene(world: IntersectionWorld, env, index: int = 0) -> None:
         w.position = torch.stack([s["walk_x"][j], s["walk_y"][j]]).double().numpy()
         w.heading, w.speed = float(s["walk_heading"][j]), float(s["walk_v"][j])
         w.waits, w.turns = s["walk_waits"][j].tolist(), int(s["walk_turns"][j])
-    ego.speed_index = int(s["speed_index"])
+    write_episode(s, env)
     u.road.steps = int(s["road_steps"])
