@@ -12,7 +12,6 @@ import functools
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import hydra
@@ -30,11 +29,9 @@ from bida.envs.intersection import IntersectionConfig
 from bida.envs.reward import RewardConfig
 from bida.errors import ConfigError, require
 from bida.motion.config import MotionConfig
+from bida.paths import CONF_DIR
 from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
 from bida.search.config import SearchConfig
-
-_PACKAGE = Path(__file__).resolve().parent
-CONF_DIR = next(p for p in (_PACKAGE / "conf", _PACKAGE.parent / "conf") if p.is_dir())
 
 BACKENDS = ("highway_env", "torch")
 METHODS = ("bida", "mcts", "sac", "rule", "random")

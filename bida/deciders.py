@@ -141,7 +141,8 @@ class SceneSearch(_Search):
     def __init__(self, cfg: DictConfig) -> None:
         super().__init__(cfg)
         self.scenario = cfg.env.name
-        self.world: World | None = None
+        self.world: World | None = None  # built from the first scene's parameters
+        self.model = None
 
     def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
         if self.world is None:

@@ -139,20 +139,24 @@ def test_world_batches_are_independent():
     torch.testing.assert_close(single.state["x"][0], world.state["x"][2])
 
 
-def test_constant_velocity_rollout_is_the_search_transition_model():
-    from bida.envs.world.prediction import constant_velocity_rollout
+def test_constant_velocity_prediction_is_the_search_transition_model():
+    from bida.envs.world.prediction import constant_velocity_positions, velocity
 
     world = HighwayWorld(HighwayConfig(vehicles_count=5), batch=2, dtype=torch.float64)
     s = world.state
     s["heading"][:, 1] = 0.1
-    future = constant_velocity_rollout(s.select("x", "y", "heading", "speed"), horizon=2.0, dt=0.5)
-    assert future["x"].shape == (2, 6, 4)
-    expected = (
-        s["x"][:, 1] + s["speed"][:, 1] * torch.cos(torch.tensor(0.1, dtype=torch.float64)) * 2.0
+    vx, vy = velocity(s["heading"], s["speed"])
+    t = torch.tensor([0.5, 2.0], dtype=torch.float64)
+    x, y = constant_velocity_positions(
+        s["x"][..., None], s["y"][..., None], vx[..., None], vy[..., None], t
     )
-    torch.testing.assert_close(future["x"][:, 1, -1], expected)
+    assert x.shape == (2, 6, 2)
+    heading = torch.tensor(0.1, dtype=torch.float64)
     torch.testing.assert_close(
-        future["t"][0, 0], torch.tensor([0.5, 1.0, 1.5, 2.0], dtype=torch.float64)
+        x[:, 1, -1], s["x"][:, 1] + s["speed"][:, 1] * torch.cos(heading) * 2.0
+    )
+    torch.testing.assert_close(
+        y[:, 1, 0], s["y"][:, 1] + s["speed"][:, 1] * torch.sin(heading) * 0.5
     )
 
 

@@ -1,10 +1,11 @@
-"""Initial scenes of the highway, sampled as tensors: one definition for highway-env and the
-batched world (a highway-env reset draws a batch of one).
+"""Initial scenes of both scenarios, sampled as tensors: one definition for highway-env and the
+batched worlds (a highway-env reset draws a batch of one).
 
-Each surrounding vehicle gets a desired speed U(sv_speed), a lane and a position in the spawn
-window around the ego, at least ``spawn_gap + spawn_headway * max(speed, other's speed)`` from
+Highway: each surrounding vehicle gets a desired speed U(sv_speed), a lane and a position in the
+spawn window around the ego, at least ``spawn_gap + spawn_headway * max(speed, other's speed)`` from
 every vehicle already placed in its lane; where 50 draws all fail, the window grows 20 m ahead.
-The ego's target lane is uniform among the lanes ``target_lane_distance`` away.
+The ego's target lane is uniform among the lanes ``target_lane_distance`` away. The T: see
+:func:`sample_intersection_scene`.
 """
 
 from __future__ import annotations

@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from bida.errors import ConfigError, require
+from bida.paths import CONF_DIR
 
 
 def _positive(values: list[float], key: str) -> None:
@@ -159,8 +160,6 @@ class MotionConfig:
 def load_motion_config(path: Path | None = None, **overrides: Any) -> MotionConfig:
     """``conf/motion/default.yaml`` (or `path`) as a validated :class:`MotionConfig`;
     `overrides` are nested mappings, e.g. ``mpc={"max_iter": 0}``. Errors name the key."""
-    from bida.config import CONF_DIR  # here, not at the top: bida.config will register our schema
-
     source = OmegaConf.load(path or CONF_DIR / "motion" / "default.yaml")
     try:
         merged = OmegaConf.merge(OmegaConf.structured(MotionConfig), source, overrides)

@@ -20,7 +20,6 @@ from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
     bicycle_step,
-    box_corners,
     clip_actions,
     desired_gap,
     gather,
@@ -277,34 +276,54 @@ class HighwayWorld(World):
         return caused
 
     def _offroad(self) -> Tensor:
-        s, w = self.state, self.p.lane_width
-        corners_y = box_corners(
-            s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0], MODEL.length, MODEL.width
-        )[..., 1]
-        return (corners_y.amin(-1) < -w / 2) | (corners_y.amax(-1) > (self.p.lanes - 0.5) * w)
+        s = self.state
+        return highway_offroad(self.p, s["y"][:, 0], s["heading"][:, 0])
 
     def _task_complete(self) -> Tensor:
-        s, p = self.state, self.p
-        lateral = s["y"][:, 0] - s["task_lane"] * p.lane_width
-        return (
-            (s["lane"][:, 0] == s["task_lane"])
-            & (lateral.abs() <= p.settle_lateral)
-            & (wrap_to_pi(s["heading"][:, 0]).abs() <= p.settle_heading)
+        s = self.state
+        return highway_settled(
+            self.p, s["lane"][:, 0], s["y"][:, 0], s["heading"][:, 0], s["task_lane"]
         )
 
     # --- observation -------------------------------------------------------------------------
     def observe(self) -> Tensor:
         s, p = self.state, self.p
-        w, width = p.lane_width, p.lanes * p.lane_width
         y = s["y"][:, 0]
-        centre = (p.lanes - 1) * w / 2
-        task = torch.stack([(s["task_lane"] * w - y) / width, (y - centre) / (width / 2)], -1)
+        task = highway_task_features(p, y, s["task_lane"])
         ego = torch.stack([s["x"][:, 0], y, s["heading"][:, 0], s["speed"][:, 0]], -1)
         rest = [s[key][:, 1:] for key in ("x", "y", "heading", "speed")]
         others = torch.stack([*rest, torch.zeros_like(rest[0])], -1)
         present = s["present"][:, 1:]
         heading = wrap_to_pi(s["heading"][:, 0])
         return scenario_observation(p, ego, others, present, task, heading).to(torch.float32)
+
+
+# --- the task, shared with the search's model ---------------------------------------------
+def highway_offroad(p: HighwayConfig, y: Tensor, heading: Tensor) -> Tensor:
+    """A corner of the ego's box beyond the carriageway (the box reaches this far across it)."""
+    w = p.lane_width
+    reach = MODEL.length / 2 * torch.sin(heading).abs() + MODEL.width / 2 * torch.cos(heading).abs()
+    return (y - reach < -w / 2) | (y + reach > (p.lanes - 0.5) * w)
+
+
+def highway_settled(
+    p: HighwayConfig, lane: Tensor, y: Tensor, heading: Tensor, task_lane: Tensor
+) -> Tensor:
+    """Task complete: in the task lane, near its centre line and parallel to it."""
+    lateral = y - task_lane * p.lane_width
+    return (
+        (lane == task_lane)
+        & (lateral.abs() <= p.settle_lateral)
+        & (wrap_to_pi(heading).abs() <= p.settle_heading)
+    )
+
+
+def highway_task_features(p: HighwayConfig, y: Tensor, task_lane: Tensor) -> Tensor:
+    """Row 0's task features ``[..., 2]``: the signed distance to the task lane and the offset
+    from the road's centre, both relative to the road width."""
+    w, width = p.lane_width, p.lanes * p.lane_width
+    centre = (p.lanes - 1) * w / 2
+    return torch.stack([(task_lane * w - y) / width, (y - centre) / (width / 2)], -1)
 
 
 # --- converters: highway-env scene <-> world state -----------------------------------------

@@ -14,6 +14,7 @@ route leave: their column is marked absent and parked far away.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from tensordict import TensorDict
@@ -536,19 +537,23 @@ class IntersectionWorld(World):
         target_front, _ = self._front(s["target_lane"])
         return (s["yielding"] & (s["yield_to"] == 0)) | (front == 0) | (target_front == 0)
 
-    def _ego_lane_coordinates(self) -> tuple[Tensor, Tensor, Tensor]:
+    def _ego_task(self) -> RouteTask:
         s = self.state
-        lane = s["lane"][:, 0]
-        along, lateral = self.lanes.local_coordinates(lane, s["x"][:, 0], s["y"][:, 0])
-        return lane, along, lateral
+        return route_task(
+            self.p,
+            self.lanes,
+            self.ego_route,
+            s["lane"][:, 0],
+            s["x"][:, 0],
+            s["y"][:, 0],
+            s["heading"][:, 0],
+        )
 
     def _offroad(self) -> Tensor:
-        lane, along, lateral = self._ego_lane_coordinates()
-        return ~self.lanes.on_lane(lane, along, lateral)
+        return self._ego_task().offroad
 
     def _task_complete(self) -> Tensor:
-        lane, along, _ = self._ego_lane_coordinates()
-        return (lane == self.ego_route[-1]) & (along >= self.p.exit_distance)
+        return self._ego_task().complete
 
     def _other_boxes(self) -> tuple[Tensor, Tensor, Tensor]:
         s = self.state
@@ -564,23 +569,8 @@ class IntersectionWorld(World):
         )
 
     def observe(self) -> Tensor:
-        s, p, lanes = self.state, self.p, self.lanes
-        lane, along, _ = self._ego_lane_coordinates()
-        route = self.ego_route
-        on_route = route[None] == lane[:, None]
-        k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
-        before = torch.cat(
-            [torch.zeros(1, dtype=self.dtype, device=self.device), lanes.length[route].cumsum(0)]
-        )
-        route_lane = route[k]
-        route_s, _ = lanes.local_coordinates(route_lane, s["x"][:, 0], s["y"][:, 0])
-        travelled = before[k] + route_s
-        mouth = lanes.length[route[0]]
-        exit_at = before[ROUTE - 1] + p.exit_distance
-        task = torch.stack(
-            [(exit_at - travelled) / p.sensing_range, (mouth - travelled) / p.sensing_range], -1
-        )
-        heading = wrap_to_pi(s["heading"][:, 0] - lanes.heading_at(lane, along))
+        s, p = self.state, self.p
+        task = self._ego_task()
         ego = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0], s["speed"][:, 0]], -1)
         vehicles = [s[key][:, 1:] for key in ("x", "y", "heading", "speed")]
         walkers = [s[f"walk_{key}"] for key in ("x", "y", "heading", "v")]
@@ -592,7 +582,47 @@ class IntersectionWorld(World):
             1,
         )
         present = torch.cat([s["present"][:, 1:], torch.ones_like(s["walk_hit"])], 1)
-        return scenario_observation(p, ego, others, present, task, heading).to(torch.float32)
+        return scenario_observation(p, ego, others, present, task.features, task.heading).to(
+            torch.float32
+        )
+
+
+# --- the ego's task, shared with the search's model --------------------------------------
+class RouteTask(NamedTuple):
+    features: Tensor  # [..., 2] row 0's task features
+    heading: Tensor  # heading relative to the lane it is on
+    offroad: Tensor
+    complete: Tensor
+
+
+def route_task(
+    p: IntersectionConfig,
+    lanes: LaneTable,
+    route: Tensor,
+    lane: Tensor,
+    x: Tensor,
+    y: Tensor,
+    heading: Tensor,
+) -> RouteTask:
+    """The ego at (x, y, heading) on `lane` along its `route` (lane ids): the remaining route
+    to the exit point and the signed distance to the junction mouth, both over the sensing range
+    (as the scenario's ``task_features``); off-road; the task complete (``exit_distance`` into
+    the route's last lane)."""
+    along, lateral = lanes.local_coordinates(lane, x, y)
+    on_route = route == lane[..., None]
+    k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
+    before = torch.cat([torch.zeros_like(lanes.length[:1]), lanes.length[route].cumsum(0)])
+    route_s, _ = lanes.local_coordinates(route[k], x, y)
+    travelled = before[k] + route_s
+    exit_at = before[route.numel() - 1] + p.exit_distance
+    mouth = lanes.length[route[0]]
+    features = torch.stack([exit_at - travelled, mouth - travelled], -1) / p.sensing_range
+    return RouteTask(
+        features,
+        wrap_to_pi(heading - lanes.heading_at(lane, along)),
+        ~lanes.on_lane(lane, along, lateral),
+        (lane == route[-1]) & (along >= p.exit_distance),
+    )
 
 
 # --- converters: highway-env scene <-> world state -----------------------------------------

@@ -6,17 +6,23 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.world.highway import FASTER, LANE_LEFT, LANE_RIGHT, SLOWER
-from bida.envs.world.models import MODEL, lane_keeping_steering, wrap_to_pi
+from bida.envs.world.highway import (
+    FASTER,
+    LANE_LEFT,
+    LANE_RIGHT,
+    SLOWER,
+    highway_offroad,
+    highway_settled,
+    highway_task_features,
+)
+from bida.envs.world.models import lane_keeping_steering, wrap_to_pi
 from bida.search.models.constant_velocity import ConstantVelocityModel, Fields
 
 
 class HighwayModel(ConstantVelocityModel):
     """The five meta-actions; the ego keeps its target lane with the world's lane-keeping
-        steering; off-road: a corner of its box beyond the carriageway (the box's reach across the
-    road); task: settled in the task
-        lane (the world's tests). Context: the vehicles and the task lane; ego state: the common
-        fields and the target lane."""
+    steering; off-road, task completion and task features are the world's functions. Context:
+    the vehicles and the task lane; ego state: the common fields and the target lane."""
 
     n_actions = 5
     faster, slower = FASTER, SLOWER
@@ -39,23 +45,11 @@ class HighwayModel(ConstantVelocityModel):
         return lane_keeping_steering(lateral, wrap_to_pi(ego["heading"]), ego["speed"])
 
     def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        p, w = self.p, self.p.lane_width
-        h = pose["heading"]
-        reach = MODEL.length / 2 * torch.sin(h).abs() + MODEL.width / 2 * torch.cos(h).abs()
-        offroad = (pose["y"] - reach < -w / 2) | (pose["y"] + reach > (p.lanes - 0.5) * w)
-        task_lane = context["task_lane"][:, None]
-        lane = torch.round(pose["y"] / w).clamp(0, p.lanes - 1).long()
-        complete = (
-            (lane == task_lane)
-            & ((pose["y"] - task_lane * w).abs() <= p.settle_lateral)
-            & (wrap_to_pi(pose["heading"]).abs() <= p.settle_heading)
-        )
-        return offroad, complete
+        p, task_lane = self.p, context["task_lane"][:, None]
+        lane = torch.round(pose["y"] / p.lane_width).clamp(0, p.lanes - 1).long()
+        offroad = highway_offroad(p, pose["y"], pose["heading"])
+        return offroad, highway_settled(p, lane, pose["y"], pose["heading"], task_lane)
 
     def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        p, w = self.p, self.p.lane_width
-        width, y = p.lanes * w, pose["y"]
-        centre = (p.lanes - 1) * w / 2
-        to_task = (context["task_lane"][:, None] * w - y) / width
-        task = torch.stack([to_task, (y - centre) / (width / 2)], -1)
+        task = highway_task_features(self.p, pose["y"], context["task_lane"][:, None])
         return task, wrap_to_pi(pose["heading"])

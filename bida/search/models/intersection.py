@@ -7,7 +7,13 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.envs.pedestrians import Pedestrian
-from bida.envs.world.intersection import FASTER, ROUTE, SLOWER, IntersectionWorld
+from bida.envs.world.intersection import (
+    FASTER,
+    SLOWER,
+    IntersectionWorld,
+    RouteTask,
+    route_task,
+)
 from bida.envs.world.models import MODEL, lane_keeping_steering, wrap_to_pi
 from bida.search.models.constant_velocity import ConstantVelocityModel, Fields
 
@@ -30,10 +36,6 @@ class IntersectionModel(ConstantVelocityModel):
         self.route = route
         self.next_lane = torch.arange(self.lanes.count, device=self.device)
         self.next_lane[route[:-1]] = route[1:]
-        lengths = self.lanes.length[route]
-        self.before = torch.cat([lengths.new_zeros(1), lengths.cumsum(0)])
-        self.exit_at = float(self.before[ROUTE - 1]) + self.p.exit_distance
-        self.mouth = float(lengths[0])
 
     def _others(self, state: TensorDict) -> Fields:
         vehicles = self._vehicle_columns(state)
@@ -65,26 +67,16 @@ class IntersectionModel(ConstantVelocityModel):
         heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(ego["target_lane"], ahead))
         return lane_keeping_steering(lateral, heading_error, ego["speed"])
 
-    def _lane(self, pose: Fields) -> tuple[Tensor, Tensor, Tensor]:
-        """The ego's closest lane at poses ``[B, X]`` and its (s, r) there."""
+    def _task(self, pose: Fields) -> RouteTask:
         lane = self.lanes.closest(pose["x"], pose["y"], pose["heading"])
-        along, lateral = self.lanes.local_coordinates(lane, pose["x"], pose["y"])
-        return lane, along, lateral
+        return route_task(
+            self.p, self.lanes, self.route, lane, pose["x"], pose["y"], pose["heading"]
+        )
 
     def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        lane, along, lateral = self._lane(pose)
-        offroad = ~self.lanes.on_lane(lane, along, lateral)
-        return offroad, (lane == self.route[-1]) & (along >= self.p.exit_distance)
+        task = self._task(pose)
+        return task.offroad, task.complete
 
     def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        lanes, route = self.lanes, self.route
-        lane, along, _ = self._lane(pose)
-        on_route = route == lane[..., None]
-        k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
-        route_s, _ = lanes.local_coordinates(route[k], pose["x"], pose["y"])
-        travelled = self.before[k] + route_s
-        scale = self.p.sensing_range
-        task = torch.stack(
-            [(self.exit_at - travelled) / scale, (self.mouth - travelled) / scale], -1
-        )
-        return task, wrap_to_pi(pose["heading"] - lanes.heading_at(lane, along))
+        task = self._task(pose)
+        return task.features, task.heading
