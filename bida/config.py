@@ -83,6 +83,7 @@ class EvalConfig:
     seed: int = 0
     closed_loop: bool = True
     resume: bool = True
+    progress: bool = True
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
 
 from bida.config import hydra_main
 from bida.deciders import make_batched_decider, make_decider
@@ -153,6 +154,11 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     ]
     running = torch.ones(n, dtype=torch.bool)
     speed_sum, decision_time = torch.zeros(n, dtype=torch.float64), 0.0
+    bar = tqdm(
+        total=n,
+        desc=f"{cfg.env.name} {params.vehicles_count} {cfg.method}",
+        disable=not cfg.eval.progress,
+    )
     try:
         while running.any():
             start = time.perf_counter()
@@ -179,10 +185,12 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
                 }
                 _finish(rows[i], info, float(speed_sum[i]), decision_time / n)  # batch time shared
             running &= ~ended
+            bar.update(int(ended.sum()))
     except Exception as error:  # noqa: BLE001 - recorded: the sweep goes on
         traceback.print_exc()
         for i in running.nonzero().flatten().tolist():
             rows[i].error = f"{type(error).__name__}: {error}"
+    bar.close()
     return rows
 
 
@@ -248,7 +256,8 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     )
     done = finished_episodes(out_dir, cfg) if cfg.eval.resume else {}
     results = []
-    for i in range(cfg.eval.episodes):
+    label = f"{cfg.env.name} {cfg.env.vehicles_count} {cfg.method}"
+    for i in tqdm(range(cfg.eval.episodes), desc=label, disable=not cfg.eval.progress):
         seed = cfg.eval.seed + i
         if seed in done:
             results.append(done[seed])

@@ -19,6 +19,7 @@ eval:
   seed: 0
   closed_loop: true   # highway_env: the ego driven by the lattice planner + MPC (false: highway-env's controllers)
   resume: true        # keep the episodes a killed run in the same run dir finished (highway_env)
+  progress: true      # progress bar (episodes)
 record:               # Rerun recordings (highway_env backend): <run dir>/recordings/*.rrd
   enabled: false
   episodes: 1         # the first this many episodes

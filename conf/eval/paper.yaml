@@ -1,15 +1,23 @@
 # @package _global_
 # The paper's evaluation (Sec. III-C, Tables II-IV): 200 seeded test episodes per scenario,
-# number of SVs and method. One command runs all 6 x 4 cells:
-#   python -m bida.evaluate -m +eval=paper checkpoint=<SAC training run dir>
+# number of SVs and method. One command runs all 6 x 4 cells, both cores (joblib), the networks
+# of each scenario from its own training run (an interpolation picks it per job):
+#   python -m bida.evaluate -m +eval=paper 'checkpoint=outputs/sac_${env.name}'
+# (add env.backend=torch for the decision-level variant on the batched world)
 #   python -m bida.report multirun/paper --paper-figures
 # The scenario and its number of SVs are swept together as one choice of eval/cell (the
 # densities differ per scenario); restrict a sweep on the command line, e.g.
 #   python -m bida.evaluate -m +eval=paper +eval/cell=intersection_6 method=rule,mcts
+defaults:
+  - override /hydra/launcher: joblib
+
 eval:
   episodes: 200
+  progress: false     # two jobs share the terminal
 
 hydra:
+  launcher:
+    n_jobs: 2         # both cores of a 2-core machine; more where there are more
   sweep:
     dir: multirun/paper
     subdir: ${env.name}_${env.vehicles_count}/${method}
