@@ -24,7 +24,7 @@ from omegaconf import OmegaConf
 import bida.envs  # noqa: F401
 from bida.envs.highway import HighwayConfig
 from bida.envs.intersection import IntersectionConfig
-from bida.envs.world import highway, intersection
+from bida.envs.world.scenes import make_world, scene_world
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
@@ -32,20 +32,8 @@ from bida.search import HighwayModel, IntersectionModel, SearchConfig, search
 
 CONF = Path(__file__).resolve().parents[1] / "conf" / "search" / "default.yaml"
 SCENARIOS = {
-    "highway": (
-        "bida/highway-v0",
-        HighwayConfig,
-        highway.HighwayWorld,
-        highway.load_scene,
-        HighwayModel,
-    ),
-    "intersection": (
-        "bida/t-intersection-v0",
-        IntersectionConfig,
-        intersection.IntersectionWorld,
-        intersection.load_scene,
-        IntersectionModel,
-    ),
+    "highway": ("bida/highway-v0", HighwayConfig, HighwayModel),
+    "intersection": ("bida/t-intersection-v0", IntersectionConfig, IntersectionModel),
 }
 
 
@@ -90,14 +78,13 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    env_id, config_class, world_class, load_scene, model_class = SCENARIOS[args.env]
+    env_id, config_class, model_class = SCENARIOS[args.env]
     vehicles = args.vehicles or config_class().vehicles_count
     params = config_class(vehicles_count=vehicles)
     peer, env = env_step(env_id, vehicles, args.reference_steps)
     print(f"highway-env {args.env}, {vehicles} SVs: {peer * 1e3:.1f} ms per decision step (peer)")
-    single = world_class(params, batch=1)
-    load_scene(single, env)
-    batched = world_class(params, batch=args.batch, seed=1)
+    single = scene_world(env)
+    batched = make_world(params, args.batch, seed=1)
     base = SearchConfig(**OmegaConf.to_container(OmegaConf.load(CONF)))
     overrides = {"simulations": args.simulations, "parallel": args.parallel}
     base = replace(base, **{key: value for key, value in overrides.items() if value})

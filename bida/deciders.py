@@ -28,8 +28,8 @@ from bida.baselines.rule import RuleConfig, RuleDriver, take_over
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config
 from bida.envs.traffic import SurroundingVehicle
-from bida.envs.world import highway, intersection
 from bida.envs.world.base import World
+from bida.envs.world.scenes import load_scene, make_world, write_scene
 from bida.errors import ConfigError
 from bida.rl import load_agent
 from bida.search import HighwayModel, IntersectionModel, SearchConfig, SearchResult, search
@@ -38,8 +38,6 @@ Decider = Callable[[gym.Env, np.ndarray], int]
 BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
 
 MODELS = {"highway": HighwayModel, "intersection": IntersectionModel}
-CONVERTERS = {"highway": highway, "intersection": intersection}
-"""Scenario -> the module with its world's ``load_scene`` / ``write_scene``."""
 
 
 def make_decider(cfg: DictConfig) -> Decider:
@@ -91,12 +89,11 @@ def _rule_on_world(cfg: DictConfig) -> BatchedDecider:
     driver = RuleDriver(rule)
     env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
     env.reset(seed=cfg.eval.seed)
-    write = CONVERTERS[cfg.env.name].write_scene
 
     def decide(world: World, obs: torch.Tensor) -> torch.Tensor:
         actions = []
         for index in range(world.batch):
-            write(world, env, index)
+            write_scene(world, env, index)
             actions.append(driver(env))
         return torch.tensor(actions)
 
@@ -146,10 +143,7 @@ class SceneSearch(_Search):
 
     def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
         if self.world is None:
-            from bida.envs.world.torchrl_env import WORLDS
-
-            params = env.unwrapped.params
-            self.world = WORLDS[type(params)](params, batch=1)
+            self.world = make_world(env.unwrapped.params, 1)
             self.model = MODELS[self.scenario](self.world, dt=self.config.model_dt)
-        CONVERTERS[self.scenario].load_scene(self.world, env)
+        load_scene(self.world, env)
         return int(self._decide(self.model, self.world)[0])

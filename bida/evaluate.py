@@ -32,6 +32,7 @@ from bida.config import hydra_main
 from bida.deciders import make_batched_decider, make_decider
 from bida.envs import SCENARIOS
 from bida.envs.torchrl_env import scenario_config, scenario_params
+from bida.envs.world.scenes import make_world
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
 
@@ -139,21 +140,24 @@ def _finish(row: EpisodeResult, info, speed_sum: float, decision_time: float) ->
 
 
 # --- the batched world: every episode at once ----------------------------------------------
+BATCHED_INFO = ("crashed", "success", "task_time", "invasive_actions", "episode_min_distance")
+"""The world's outcome fields an episode's row is filled from."""
+
+
 def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     """``cfg.eval.episodes`` episodes as the scenes of one batched world, stepped until every
     scene has ended once; a failure ends the still-running episodes as errors."""
-    from bida.envs.world.torchrl_env import WORLDS
-
     params = scenario_params(cfg.env.name, scenario_config(cfg.env, cfg.reward))
     n = cfg.eval.episodes
-    world = WORLDS[type(params)](params, batch=n, seed=cfg.eval.seed)
+    world = make_world(params, n, seed=cfg.eval.seed)
     decide = make_batched_decider(cfg, world)
     rows = [
         _unfinished(cfg.method, cfg.env.name, params.vehicles_count, cfg.eval.seed + i)
         for i in range(n)
     ]
     running = torch.ones(n, dtype=torch.bool)
-    speed_sum, decision_time = torch.zeros(n, dtype=torch.float64), 0.0
+    returns, speed_sum = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64)
+    decisions, decision_time = torch.zeros(n, dtype=torch.long), 0.0
     bar = tqdm(
         total=n,
         desc=f"{cfg.env.name} {params.vehicles_count} {cfg.method}",
@@ -166,29 +170,20 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
                 action = decide(world, world.observe())
             decision_time += time.perf_counter() - start
             out = world.step(action)
-            live = running.nonzero().flatten().tolist()
+            returns += out["reward"].double() * running
             speed_sum += out["speed"].double() * running
-            for i in live:
-                rows[i].episode_return += float(out["reward"][i])
-                rows[i].decisions += 1
+            decisions += running.long()
             ended = running & (out["terminated"] | out["truncated"])
             for i in ended.nonzero().flatten().tolist():
-                info = {
-                    key: out[key][i].item()
-                    for key in (
-                        "crashed",
-                        "success",
-                        "task_time",
-                        "invasive_actions",
-                        "episode_min_distance",
-                    )
-                }
+                rows[i].episode_return, rows[i].decisions = float(returns[i]), int(decisions[i])
+                info = {key: out[key][i].item() for key in BATCHED_INFO}
                 _finish(rows[i], info, float(speed_sum[i]), decision_time / n)  # batch time shared
             running &= ~ended
             bar.update(int(ended.sum()))
     except Exception as error:  # noqa: BLE001 - recorded: the sweep goes on
         traceback.print_exc()
         for i in running.nonzero().flatten().tolist():
+            rows[i].episode_return, rows[i].decisions = float(returns[i]), int(decisions[i])
             rows[i].error = f"{type(error).__name__}: {error}"
     bar.close()
     return rows

@@ -60,9 +60,7 @@ def drive(env, choose) -> dict:
 
 def standing_pedestrian(env, crosswalk, along: float) -> Pedestrian:
     """A pedestrian who stands `along` metres into `crosswalk` (waiting 100 s), on the road."""
-    walker = Pedestrian(
-        env.road, crosswalk, along=along, speed=0.0, forward=True, waits=[100.0]
-    )
+    walker = Pedestrian(env.road, crosswalk, along=along, speed=0.0, forward=True, waits=[100.0])
     walker.wait = 100.0
     env.road.pedestrians.append(walker)
     return walker

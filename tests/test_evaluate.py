@@ -183,7 +183,7 @@ def test_paired_seeds_give_every_method_the_same_initial_scenes():
     from bida.deciders import make_batched_decider, make_decider
     from bida.envs import SCENARIOS
     from bida.envs.torchrl_env import scenario_config, scenario_params
-    from bida.envs.world.torchrl_env import WORLDS
+    from bida.envs.world.scenes import make_world
 
     firsts, worlds = [], []
     for method in ("rule", "random", "mcts"):
@@ -194,7 +194,7 @@ def test_paired_seeds_give_every_method_the_same_initial_scenes():
         decide(env, obs)  # deciding reads the scene, it does not change it
         firsts.append(obs)
         params = scenario_params("intersection", scenario_config(cfg.env, cfg.reward))
-        world = WORLDS[type(params)](params, batch=4, seed=cfg.eval.seed)
+        world = make_world(params, 4, seed=cfg.eval.seed)
         make_batched_decider(cfg, world)(world, world.observe())
         worlds.append(world.observe())
     assert all(np.array_equal(firsts[0], obs) for obs in firsts[1:])

@@ -13,6 +13,7 @@ from bida.config import compose
 from bida.envs import make_env
 from bida.envs.highway import HighwayConfig
 from bida.envs.world.highway import HighwayWorld, load_scene, write_scene
+from bida.envs.world.scenes import scene_world
 
 POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
 
@@ -20,9 +21,7 @@ POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to ro
 def twin(seed: int, **config):
     env = gym.make("bida/highway-v0", config={"vehicles_count": 30, "spawn_headway": 0.3, **config})
     env.reset(seed=seed)
-    world = HighwayWorld(env.unwrapped.params, batch=1, dtype=torch.float64)
-    load_scene(world, env)
-    return env, world
+    return env, scene_world(env, torch.float64)
 
 
 def states(env, world):

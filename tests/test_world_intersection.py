@@ -12,7 +12,8 @@ import bida.envs  # noqa: F401
 from bida.config import compose
 from bida.envs import make_env
 from bida.envs.intersection import IntersectionConfig
-from bida.envs.world.intersection import IntersectionWorld, load_scene, write_scene
+from bida.envs.world.intersection import IntersectionWorld, write_scene
+from bida.envs.world.scenes import scene_world
 
 # float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
 # controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of
@@ -23,9 +24,7 @@ POSITION_TOL, SPEED_TOL = 1e-3, 1e-3
 def twin(seed: int, **config):
     env = gym.make("bida/t-intersection-v0", config={"vehicles_count": 10, **config})
     env.reset(seed=seed)
-    world = IntersectionWorld(env.unwrapped.params, batch=1, dtype=torch.float64)
-    load_scene(world, env)
-    return env, world
+    return env, scene_world(env, torch.float64)
 
 
 def road_users(env, world):

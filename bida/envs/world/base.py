@@ -2,13 +2,14 @@
 
 A world holds ``B`` scenes as a TensorDict of ``[B, N]`` road-user columns (column 0 the ego)
 plus ``[B]`` episode fields. Subclasses draw scenes (`reset`), step the traffic one simulation
-step (`_simulation_step`), and define the task (`_task_complete`, `_offroad`, `observe`). The
+step (`_simulation_step`), and define the task (`_ego_task`, `observe`). The
 watching and the reward are those of :class:`bida.envs.scenario.Scenario`, on tensors.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from tensordict import TensorDict
@@ -18,6 +19,16 @@ from bida.envs.metrics import box_clearance, count_onsets
 from bida.envs.reward import reward_terms, total_reward
 from bida.envs.scenario import KMH
 from bida.envs.world.models import MODEL, next_target_speed, polygon_collision, speed_index
+
+
+class EgoTask(NamedTuple):
+    """The ego's task at some poses: row 0's task features ``[..., 2]``, its heading relative to
+    its lane / path, off-road, task complete."""
+
+    features: Tensor
+    heading: Tensor
+    offroad: Tensor
+    complete: Tensor
 
 
 class World:
@@ -200,10 +211,8 @@ class World:
     def _caused_by_ego(self) -> Tensor:
         raise NotImplementedError
 
-    def _offroad(self) -> Tensor:
-        raise NotImplementedError
-
-    def _task_complete(self) -> Tensor:
+    def _ego_task(self) -> EgoTask:
+        """The ego's task in every scene (features, relative heading, off-road, complete)."""
         raise NotImplementedError
 
     def _watch(self, acc: _Accumulator, running: Tensor) -> None:
@@ -230,10 +239,11 @@ class World:
         acc.steering += s["steering"][:, 0] * live
         acc.speed += s["speed"][:, 0] * live
         acc.substeps += live
-        offroad = self._offroad()
+        task = self._ego_task()
+        offroad = task.offroad
         acc.offroad |= offroad & running
         s["crashed"][:, 0] |= offroad & running
-        complete = running & ~s["crashed"][:, 0] & self._task_complete()
+        complete = running & ~s["crashed"][:, 0] & task.complete
         s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
         s["success"] = s["success"] | complete
 

@@ -15,7 +15,7 @@ from torch import Tensor
 from bida.envs.highway import HighwayConfig
 from bida.envs.observation import scenario_observation
 from bida.envs.spawn import sample_highway_scene
-from bida.envs.world.base import World, load_episode, write_episode
+from bida.envs.world.base import EgoTask, World, load_episode, write_episode
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
@@ -275,27 +275,23 @@ class HighwayWorld(World):
             caused |= changing & (target_front == 0)
         return caused
 
-    def _offroad(self) -> Tensor:
+    def _ego_task(self) -> EgoTask:
         s = self.state
-        return highway_offroad(self.p, s["y"][:, 0], s["heading"][:, 0])
-
-    def _task_complete(self) -> Tensor:
-        s = self.state
-        return highway_settled(
+        return highway_task(
             self.p, s["lane"][:, 0], s["y"][:, 0], s["heading"][:, 0], s["task_lane"]
         )
 
     # --- observation -------------------------------------------------------------------------
     def observe(self) -> Tensor:
         s, p = self.state, self.p
-        y = s["y"][:, 0]
-        task = highway_task_features(p, y, s["task_lane"])
-        ego = torch.stack([s["x"][:, 0], y, s["heading"][:, 0], s["speed"][:, 0]], -1)
+        task = self._ego_task()
+        ego = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0], s["speed"][:, 0]], -1)
         rest = [s[key][:, 1:] for key in ("x", "y", "heading", "speed")]
         others = torch.stack([*rest, torch.zeros_like(rest[0])], -1)
         present = s["present"][:, 1:]
-        heading = wrap_to_pi(s["heading"][:, 0])
-        return scenario_observation(p, ego, others, present, task, heading).to(torch.float32)
+        return scenario_observation(p, ego, others, present, task.features, task.heading).to(
+            torch.float32
+        )
 
 
 # --- the task, shared with the search's model ---------------------------------------------
@@ -324,6 +320,18 @@ def highway_task_features(p: HighwayConfig, y: Tensor, task_lane: Tensor) -> Ten
     w, width = p.lane_width, p.lanes * p.lane_width
     centre = (p.lanes - 1) * w / 2
     return torch.stack([(task_lane * w - y) / width, (y - centre) / (width / 2)], -1)
+
+
+def highway_task(
+    p: HighwayConfig, lane: Tensor, y: Tensor, heading: Tensor, task_lane: Tensor
+) -> EgoTask:
+    """The ego's task on the highway (task features, relative heading, off-road, settled)."""
+    return EgoTask(
+        highway_task_features(p, y, task_lane),
+        wrap_to_pi(heading),
+        highway_offroad(p, y, heading),
+        highway_settled(p, lane, y, heading, task_lane),
+    )
 
 
 # --- converters: highway-env scene <-> world state -----------------------------------------

@@ -14,7 +14,6 @@ route leave: their column is marked absent and parked far away.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import torch
 from tensordict import TensorDict
@@ -27,7 +26,7 @@ from bida.envs.roads import JunctionRoad, TJunction
 from bida.envs.scenario import KMH
 from bida.envs.spawn import WAITS, sample_intersection_scene
 from bida.envs.traffic import YieldingVehicle
-from bida.envs.world.base import World, load_episode, write_episode
+from bida.envs.world.base import EgoTask, World, load_episode, write_episode
 from bida.envs.world.lanes import LaneTable
 from bida.envs.world.models import (
     MODEL,
@@ -192,11 +191,16 @@ class IntersectionWorld(World):
         )
 
     def _place_walkers(self, state: TensorDict) -> None:
-        cw = state["walk_crosswalk"]
-        sign = torch.where(state["walk_forward"], 1.0, -1.0).to(self.dtype)
-        state["walk_x"] = self.cw_start[cw, 0] + state["walk_along"] * self.cw_dir[cw, 0]
-        state["walk_y"] = self.cw_start[cw, 1] + state["walk_along"] * self.cw_dir[cw, 1]
-        state["walk_heading"] = torch.atan2(sign * self.cw_dir[cw, 1], sign * self.cw_dir[cw, 0])
+        state["walk_x"], state["walk_y"], state["walk_heading"] = self._walker_pose(
+            state["walk_crosswalk"], state["walk_along"], state["walk_forward"]
+        )
+
+    def _walker_pose(self, cw: Tensor, along: Tensor, forward: Tensor) -> tuple[Tensor, ...]:
+        """(x, y, heading) of pedestrians `along` their crosswalks `cw`, walking `forward`."""
+        ux, uy = self.cw_dir[cw, 0], self.cw_dir[cw, 1]
+        sign = torch.where(forward, 1.0, -1.0).to(self.dtype)
+        x, y = self.cw_start[cw, 0] + along * ux, self.cw_start[cw, 1] + along * uy
+        return x, y, torch.atan2(sign * uy, sign * ux)
 
     # --- geometry ----------------------------------------------------------------------------
     def _coordinates(self) -> tuple[Tensor, Tensor]:
@@ -455,8 +459,7 @@ class IntersectionWorld(World):
         sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
         along = s["walk_along"] + sign * s["walk_speed"] * dt
         cw = s["walk_crosswalk"]
-        px = self.cw_start[cw, 0] + along * self.cw_dir[cw, 0]
-        py = self.cw_start[cw, 1] + along * self.cw_dir[cw, 1]
+        px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
         slow = s["present"] & (s["speed"] < Pedestrian.STANDING_SPEED)
         gap = torch.hypot(s["x"][:, None] - px[..., None], s["y"][:, None] - py[..., None])
         blocked = ~waiting & ((gap < WALKER_REACH) & slow[:, None]).any(-1)
@@ -474,10 +477,9 @@ class IntersectionWorld(World):
         s["walk_along"] = torch.where(moving, along, s["walk_along"])
         s["walk_forward"] = s["walk_forward"] ^ out
         s["walk_turns"] = s["walk_turns"] + out.long()
-        placed = s.select("walk_crosswalk", "walk_along", "walk_forward").clone()
-        self._place_walkers(placed)
-        for key in ("walk_x", "walk_y", "walk_heading"):
-            s[key] = torch.where(moving, placed[key], s[key])
+        pose = self._walker_pose(cw, s["walk_along"], s["walk_forward"])
+        for key, value in zip(("walk_x", "walk_y", "walk_heading"), pose, strict=True):
+            s[key] = torch.where(moving, value, s[key])
 
     def _walker_contact(self) -> tuple[Tensor, Tensor]:
         """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""
@@ -537,7 +539,7 @@ class IntersectionWorld(World):
         target_front, _ = self._front(s["target_lane"])
         return (s["yielding"] & (s["yield_to"] == 0)) | (front == 0) | (target_front == 0)
 
-    def _ego_task(self) -> RouteTask:
+    def _ego_task(self) -> EgoTask:
         s = self.state
         return route_task(
             self.p,
@@ -548,12 +550,6 @@ class IntersectionWorld(World):
             s["y"][:, 0],
             s["heading"][:, 0],
         )
-
-    def _offroad(self) -> Tensor:
-        return self._ego_task().offroad
-
-    def _task_complete(self) -> Tensor:
-        return self._ego_task().complete
 
     def _other_boxes(self) -> tuple[Tensor, Tensor, Tensor]:
         s = self.state
@@ -588,13 +584,6 @@ class IntersectionWorld(World):
 
 
 # --- the ego's task, shared with the search's model --------------------------------------
-class RouteTask(NamedTuple):
-    features: Tensor  # [..., 2] row 0's task features
-    heading: Tensor  # heading relative to the lane it is on
-    offroad: Tensor
-    complete: Tensor
-
-
 def route_task(
     p: IntersectionConfig,
     lanes: LaneTable,
@@ -603,7 +592,7 @@ def route_task(
     x: Tensor,
     y: Tensor,
     heading: Tensor,
-) -> RouteTask:
+) -> EgoTask:
     """The ego at (x, y, heading) on `lane` along its `route` (lane ids): the remaining route
     to the exit point and the signed distance to the junction mouth, both over the sensing range
     (as the scenario's ``task_features``); off-road; the task complete (``exit_distance`` into
@@ -617,7 +606,7 @@ def route_task(
     exit_at = before[route.numel() - 1] + p.exit_distance
     mouth = lanes.length[route[0]]
     features = torch.stack([exit_at - travelled, mouth - travelled], -1) / p.sensing_range
-    return RouteTask(
+    return EgoTask(
         features,
         wrap_to_pi(heading - lanes.heading_at(lane, along)),
         ~lanes.on_lane(lane, along, lateral),

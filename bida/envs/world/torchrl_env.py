@@ -11,11 +11,7 @@ from bida.envs.highway import HighwayConfig
 from bida.envs.intersection import IntersectionConfig
 from bida.envs.observation import FEATURES
 from bida.envs.torchrl_env import INFO_KEYS
-from bida.envs.world.highway import HighwayWorld
-from bida.envs.world.intersection import IntersectionWorld
-
-WORLDS = {HighwayConfig: HighwayWorld, IntersectionConfig: IntersectionWorld}
-"""Scenario config type -> its batched world."""
+from bida.envs.world.scenes import make_world
 
 
 class WorldEnv(EnvBase):
@@ -34,7 +30,7 @@ class WorldEnv(EnvBase):
         seed: int = 0,
     ) -> None:
         super().__init__(batch_size=torch.Size([batch]), device=device)
-        self.world = WORLDS[type(params)](params, batch, device=device, dtype=dtype, seed=seed)
+        self.world = make_world(params, batch, device=device, dtype=dtype, seed=seed)
         actions = self.world.n_actions
         shape = (batch, params.observed_objects + 1, len(FEATURES))
         self.observation_spec = Composite(

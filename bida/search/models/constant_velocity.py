@@ -27,7 +27,7 @@ from torch import Tensor
 from bida.envs.metrics import box_clearance
 from bida.envs.observation import scenario_observation
 from bida.envs.reward import reward_terms, total_reward
-from bida.envs.world.base import World
+from bida.envs.world.base import EgoTask, World
 from bida.envs.world.models import MODEL, bicycle_step, next_target_speed, rectangles_overlap
 from bida.envs.world.prediction import constant_velocity_positions, velocity
 from bida.errors import require
@@ -109,7 +109,8 @@ class ConstantVelocityModel:
         """The worlds' observation ``[B, W, K + 1, F]`` of states ``[B, W]``."""
         return self._observe(dict(context.items()), dict(state.items()))
 
-    def _observe(self, context: Fields, ego: Fields) -> Tensor:
+    def _observe(self, context: Fields, ego: Fields, task: EgoTask | None = None) -> Tensor:
+        """The observation of ego states ``[B, W]`` (`task`: their task, when already known)."""
         x, y = self._others_at(context, ego["time"])
         others = torch.stack(
             [
@@ -120,9 +121,11 @@ class ConstantVelocityModel:
             -1,
         )
         present = context["present"][:, None].expand_as(x)
-        task, heading = self._task_features(context, ego)
+        task = self._task(context, ego) if task is None else task
         own = torch.stack([ego["x"], ego["y"], ego["heading"], ego["speed"]], -1)
-        return scenario_observation(self.p, own, others, present, task, heading).float()
+        return scenario_observation(
+            self.p, own, others, present, task.features, task.heading
+        ).float()
 
     def step(self, context: TensorDict, state: TensorDict, action: Tensor) -> Step:
         p = self.p
@@ -146,7 +149,8 @@ class ConstantVelocityModel:
         times = (state["time"][..., None] + self.times).flatten(1)
         pose = {"x": x, "y": y, "heading": heading}
         hit, clearance = self._contacts(context, pose, times)
-        out, complete = self._watch(context, pose)
+        task = self._task(context, pose)  # every substep at once; the last one is the new state's
+        out, complete = task.offroad, task.complete
         crash = (hit | out).view(b, w, substeps)
         win = complete.view(b, w, substeps) & ~crash
         ended = (crash | win).cumsum(-1)
@@ -176,7 +180,13 @@ class ConstantVelocityModel:
         )
         new = TensorDict(ego, batch_size=state.batch_size)
         reward = total_reward(p.reward, terms)
-        return Step(new, reward, crashed | success, self._observe(context, ego))
+        last = EgoTask(
+            task.features.view(b, w, substeps, -1)[:, :, -1],
+            task.heading.view(b, w, substeps)[..., -1],
+            out.view(b, w, substeps)[..., -1],
+            complete.view(b, w, substeps)[..., -1],
+        )
+        return Step(new, reward, crashed | success, self._observe(context, ego, last))
 
     def _contacts(self, context: Fields, pose: Fields, time: Tensor) -> tuple[Tensor, Tensor]:
         """Whether the ego's box at poses ``[B, X]`` overlaps another road user's at the times
@@ -229,11 +239,7 @@ class ConstantVelocityModel:
     def _steering(self, context: Fields, ego: Fields) -> Tensor:
         raise NotImplementedError
 
-    def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        """(off-road, task complete) ``[B, X]`` of the ego at poses (x, y, heading) ``[B, X]``."""
-        raise NotImplementedError
-
-    def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        """The observation's task features ``[B, W, 2]`` and the ego's heading relative to its
-        lane / path ``[B, W]``."""
+    def _task(self, context: Fields, pose: Fields) -> EgoTask:
+        """The ego's task at poses (x, y, heading) ``[B, X]``: the observation's task features
+        and relative heading, off-road, task complete (the worlds' definitions)."""
         raise NotImplementedError

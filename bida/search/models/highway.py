@@ -6,14 +6,13 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from bida.envs.world.base import EgoTask
 from bida.envs.world.highway import (
     FASTER,
     LANE_LEFT,
     LANE_RIGHT,
     SLOWER,
-    highway_offroad,
-    highway_settled,
-    highway_task_features,
+    highway_task,
 )
 from bida.envs.world.models import lane_keeping_steering, wrap_to_pi
 from bida.search.models.constant_velocity import ConstantVelocityModel, Fields
@@ -44,12 +43,7 @@ class HighwayModel(ConstantVelocityModel):
         lateral = ego["y"] - ego["target_lane"] * self.p.lane_width
         return lane_keeping_steering(lateral, wrap_to_pi(ego["heading"]), ego["speed"])
 
-    def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        p, task_lane = self.p, context["task_lane"][:, None]
-        lane = torch.round(pose["y"] / p.lane_width).clamp(0, p.lanes - 1).long()
-        offroad = highway_offroad(p, pose["y"], pose["heading"])
-        return offroad, highway_settled(p, lane, pose["y"], pose["heading"], task_lane)
-
-    def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        task = highway_task_features(self.p, pose["y"], context["task_lane"][:, None])
-        return task, wrap_to_pi(pose["heading"])
+    def _task(self, context: Fields, pose: Fields) -> EgoTask:
+        p, y = self.p, pose["y"]
+        lane = torch.round(y / p.lane_width).clamp(0, p.lanes - 1).long()
+        return highway_task(p, lane, y, pose["heading"], context["task_lane"][:, None])

@@ -7,11 +7,11 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.envs.pedestrians import Pedestrian
+from bida.envs.world.base import EgoTask
 from bida.envs.world.intersection import (
     FASTER,
     SLOWER,
     IntersectionWorld,
-    RouteTask,
     route_task,
 )
 from bida.envs.world.models import MODEL, lane_keeping_steering, wrap_to_pi
@@ -67,16 +67,8 @@ class IntersectionModel(ConstantVelocityModel):
         heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(ego["target_lane"], ahead))
         return lane_keeping_steering(lateral, heading_error, ego["speed"])
 
-    def _task(self, pose: Fields) -> RouteTask:
+    def _task(self, context: Fields, pose: Fields) -> EgoTask:
         lane = self.lanes.closest(pose["x"], pose["y"], pose["heading"])
         return route_task(
             self.p, self.lanes, self.route, lane, pose["x"], pose["y"], pose["heading"]
         )
-
-    def _watch(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        task = self._task(pose)
-        return task.offroad, task.complete
-
-    def _task_features(self, context: Fields, pose: Fields) -> tuple[Tensor, Tensor]:
-        task = self._task(pose)
-        return task.features, task.heading
