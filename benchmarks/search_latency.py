@@ -22,9 +22,9 @@ import torch
 from omegaconf import OmegaConf
 
 import bida.envs  # noqa: F401
-from bida.envs.highway import HighwayConfig
-from bida.envs.intersection import IntersectionConfig
-from bida.envs.world.scenes import make_world, scene_world
+from bida.envs.convert import scene_world
+from bida.envs.core.config import HighwayConfig, IntersectionConfig
+from bida.envs.core.registry import make_world
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec

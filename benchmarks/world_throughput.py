@@ -19,8 +19,7 @@ import numpy as np
 import torch
 
 from bida.envs import SCENARIOS
-from bida.envs.highway import HighwayConfig
-from bida.envs.intersection import IntersectionConfig
+from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.world.highway import HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
 

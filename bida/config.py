@@ -24,9 +24,8 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from bida.baselines.rule import RuleConfig
-from bida.envs.highway import HighwayConfig
-from bida.envs.intersection import IntersectionConfig
-from bida.envs.reward import RewardConfig
+from bida.envs.core.config import HighwayConfig, IntersectionConfig
+from bida.envs.core.reward import RewardConfig
 from bida.errors import ConfigError, require
 from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR

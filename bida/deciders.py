@@ -25,19 +25,17 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from bida.baselines.rule import RuleConfig, RuleDriver, take_over
-from bida.envs import SCENARIOS
-from bida.envs.torchrl_env import scenario_config
-from bida.envs.traffic import SurroundingVehicle
+from bida.envs.convert import load_scene, write_scene
+from bida.envs.core.registry import make_world
+from bida.envs.make import make_scenario
+from bida.envs.scenarios.traffic import SurroundingVehicle
 from bida.envs.world.base import World
-from bida.envs.world.scenes import load_scene, make_world, write_scene
 from bida.errors import ConfigError
 from bida.rl import load_agent
-from bida.search import HighwayModel, IntersectionModel, SearchConfig, SearchResult, search
+from bida.search import SearchConfig, SearchResult, make_model, search
 
 Decider = Callable[[gym.Env, np.ndarray], int]
 BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
-
-MODELS = {"highway": HighwayModel, "intersection": IntersectionModel}
 
 
 def make_decider(cfg: DictConfig) -> Decider:
@@ -87,7 +85,7 @@ def _rule_on_world(cfg: DictConfig) -> BatchedDecider:
     if rule.direct:
         raise ConfigError("rule.direct", "the direct rule driver runs on highway_env only")
     driver = RuleDriver(rule)
-    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    env = make_scenario(cfg)
     env.reset(seed=cfg.eval.seed)
 
     def decide(world: World, obs: torch.Tensor) -> torch.Tensor:
@@ -126,7 +124,7 @@ class WorldSearch(_Search):
 
     def __init__(self, cfg: DictConfig, world: World) -> None:
         super().__init__(cfg)
-        self.model = MODELS[cfg.env.name](world, dt=self.config.model_dt)
+        self.model = make_model(world, self.config.model_dt)
 
     def __call__(self, world: World, obs: torch.Tensor) -> torch.Tensor:
         return self._decide(self.model, world)
@@ -137,13 +135,12 @@ class SceneSearch(_Search):
 
     def __init__(self, cfg: DictConfig) -> None:
         super().__init__(cfg)
-        self.scenario = cfg.env.name
         self.world: World | None = None  # built from the first scene's parameters
         self.model = None
 
     def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
         if self.world is None:
             self.world = make_world(env.unwrapped.params, 1)
-            self.model = MODELS[self.scenario](self.world, dt=self.config.model_dt)
+            self.model = make_model(self.world, self.config.model_dt)
         load_scene(self.world, env)
         return int(self._decide(self.model, self.world)[0])

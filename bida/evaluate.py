@@ -21,7 +21,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
@@ -30,9 +29,8 @@ from tqdm import tqdm
 
 from bida.config import hydra_main
 from bida.deciders import make_batched_decider, make_decider
-from bida.envs import SCENARIOS
-from bida.envs.torchrl_env import scenario_config, scenario_params
-from bida.envs.world.scenes import make_world
+from bida.envs.core.registry import make_world
+from bida.envs.make import make_scenario, scenario_params
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
 
@@ -58,7 +56,7 @@ class EpisodeResult:
 
 
 def run_episode(
-    env: gym.Env,
+    env,
     decide: Callable,
     seed: int,
     method: str,
@@ -147,7 +145,7 @@ BATCHED_INFO = ("crashed", "success", "task_time", "invasive_actions", "episode_
 def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     """``cfg.eval.episodes`` episodes as the scenes of one batched world, stepped until every
     scene has ended once; a failure ends the still-running episodes as errors."""
-    params = scenario_params(cfg.env.name, scenario_config(cfg.env, cfg.reward))
+    params = scenario_params(cfg)
     n = cfg.eval.episodes
     world = make_world(params, n, seed=cfg.eval.seed)
     decide = make_batched_decider(cfg, world)
@@ -244,7 +242,7 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     if cfg.env.backend == "torch":
         return write_results(out_dir, run_batched_episodes(cfg))
     decide = make_decider(cfg)
-    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    env = make_scenario(cfg)
     direct = cfg.method == "rule" and cfg.rule.direct  # highway-env's IDM drives the ego itself
     lower = (
         LowerLevel(OmegaConf.to_object(cfg.motion)) if cfg.eval.closed_loop and not direct else None

@@ -26,9 +26,7 @@ import rerun.blueprint as rrb
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
-from bida.envs import SCENARIOS
-from bida.envs.highway import HighwayScenario
-from bida.envs.pedestrians import Pedestrian
+from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.motion.closed_loop import LowerLevel
 
 EGO, VEHICLE, PEDESTRIAN = (40, 180, 60), (70, 120, 220), (220, 50, 50)
@@ -320,14 +318,8 @@ class Recorder:
 def blueprint(env) -> rrb.Blueprint:
     """The viewer's layout: the scene (around the ego's route) over the time series, the
     search tree beside them."""
-    if isinstance(env, HighwayScenario):
-        x0, p = float(env.vehicle.position[0]), env.params
-        reach = p.duration * p.speed_limit
-        bounds = rrb.VisualBounds2D(
-            x_range=[x0 - 60, x0 + reach], y_range=[-10, 10 + p.lanes * p.lane_width]
-        )
-    else:
-        bounds = rrb.VisualBounds2D(x_range=[-60, 60], y_range=[-30, 50])
+    x0, x1, y0, y1 = env.unwrapped.view_window()
+    bounds = rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1])
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -358,10 +350,10 @@ def record_search_episode(
     ``bida.evaluate`` runs it) driving the ego through the planner + MPC; the closed recorder
     keeps its snapshots."""
     from bida.deciders import make_decider
-    from bida.envs.torchrl_env import scenario_config
+    from bida.envs.make import make_scenario
 
     decide = make_decider(cfg)
-    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    env = make_scenario(cfg)
     obs, _ = env.reset(seed=seed)
     lower = LowerLevel(OmegaConf.to_object(cfg.motion))
     lower.attach(env, seed)

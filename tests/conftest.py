@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from bida.envs.highway import HighwayScenario
-from bida.envs.intersection import TIntersectionScenario
-from bida.envs.pedestrians import Pedestrian
-from bida.envs.traffic import SurroundingVehicle, YieldingVehicle
+from bida.envs.scenarios.highway import HighwayScenario
+from bida.envs.scenarios.intersection import IntersectionScenario
+from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.traffic import SurroundingVehicle, YieldingVehicle
 
 
 @pytest.fixture
@@ -23,8 +23,8 @@ def empty_highway() -> HighwayScenario:
 
 
 @pytest.fixture
-def empty_intersection() -> TIntersectionScenario:
-    env = TIntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+def empty_intersection() -> IntersectionScenario:
+    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
     env.reset(seed=0)
     return env
 

@@ -116,7 +116,7 @@ def test_direct_rule_driver_completes_an_empty_scene(scenario, request):
 
 def test_direct_rule_driver_yields_to_priority_traffic(empty_intersection):
     from bida.baselines.rule import take_over
-    from bida.envs.traffic import YieldingVehicle
+    from bida.envs.scenarios.traffic import YieldingVehicle
     from tests.conftest import put_on_lane
 
     env = empty_intersection
@@ -176,24 +176,22 @@ def test_a_resumed_evaluation_keeps_the_finished_episodes(tmp_path):
 
 
 def test_paired_seeds_give_every_method_the_same_initial_scenes():
-    import gymnasium as gym
     import torch
 
     from bida.config import compose
     from bida.deciders import make_batched_decider, make_decider
-    from bida.envs import SCENARIOS
-    from bida.envs.torchrl_env import scenario_config, scenario_params
-    from bida.envs.world.scenes import make_world
+    from bida.envs.core.registry import make_world
+    from bida.envs.make import make_scenario, scenario_params
 
     firsts, worlds = [], []
     for method in ("rule", "random", "mcts"):
         cfg = compose(["env=intersection", "env.vehicles_count=6", f"method={method}"])
         decide = make_decider(cfg)
-        env = gym.make(SCENARIOS["intersection"], config=scenario_config(cfg.env, cfg.reward))
+        env = make_scenario(cfg)
         obs, _ = env.reset(seed=11)
         decide(env, obs)  # deciding reads the scene, it does not change it
         firsts.append(obs)
-        params = scenario_params("intersection", scenario_config(cfg.env, cfg.reward))
+        params = scenario_params(cfg)
         world = make_world(params, 4, seed=cfg.eval.seed)
         make_batched_decider(cfg, world)(world, world.observe())
         worlds.append(world.observe())

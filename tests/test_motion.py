@@ -9,9 +9,9 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
 from bida.baselines.rule import RuleDriver
-from bida.envs.highway import HighwayScenario
-from bida.envs.intersection import TIntersectionScenario
-from bida.envs.pedestrians import Pedestrian
+from bida.envs.scenarios.highway import HighwayScenario
+from bida.envs.scenarios.intersection import IntersectionScenario
+from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.errors import ConfigError
 from bida.motion.closed_loop import LowerLevel, run_episode
 from bida.motion.config import load_motion_config
@@ -211,7 +211,7 @@ def test_mpc_tracks_a_lane_change_at_30_mps_on_highway_env(cfg):
 
 
 def test_mpc_tracks_the_left_turn_at_the_t_intersection(cfg):
-    env = TIntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
     trace = run_episode(env, RuleDriver(), LowerLevel(cfg), seed=0)
     assert trace.outcome == "success"
     arc = env.road.network.get_lane(env.junction.ego_route[1])
@@ -239,7 +239,7 @@ def test_a_slower_target_speed_is_reached_within_two_seconds(cfg):
 
 
 def test_the_ego_stops_at_the_line_of_an_occupied_crosswalk_then_goes(cfg):
-    env = TIntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
     env.reset(seed=0)
     side = next(cw for cw in env.crosswalks if cw.name == "side")
     walker = Pedestrian(env.road, side, side.length / 2, speed=1.2, forward=True, waits=[60.0])

@@ -7,8 +7,8 @@ import math
 import pytest
 import torch
 
-from bida.envs.metrics import box_clearance, count_onsets
-from bida.envs.reward import RewardConfig, reward_terms, total_reward
+from bida.envs.core.metrics import box_clearance, count_onsets
+from bida.envs.core.reward import RewardConfig, reward_terms, total_reward
 from tests.conftest import put_on_lane
 
 KMH = 1 / 3.6

@@ -8,7 +8,7 @@ import pytest
 
 import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.baselines.rule import RuleDriver
-from bida.envs.traffic import YieldingVehicle
+from bida.envs.scenarios.traffic import YieldingVehicle
 from bida.errors import ConfigError
 from tests.conftest import drive, place_ego, put_on_lane, standing_pedestrian
 
@@ -182,7 +182,7 @@ def test_gym_make_takes_the_yaml_keys_and_rejects_others():
 def test_scenarios_do_not_leak_through_idm_class_attributes():
     from highway_env.vehicle.behavior import IDMVehicle
 
-    from bida.envs.traffic import SurroundingVehicle
+    from bida.envs.scenarios.traffic import SurroundingVehicle
 
     before = SurroundingVehicle.DISTANCE_WANTED
     gym.make("intersection-v0").reset(seed=0)  # rewrites IDMVehicle's class attributes

@@ -11,9 +11,8 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
-from bida.envs.highway import HighwayConfig
-from bida.envs.intersection import IntersectionConfig
-from bida.envs.observation import FEATURES
+from bida.envs.core.config import HighwayConfig, IntersectionConfig
+from bida.envs.core.observation import FEATURES
 from bida.envs.world import intersection as junction
 from bida.envs.world.highway import IDLE, LANE_LEFT, LANE_RIGHT, SLOWER, HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld

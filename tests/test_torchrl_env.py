@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 
 from bida.config import compose
-from bida.envs import INFO_KEYS, make_env
+from bida.envs import make_env
+from bida.envs.core.info import INFO_KEYS
 
 
 def test_make_env_carries_info_into_the_tensordict():

@@ -11,9 +11,9 @@ from torchrl.envs.utils import check_env_specs
 import bida.envs  # noqa: F401
 from bida.config import compose
 from bida.envs import make_env
-from bida.envs.highway import HighwayConfig
-from bida.envs.world.highway import HighwayWorld, load_scene, write_scene
-from bida.envs.world.scenes import scene_world
+from bida.envs.convert import load_scene, scene_world, write_scene
+from bida.envs.core.config import HighwayConfig
+from bida.envs.world.highway import HighwayWorld
 
 POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
 

@@ -11,9 +11,9 @@ from torchrl.envs.utils import check_env_specs
 import bida.envs  # noqa: F401
 from bida.config import compose
 from bida.envs import make_env
-from bida.envs.intersection import IntersectionConfig
-from bida.envs.world.intersection import IntersectionWorld, write_scene
-from bida.envs.world.scenes import scene_world
+from bida.envs.convert import scene_world, write_scene
+from bida.envs.core.config import IntersectionConfig
+from bida.envs.world.intersection import IntersectionWorld
 
 # float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
 # controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of

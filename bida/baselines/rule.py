@@ -14,11 +14,15 @@ action index; :func:`take_over` instead hands the ego itself to highway-env's ID
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from bida.envs.highway import HighwayScenario
-from bida.envs.intersection import TIntersectionScenario
-from bida.envs.scenario import Scenario
-from bida.envs.traffic import SurroundingVehicle, YieldingVehicle
+from bida.envs.core.registry import scenario_spec
+from bida.envs.scenarios.base import Scenario
+from bida.envs.scenarios.traffic import SurroundingVehicle
+
+if TYPE_CHECKING:
+    from bida.envs.scenarios.highway import HighwayScenario
+    from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.errors import require
 
 
@@ -49,11 +53,8 @@ class RuleDriver:
 
     def __call__(self, env: Scenario) -> int:
         env = env.unwrapped
-        if isinstance(env, HighwayScenario):
-            return self._highway(env)
-        if isinstance(env, TIntersectionScenario):
-            return self._intersection(env)
-        raise TypeError(f"no rule-based driver for {type(env).__name__}")
+        drive = {"highway": self._highway, "intersection": self._intersection}
+        return drive[scenario_spec(env.params).name](env)
 
     # --- shared --------------------------------------------------------------------------
     @staticmethod
@@ -125,7 +126,7 @@ class RuleDriver:
         return None
 
     # --- T-intersection: IDM with gap acceptance -----------------------------------------
-    def _intersection(self, env: TIntersectionScenario) -> int:
+    def _intersection(self, env: IntersectionScenario) -> int:
         ego, road = env.vehicle, env.road
         shadow = self._idm_shadow(env)
         route = env.junction.ego_route
@@ -143,7 +144,7 @@ class RuleDriver:
             acceleration = min(acceleration, stop)
         return self._speed_action(env, acceleration)
 
-    def _gap_accepted(self, env: TIntersectionScenario) -> bool:
+    def _gap_accepted(self, env: IntersectionScenario) -> bool:
         """Every main-road vehicle has passed its conflict point with the ego, or reaches it in
         more than `critical_gap_s`; nobody turns across the junction; the exit crosswalk is clear.
 
@@ -183,23 +184,7 @@ def take_over(env: Scenario) -> None:
     lane on the highway; priority yielding and pedestrian stops at the T) drives it at the
     simulation rate, and the meta-actions passed to ``env.step`` are ignored from then on."""
     u = env.unwrapped
-    old = u.vehicle
-    if isinstance(u, HighwayScenario):
-        ego = SurroundingVehicle(
-            u.road,
-            old.position,
-            old.heading,
-            old.speed,
-            route=[(old.lane_index[0], old.lane_index[1], u.target_lane)],
-        )
-        ego.enable_lane_change = True
-    elif isinstance(u, TIntersectionScenario):
-        route = list(u.junction.ego_route)
-        ego = YieldingVehicle(u.road, old.position, old.heading, old.speed, route=route)
-        ego.enable_lane_change = False
-        ego.destination_lane = route[-1]
-    else:
-        raise TypeError(f"no rule-based driver for {type(u).__name__}")
+    old, ego = u.vehicle, u.autopilot()
     ego.target_speed = u.params.speed_limit
     u.road.vehicles[u.road.vehicles.index(old)] = ego
     u.controlled_vehicles = [ego]

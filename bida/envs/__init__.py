@@ -1,23 +1,27 @@
-"""Scenarios of the paper as gymnasium environments, and their TorchRL wrapping.
+"""The paper's two scenarios, in layers (each imports only those before it):
 
-Importing this package registers ``bida/highway-v0`` and ``bida/t-intersection-v0``.
+* :mod:`bida.envs.core`: backend-neutral definitions (units, scenario schemas, reward,
+  observation, metrics, scene samplers, info keys, the scenario registry);
+* :mod:`bida.envs.scenarios`: the scenarios on highway-env (gymnasium envs);
+* :mod:`bida.envs.world`: the same scenarios as batched torch worlds;
+* :mod:`bida.envs.convert`: scenes between the two;
+* :mod:`bida.envs.make`: ``make_env``, the TorchRL env of a composed config.
+
+Importing this package registers every scenario's gymnasium id (``bida/highway-v0``,
+``bida/t-intersection-v0``).
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-SCENARIOS = {
-    "highway": "bida/highway-v0",
-    "intersection": "bida/t-intersection-v0",
-}
+from bida.envs.core.info import INFO_KEYS
+from bida.envs.core.registry import SCENARIOS, ScenarioSpec, scenario_spec
 
-if "bida/highway-v0" not in gym.registry:
-    gym.register(id="bida/highway-v0", entry_point="bida.envs.highway:HighwayScenario")
-    gym.register(
-        id="bida/t-intersection-v0", entry_point="bida.envs.intersection:TIntersectionScenario"
-    )
+for _spec in SCENARIOS.values():
+    if _spec.gym_id not in gym.registry:
+        gym.register(id=_spec.gym_id, entry_point=_spec.scenario_entry)
 
-from bida.envs.torchrl_env import INFO_KEYS, make_env  # noqa: E402
+from bida.envs.make import make_env, make_scenario  # noqa: E402
 
-__all__ = ["INFO_KEYS", "SCENARIOS", "make_env"]
+__all__ = ["INFO_KEYS", "SCENARIOS", "ScenarioSpec", "make_env", "make_scenario", "scenario_spec"]

@@ -28,10 +28,8 @@ import numpy as np
 
 from bida.baselines.rule import RuleDriver
 from bida.envs import SCENARIOS
-from bida.envs.highway import HighwayScenario
-from bida.envs.intersection import TIntersectionScenario
-from bida.envs.scenario import Scenario
-from bida.envs.traffic import EgoVehicle
+from bida.envs.scenarios.base import Scenario
+from bida.envs.scenarios.traffic import EgoVehicle
 from bida.motion.config import MotionConfig, load_motion_config
 from bida.motion.frenet import ReferencePath
 from bida.motion.lattice import (
@@ -145,12 +143,8 @@ class LowerLevel:
         crosswalk stop lines along it [m]."""
         env, spacing = self.env, self.cfg.lattice.path_spacing
         network = env.road.network
-        if isinstance(env, HighwayScenario):
-            key, lanes, lateral = ego.target_lane_index, [ego.target_lane_index], True
-        elif isinstance(env, TIntersectionScenario):
-            key, lanes, lateral = "route", env.junction.ego_route, False
-        else:
-            raise TypeError(f"no reference path for {type(env).__name__}")
+        lanes, lateral = env.reference_lanes()
+        key = tuple(lanes)
         if key not in self.paths:
             path = ReferencePath.from_lanes([network.get_lane(i) for i in lanes], spacing)
             self.paths[key] = path, self._stop_lines(lanes)

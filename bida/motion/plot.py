@@ -14,8 +14,8 @@ import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 from bida.baselines.rule import RuleDriver
-from bida.envs.highway import HighwayScenario
-from bida.envs.intersection import TIntersectionScenario
+from bida.envs.scenarios.highway import HighwayScenario
+from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.motion.closed_loop import EpisodeTrace, LowerLevel, run_episode
 from bida.motion.config import load_motion_config
 
@@ -61,7 +61,7 @@ def lane_change_trace(speed: float = 30.0) -> EpisodeTrace:
 
 def turn_trace() -> EpisodeTrace:
     """The rule-based decision-maker's left turn at the empty T-intersection."""
-    env = TIntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
     return run_episode(env, RuleDriver(), LowerLevel(load_motion_config()), seed=0)
 
 

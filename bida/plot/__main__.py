@@ -5,32 +5,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import gymnasium as gym
-
 from bida.baselines.rule import RuleDriver
 from bida.config import compose
-from bida.envs import SCENARIOS
-from bida.envs.torchrl_env import scenario_config
+from bida.envs.make import make_scenario
 from bida.plot.curves import plot_curves
 from bida.plot.scene import save_scene
 
 
 def scene(args: argparse.Namespace) -> None:
     cfg = compose(args.overrides)
-    env = gym.make(SCENARIOS[cfg.env.name], config=scenario_config(cfg.env, cfg.reward))
+    env = make_scenario(cfg)
     env.reset(seed=args.seed)
     driver = RuleDriver()
     for _ in range(args.steps):
         env.step(driver(env))
     u = env.unwrapped
-    if cfg.env.name == "highway":
-        x = u.vehicle.position[0]
-        window, size = (x - 90, x + 210, -4.0, cfg.env.lanes * cfg.env.lane_width), (14, 3)
-        title = f"highway, {cfg.env.vehicles_count} SVs: ego (green) to lane {u.target_lane}"
-    else:
-        window, size = (-60, 60, -30, 50), (8, 6)
-        title = f"T-intersection, {cfg.env.vehicles_count} SVs, pedestrians (red) on two crosswalks"
-    save_scene(u, args.out, window=window, title=title, size=size)
+    x0, x1, y0, y1 = window = u.view_window(ahead=210.0)
+    size = (14.0, max(3.0, 14.0 * (y1 - y0) / (x1 - x0)))
+    save_scene(u, args.out, window=window, title=u.caption(), size=size)
     print(f"wrote {args.out}")
 
 

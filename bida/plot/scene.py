@@ -44,6 +44,7 @@ def draw_scene(env, ax, window: tuple[float, float, float, float] | None = None)
 
 
 def save_scene(env, path: str, window=None, title: str | None = None, size=(10, 4)) -> None:
+    """Draw `env`'s scene into the PNG `path`."""
     fig, ax = plt.subplots(figsize=size)
     draw_scene(env, ax, window)
     if title:

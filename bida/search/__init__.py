@@ -2,7 +2,14 @@
 the plain-MCTS baseline, over a transition model of the scene."""
 
 from bida.search.config import SearchConfig
-from bida.search.models import HighwayModel, IntersectionModel, Root, Step, TransitionModel
+from bida.search.models import (
+    HighwayModel,
+    IntersectionModel,
+    Root,
+    Step,
+    TransitionModel,
+    make_model,
+)
 from bida.search.search import SearchResult, decide, search
 from bida.search.tree import Tree
 
@@ -16,5 +23,6 @@ __all__ = [
     "Tree",
     "TransitionModel",
     "decide",
+    "make_model",
     "search",
 ]

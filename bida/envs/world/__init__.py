@@ -1,1 +1,1 @@
-"""The batched torch twin of the scenarios: B environments stepped at once as tensors."""
+"""The batched torch twin of the scenarios: B scenes stepped at once as tensors."""

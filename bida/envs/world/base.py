@@ -15,9 +15,9 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.metrics import box_clearance, count_onsets
-from bida.envs.reward import reward_terms, total_reward
-from bida.envs.scenario import KMH
+from bida.envs.core.metrics import box_clearance, count_onsets
+from bida.envs.core.reward import reward_terms, total_reward
+from bida.envs.core.units import KMH
 from bida.envs.world.models import MODEL, next_target_speed, polygon_collision, speed_index
 
 
@@ -112,6 +112,7 @@ class World:
         p, s = self.p, self.state
         frames = p.simulation_frequency // p.policy_frequency
         dt = 1.0 / p.simulation_frequency
+        self.positions_changed()  # the state may have been edited since the last step
         self._apply_meta_action(action.to(self.device))
         acc = _Accumulator(self.batch, self.dtype, self.device)
         running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
@@ -125,6 +126,11 @@ class World:
         return self._outcome(acc)
 
     def _simulation_step(self, dt: float) -> None:
+        raise NotImplementedError
+
+    def positions_changed(self) -> None:
+        """Forget what was computed from the road users' positions: the worlds call it when
+        they move them, and so must code that edits ``state``'s positions from outside."""
         raise NotImplementedError
 
     def _end_of_decision(self) -> None:
@@ -307,29 +313,3 @@ class _Accumulator:
             z(),
         )
         self.offroad = torch.zeros(batch, dtype=torch.bool, device=device)
-
-
-def load_episode(fresh: TensorDict, env, vehicles: list) -> None:
-    """The episode so far of a highway-env scenario (``env.unwrapped``) into a fresh one-scene
-    state: clocks, the ego's speed index and last controls, outcome, invasive-action count and
-    who brakes hard now (`vehicles` in the state's column order)."""
-    u = env.unwrapped
-    episode = u.episode
-    fresh["speed_index"] = int(u.vehicle.speed_index)
-    fresh["time"], fresh["sim_time"] = float(u.time), float(u.sim_time)
-    fresh["success"], fresh["task_time"] = bool(episode.success), float(episode.task_time)
-    fresh["invasive_actions"] = int(episode.invasive_actions)
-    fresh["episode_min_distance"] = float(episode.min_distance)
-    fresh["last_controls"] = torch.tensor(u._last_controls, dtype=fresh["last_controls"].dtype)
-    hard = getattr(u, "_hard_braking", set())
-    braking = torch.tensor([id(v) in hard for v in vehicles], dtype=torch.bool)
-    fresh["hard_braking"][: len(vehicles)] = braking
-
-
-def write_episode(state: TensorDict, env) -> None:
-    """The clocks, speed index and last controls of one world scene into a highway-env
-    scenario (``env.unwrapped``), so its next decision is rewarded as the world's would be."""
-    u = env.unwrapped
-    u.vehicle.speed_index = int(state["speed_index"])
-    u.time, u.sim_time = float(state["time"]), float(state["sim_time"])
-    u._last_controls = tuple(float(c) for c in state["last_controls"])

@@ -12,10 +12,10 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.highway import HighwayConfig
-from bida.envs.observation import scenario_observation
-from bida.envs.spawn import sample_highway_scene
-from bida.envs.world.base import EgoTask, World, load_episode, write_episode
+from bida.envs.core.config import HighwayConfig
+from bida.envs.core.observation import scenario_observation
+from bida.envs.core.spawn import sample_highway_scene
+from bida.envs.world.base import EgoTask, World
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
@@ -50,11 +50,11 @@ class HighwayWorld(World):
             (batch, self.n, self.n), float("inf"), dtype=dtype, device=self.device
         )
         self._cache: dict[str, Tensor] | None = None
-        self.state = self._empty_state()
+        self.state = self.empty_state()
         self.reset()
 
     # --- state -----------------------------------------------------------------------------
-    def _empty_state(self, batch: int | None = None) -> TensorDict:
+    def empty_state(self, batch: int | None = None) -> TensorDict:
         """A zeroed state of `batch` scenes (the world's batch size by default)."""
         b = self.batch if batch is None else batch
         fields = self._common_state(b)
@@ -78,7 +78,7 @@ class HighwayWorld(World):
             return
         p, w = self.p, self.p.lane_width
         scene = sample_highway_scene(p, count, self.generator).to(self.device)
-        fresh = self._empty_state(count)
+        fresh = self.empty_state(count)
         cast = lambda t: t.to(self.dtype)  # noqa: E731
         fresh["lane"][:, 0] = scene["ego_lane"]
         fresh["lane"][:, 1:] = scene["lane"]
@@ -99,6 +99,10 @@ class HighwayWorld(World):
         fresh["lane_changes"][:, 1:] = p.sv_model == "idm_mobil"
         fresh["task_lane"] = scene["target_lane"]
         self.state[mask] = fresh
+        self.positions_changed()
+
+    def positions_changed(self) -> None:
+        """Forget the pairwise geometry of the old positions."""
         self._cache = None
 
     # --- neighbours, IDM, MOBIL ------------------------------------------------------------
@@ -248,7 +252,7 @@ class HighwayWorld(World):
         self._apply_impacts()
         s["timer"] = s["timer"] + dt
         s["lane"] = torch.round(s["y"] / self.p.lane_width).clamp(0, self.p.lanes - 1).long()
-        self._cache = None
+        self.positions_changed()
         self._collide(dt)
 
     # --- decisions ---------------------------------------------------------------------------
@@ -332,59 +336,3 @@ def highway_task(
         highway_offroad(p, y, heading),
         highway_settled(p, lane, y, heading, task_lane),
     )
-
-
-# --- converters: highway-env scene <-> world state -----------------------------------------
-def load_scene(world: HighwayWorld, env, index: int = 0) -> None:
-    """Copy a highway-env highway scene (``env.unwrapped``) into scene `index` of `world`."""
-    u = env.unwrapped
-    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
-    if len(vehicles) != world.n:
-        raise ValueError(f"the scene has {len(vehicles)} vehicles, the world {world.n}")
-    fresh = world._empty_state(1)[0]
-    columns = {
-        "x": [v.position[0] for v in vehicles],
-        "y": [v.position[1] for v in vehicles],
-        "heading": [v.heading for v in vehicles],
-        "speed": [v.speed for v in vehicles],
-        "lane": [v.lane_index[2] for v in vehicles],
-        "target_lane": [v.target_lane_index[2] for v in vehicles],
-        "target_speed": [v.target_speed for v in vehicles],
-        "delta": [getattr(v, "DELTA", 0.0) if v is not u.vehicle else 0.0 for v in vehicles],
-        "timer": [getattr(v, "timer", 0.0) for v in vehicles],
-        "crashed": [v.crashed for v in vehicles],
-        "lane_changes": [
-            getattr(v, "enable_lane_change", False) and v is not u.vehicle for v in vehicles
-        ],
-        "steering": [v.action["steering"] for v in vehicles],
-        "accel": [v.action["acceleration"] for v in vehicles],
-    }
-    for key, values in columns.items():
-        fresh[key] = torch.tensor(values, dtype=fresh[key].dtype, device=world.device)
-    load_episode(fresh, env, vehicles)
-    fresh["task_lane"] = int(u.target_lane)
-    world.state[index] = fresh
-    world._cache = None
-
-
-def write_scene(world: HighwayWorld, env, index: int = 0) -> None:
-    """Put scene `index` of `world` into a highway-env highway scenario with as many vehicles."""
-    u = env.unwrapped
-    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
-    if len(vehicles) != world.n:
-        raise ValueError(f"the scene has {len(vehicles)} vehicles, the world {world.n}")
-    s = world.state[index]
-    net = u.road.network
-    for i, v in enumerate(vehicles):
-        v.position = torch.stack([s["x"][i], s["y"][i]]).double().cpu().numpy()
-        v.heading, v.speed = float(s["heading"][i]), float(s["speed"][i])
-        v.target_lane_index = ("0", "1", int(s["target_lane"][i]))
-        v.target_speed = float(s["target_speed"][i])
-        v.crashed = bool(s["crashed"][i])
-        v.lane_index = net.get_closest_lane_index(v.position, v.heading)
-        v.lane = net.get_lane(v.lane_index)
-        if v is not u.vehicle:
-            v.DELTA, v.timer = float(s["delta"][i]), float(s["timer"][i])
-            v.enable_lane_change = bool(s["lane_changes"][i])
-    write_episode(s, env)
-    u.target_lane = int(s["task_lane"])

@@ -3,7 +3,7 @@
 Same road (:class:`bida.envs.roads.TJunction`, its lanes as tensors), scene sampler
 (:func:`bida.envs.spawn.sample_intersection_scene`), vehicle models, priority regulation,
 pedestrians, observation, reward and metrics as
-:class:`bida.envs.intersection.TIntersectionScenario`. Vehicles drive highway-env's
+:class:`bida.envs.intersection.IntersectionScenario`. Vehicles drive highway-env's
 ``ControlledVehicle`` along their routes (curved lanes included); their lane is highway-env's
 closest lane by position and heading; ``RegulatedRoad``'s rule (every half second: predict
 everyone 3 s ahead at constant speed along their routes, and stop the lower-priority one of each
@@ -19,14 +19,13 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.intersection import IntersectionConfig
-from bida.envs.observation import scenario_observation
-from bida.envs.pedestrians import Pedestrian
-from bida.envs.roads import JunctionRoad, TJunction
-from bida.envs.scenario import KMH
-from bida.envs.spawn import WAITS, sample_intersection_scene
-from bida.envs.traffic import YieldingVehicle
-from bida.envs.world.base import EgoTask, World, load_episode, write_episode
+from bida.envs.core.config import IntersectionConfig
+from bida.envs.core.observation import scenario_observation
+from bida.envs.core.spawn import WAITS, sample_intersection_scene
+from bida.envs.core.units import KMH
+from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.roads import JunctionRoad, TJunction
+from bida.envs.world.base import EgoTask, World
 from bida.envs.world.lanes import LaneTable
 from bida.envs.world.models import (
     MODEL,
@@ -97,10 +96,9 @@ class IntersectionWorld(World):
         self.cw_length, self.cw_from, self.cw_to = cw[:, 4], cw[:, 5], cw[:, 6]
         self.walkers = len(self.crosswalks) * p.pedestrians_per_crosswalk
         self.times = torch.tensor(PREDICTION_TIMES, dtype=dtype, device=self.device)
-        self._coords_key: tuple | None = None
+        self._coords: tuple[Tensor, Tensor] | None = None
         self._fronts: list[tuple[Tensor, Tensor, tuple[Tensor, Tensor]]] = []
-        self._fronts_epoch: tuple | None = None
-        self.state = self._empty_state()
+        self.state = self.empty_state()
         self.reset()
 
     def _only_successor(self, network, lane) -> int:
@@ -114,7 +112,7 @@ class IntersectionWorld(World):
         return self.lanes.index[after[0] if len(after) == 1 else lane]
 
     # --- state -----------------------------------------------------------------------------
-    def _empty_state(self, batch: int | None = None) -> TensorDict:
+    def empty_state(self, batch: int | None = None) -> TensorDict:
         b = self.batch if batch is None else batch
         n, m, f, dev = self.n, self.walkers, self.dtype, self.device
         fields = self._common_state(b)
@@ -147,7 +145,7 @@ class IntersectionWorld(World):
             return
         p, lanes = self.p, self.lanes
         scene = sample_intersection_scene(p, self.junction, count, self.generator).to(self.device)
-        fresh = self._empty_state(count)
+        fresh = self.empty_state(count)
         cast = lambda t: t.to(self.dtype)  # noqa: E731
         route = torch.cat([self.ego_route.expand(count, 1, ROUTE), self.routes[scene["route"]]], 1)
         s = torch.cat(
@@ -171,7 +169,7 @@ class IntersectionWorld(World):
         fresh["present"][:, 1:] = scene["present"]
         fresh["lane"] = lanes.closest(fresh["x"], fresh["y"], fresh["heading"])
         fresh["target_lane"] = fresh["lane"].clone()
-        self._park(fresh, ~fresh["present"])
+        self.park(fresh, ~fresh["present"])
         walk = {key: scene[f"walk_{key}"] for key in ("crosswalk", "along", "speed", "forward")}
         fresh["walk_crosswalk"] = walk["crosswalk"]
         fresh["walk_along"] = cast(walk["along"])
@@ -181,9 +179,10 @@ class IntersectionWorld(World):
         fresh["walk_waits"] = cast(scene["walk_waits"])
         self._place_walkers(fresh)
         self.state[mask] = fresh
+        self.positions_changed()
 
     @staticmethod
-    def _park(state: TensorDict, gone: Tensor) -> None:
+    def park(state: TensorDict, gone: Tensor) -> None:
         for key, value in (("x", PARKED), ("y", PARKED), ("speed", 0.0), ("accel", 0.0)):
             state[key] = torch.where(gone, torch.full_like(state[key], value), state[key])
         state["steering"] = torch.where(
@@ -203,26 +202,19 @@ class IntersectionWorld(World):
         return x, y, torch.atan2(sign * uy, sign * ux)
 
     # --- geometry ----------------------------------------------------------------------------
+    def positions_changed(self) -> None:
+        """Forget the lane coordinates and front vehicles of the old positions."""
+        self._coords = None
+        self._fronts = []
+
     def _coordinates(self) -> tuple[Tensor, Tensor]:
         """(s, r) ``[B, N, L]`` of every vehicle on every lane, computed once per position
-        update (keyed on the position tensors' identity and version counters)."""
-        s = self.state
-        if not self._same_positions(self._coords_key):
+        update (see :meth:`positions_changed`)."""
+        if self._coords is None:
+            s = self.state
             lanes = torch.arange(self.lanes.count, device=self.device)
             self._coords = self.lanes.local_coordinates(lanes, s["x"][..., None], s["y"][..., None])
-            self._coords_key = self._coordinates_key()
         return self._coords
-
-    def _coordinates_key(self) -> tuple:
-        """The position tensors themselves (held, so their ids stay unique) and their versions."""
-        s = self.state
-        return (s["x"], s["x"]._version, s["y"], s["y"]._version)
-
-    def _same_positions(self, key: tuple | None) -> bool:
-        now = self._coordinates_key()
-        return key is not None and all(
-            a is b if isinstance(a, Tensor) else a == b for a, b in zip(key, now, strict=True)
-        )
 
     def _on_lanes(self, lane: Tensor) -> tuple[Tensor, Tensor]:
         """(s, r) ``[B, i, j]``: vehicle j's coordinates on vehicle i's lane `lane` [B, N]."""
@@ -237,8 +229,6 @@ class IntersectionWorld(World):
         if self.device.type != "cpu":  # comparing would synchronise the device
             return self._find_front(lane)
         present = self.state["present"]
-        if not self._same_positions(self._fronts_epoch):
-            self._fronts, self._fronts_epoch = [], self._coordinates_key()
         for lanes, mask, found in self._fronts:
             if torch.equal(lanes, lane) and torch.equal(mask, present):
                 return found
@@ -514,6 +504,7 @@ class IntersectionWorld(World):
             s["x"], s["y"], s["heading"], s["speed"], s["steering"], s["accel"], dt
         )
         self._apply_impacts()
+        self.positions_changed()
         s["lane"] = self.lanes.closest_from(*self._coordinates(), s["heading"])
         self._collide(dt)
         self._walk(dt)
@@ -530,7 +521,8 @@ class IntersectionWorld(World):
         )
         gone = done & s["present"] & self._sv
         s["present"] = s["present"] & ~gone
-        self._park(s, gone)
+        self.park(s, gone)
+        self.positions_changed()
 
     # --- task ----------------------------------------------------------------------------------
     def _caused_by_ego(self) -> Tensor:
@@ -612,131 +604,3 @@ def route_task(
         ~lanes.on_lane(lane, along, lateral),
         (lane == route[-1]) & (along >= p.exit_distance),
     )
-
-
-# --- converters: highway-env scene <-> world state -----------------------------------------
-def _full_route(junction: TJunction, remaining: list, destination) -> list:
-    """The whole route a vehicle started on, from what is left of it (highway-env pops the
-    lanes it has finished)."""
-    for route in [junction.ego_route, *junction.routes.values()]:
-        tail = route[len(route) - len(remaining) :] if remaining else []
-        if route[-1] == destination and tail == list(remaining):
-            return list(route)
-    raise ValueError(f"no route of the T ends {remaining} at {destination}")
-
-
-def _crosswalk_index(world: IntersectionWorld, crosswalk) -> int:
-    return [cw.name for cw in world.crosswalks].index(crosswalk.name)
-
-
-def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
-    """Copy a highway-env T-intersection scene (``env.unwrapped``) into scene `index`."""
-    u = env.unwrapped
-    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
-    walkers = u.road.pedestrians
-    if len(vehicles) > world.n or len(walkers) != world.walkers:
-        raise ValueError(
-            f"the scene has {len(vehicles)} vehicles and {len(walkers)} pedestrians, the world "
-            f"room for {world.n} and {world.walkers}"
-        )
-    ids, junction = world.lanes.index, world.junction
-    fresh = world._empty_state(1)[0]
-    k = len(vehicles)
-    routes, positions = [], []
-    for v in vehicles:
-        destination = junction.ego_route[-1] if v is u.vehicle else v.destination_lane
-        full = _full_route(junction, list(v.route or []), destination)
-        routes.append([ids[lane] for lane in full])
-        positions.append(ROUTE - len(v.route or []))
-    columns = {
-        "x": [v.position[0] for v in vehicles],
-        "y": [v.position[1] for v in vehicles],
-        "heading": [v.heading for v in vehicles],
-        "speed": [v.speed for v in vehicles],
-        "target_speed": [v.target_speed for v in vehicles],
-        "delta": [0.0] + [v.DELTA for v in vehicles[1:]],
-        "crashed": [v.crashed for v in vehicles],
-        "steering": [v.action["steering"] for v in vehicles],
-        "accel": [v.action["acceleration"] for v in vehicles],
-        "lane": [ids[v.lane_index] for v in vehicles],
-        "target_lane": [ids[v.target_lane_index] for v in vehicles],
-        "route": routes,
-        "route_pos": positions,
-        "yielding": [bool(getattr(v, "is_yielding", False)) for v in vehicles],
-        "yield_to": [
-            vehicles.index(v.yield_to) if getattr(v, "yield_to", None) in vehicles else -1
-            for v in vehicles
-        ],
-    }
-    for key, values in columns.items():
-        fresh[key][:k] = torch.tensor(values, dtype=fresh[key].dtype, device=world.device)
-    fresh["present"][k:] = False
-    IntersectionWorld._park(fresh, ~fresh["present"])
-    walker_columns = {
-        "crosswalk": [_crosswalk_index(world, w.crosswalk) for w in walkers],
-        "along": [w.along for w in walkers],
-        "speed": [w.walking_speed for w in walkers],
-        "forward": [w.forward for w in walkers],
-        "wait": [w.wait for w in walkers],
-        "x": [w.position[0] for w in walkers],
-        "y": [w.position[1] for w in walkers],
-        "heading": [w.heading for w in walkers],
-        "v": [w.speed for w in walkers],
-        "hit": [bool(getattr(w, "hit", False)) for w in walkers],
-        "waits": [(w.waits + w.waits[-1:] * WAITS)[:WAITS] for w in walkers],
-        "turns": [w.turns for w in walkers],
-    }
-    for key, values in walker_columns.items():
-        field = fresh[f"walk_{key}"]
-        fresh[f"walk_{key}"] = torch.tensor(values, dtype=field.dtype, device=world.device)
-    load_episode(fresh, env, vehicles)
-    fresh["road_steps"] = int(u.road.steps)
-    world.state[index] = fresh
-
-
-def write_scene(world: IntersectionWorld, env, index: int = 0) -> None:
-    """Put scene `index` of `world` into a highway-env T-intersection scenario (its surrounding
-    vehicles are rebuilt; it must have as many pedestrians)."""
-    u = env.unwrapped
-    s = world.state[index].to("cpu")
-    names = {i: lane for lane, i in world.lanes.index.items()}
-    walkers = u.road.pedestrians
-    if len(walkers) != world.walkers:
-        raise ValueError(f"the scene has {len(walkers)} pedestrians, the world {world.walkers}")
-    ego = u.vehicle
-    vehicles = [ego]
-    for i in range(1, world.n):
-        if bool(s["present"][i]):
-            vehicles.append(YieldingVehicle(u.road, [0.0, 0.0]))
-    columns = [i for i in range(world.n) if bool(s["present"][i])]
-    for v, i in zip(vehicles, columns, strict=True):
-        route = [names[int(lane)] for lane in s["route"][i]]
-        v.position = torch.stack([s["x"][i], s["y"][i]]).double().numpy()
-        v.heading, v.speed = float(s["heading"][i]), float(s["speed"][i])
-        v.target_speed = float(s["target_speed"][i])
-        v.crashed = bool(s["crashed"][i])
-        v.route = route[int(s["route_pos"][i]) :]
-        v.lane_index = names[int(s["lane"][i])]
-        v.lane = u.road.network.get_lane(v.lane_index)
-        v.target_lane_index = names[int(s["target_lane"][i])]
-        v.action = {"steering": float(s["steering"][i]), "acceleration": float(s["accel"][i])}
-        if v is not ego:
-            v.DELTA = float(s["delta"][i])
-            v.enable_lane_change = False
-            v.destination_lane = route[-1]
-            v.is_yielding = bool(s["yielding"][i])
-            v.yield_timer = 0
-    for v, i in zip(vehicles, columns, strict=True):
-        partner = int(s["yield_to"][i])
-        if partner in columns:
-            v.yield_to = vehicles[columns.index(partner)]
-    u.road.vehicles = vehicles
-    for w, j in zip(walkers, range(world.walkers), strict=True):
-        w.crosswalk = u.crosswalks[int(s["walk_crosswalk"][j])]
-        w.along, w.walking_speed = float(s["walk_along"][j]), float(s["walk_speed"][j])
-        w.forward, w.wait = bool(s["walk_forward"][j]), float(s["walk_wait"][j])
-        w.position = torch.stack([s["walk_x"][j], s["walk_y"][j]]).double().numpy()
-        w.heading, w.speed = float(s["walk_heading"][j]), float(s["walk_v"][j])
-        w.waits, w.turns = s["walk_waits"][j].tolist(), int(s["walk_turns"][j])
-    write_episode(s, env)
-    u.road.steps = int(s["road_steps"])

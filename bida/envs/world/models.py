@@ -9,42 +9,12 @@ discrete decision flips.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import torch
-from highway_env.vehicle.controller import ControlledVehicle
-from highway_env.vehicle.kinematics import Vehicle
 from torch import Tensor
 
-from bida.envs.traffic import SurroundingVehicle
+from bida.envs.core.vehicle import MODEL
 
-
-@dataclass(frozen=True)
-class ModelConstants:
-    """Constants of highway-env's vehicle classes (read, not retyped)."""
-
-    length: float = Vehicle.LENGTH
-    width: float = Vehicle.WIDTH
-    max_speed: float = Vehicle.MAX_SPEED
-    min_speed: float = Vehicle.MIN_SPEED
-    kp_a: float = ControlledVehicle.KP_A
-    kp_heading: float = ControlledVehicle.KP_HEADING
-    kp_lateral: float = ControlledVehicle.KP_LATERAL
-    tau_pursuit: float = ControlledVehicle.TAU_PURSUIT
-    max_steering: float = ControlledVehicle.MAX_STEERING_ANGLE
-    acc_max: float = SurroundingVehicle.ACC_MAX
-    comfort_acc_max: float = SurroundingVehicle.COMFORT_ACC_MAX
-    comfort_acc_min: float = SurroundingVehicle.COMFORT_ACC_MIN
-    distance_wanted: float = SurroundingVehicle.DISTANCE_WANTED
-    time_wanted: float = SurroundingVehicle.TIME_WANTED
-    politeness: float = SurroundingVehicle.POLITENESS
-    lane_change_min_gain: float = SurroundingVehicle.LANE_CHANGE_MIN_ACC_GAIN
-    lane_change_max_braking: float = SurroundingVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED
-    lane_change_delay: float = SurroundingVehicle.LANE_CHANGE_DELAY
-    delta_range: tuple[float, float] = tuple(SurroundingVehicle.DELTA_RANGE)
-
-
-MODEL = ModelConstants()
 NEIGHBOUR_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles: on a lane within width/2 + this [m]
 
 

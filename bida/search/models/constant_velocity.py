@@ -24,9 +24,9 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.metrics import box_clearance
-from bida.envs.observation import scenario_observation
-from bida.envs.reward import reward_terms, total_reward
+from bida.envs.core.metrics import box_clearance
+from bida.envs.core.observation import scenario_observation
+from bida.envs.core.reward import reward_terms, total_reward
 from bida.envs.world.base import EgoTask, World
 from bida.envs.world.models import MODEL, bicycle_step, next_target_speed, rectangles_overlap
 from bida.envs.world.prediction import constant_velocity_positions, velocity

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.pedestrians import Pedestrian
+from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.world.base import EgoTask
 from bida.envs.world.intersection import (
     FASTER,

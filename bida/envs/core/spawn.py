@@ -13,8 +13,8 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
-from bida.envs.scenario import KMH
-from bida.envs.world.models import MODEL
+from bida.envs.core.units import KMH
+from bida.envs.core.vehicle import MODEL
 
 DRAWS = 50
 GROWTH = 20.0

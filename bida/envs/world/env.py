@@ -7,23 +7,22 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, OneHot, Unbounded
 from torchrl.envs import EnvBase
 
-from bida.envs.highway import HighwayConfig
-from bida.envs.intersection import IntersectionConfig
-from bida.envs.observation import FEATURES
-from bida.envs.torchrl_env import INFO_KEYS
-from bida.envs.world.scenes import make_world
+from bida.envs.core.config import ScenarioConfig
+from bida.envs.core.info import INFO_KEYS
+from bida.envs.core.observation import FEATURES
+from bida.envs.core.registry import make_world
 
 
 class WorldEnv(EnvBase):
     """``B`` scenes of a batched world; the same observation, one-hot meta-actions, reward and
-    info keys as the highway-env scenario wrapped by :func:`bida.envs.make_env`. Finished scenes
-    are redrawn by TorchRL's partial reset (``_reset`` mask)."""
+    info keys as the highway-env scenario wrapped by :func:`bida.envs.make.make_env`. Finished
+    scenes are redrawn by TorchRL's partial reset (``_reset`` mask)."""
 
     batch_locked = True
 
     def __init__(
         self,
-        params: HighwayConfig | IntersectionConfig,
+        params: ScenarioConfig,
         batch: int,
         device: str | torch.device = "cpu",
         dtype: torch.dtype = torch.float32,

@@ -1,4 +1,6 @@
-"""TorchRL wrapping of the scenarios: ``make_env(cfg)`` for scripts, notebooks and workers."""
+"""Environments from a composed config: ``make_scenario`` (a highway-env gymnasium env),
+``scenario_params`` (the validated scenario config), ``make_env`` (the TorchRL env of either
+backend), for scripts, notebooks and workers."""
 
 from __future__ import annotations
 
@@ -6,31 +8,17 @@ from collections.abc import Mapping
 from functools import partial
 from typing import Any
 
-import torch
+import gymnasium as gym
 from omegaconf import DictConfig, OmegaConf
 from torchrl.data import Unbounded
 from torchrl.envs import EnvBase, GymEnv, ParallelEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
+from bida.envs.core.config import ScenarioConfig, build_config
+from bida.envs.core.info import INFO_KEYS
+from bida.envs.core.registry import scenario_spec
+from bida.envs.world.env import WorldEnv
 from bida.errors import ConfigError
-
-INFO_KEYS: dict[str, torch.dtype] = {
-    "crashed": torch.bool,
-    "success": torch.bool,
-    "timeout": torch.bool,
-    "no_feasible_plan": torch.bool,
-    "task_time": torch.float32,
-    "invasive_actions": torch.int64,
-    "min_distance": torch.float32,
-    "episode_min_distance": torch.float32,
-    "speed": torch.float32,
-    "reward_success": torch.float32,
-    "reward_safety": torch.float32,
-    "reward_comfort": torch.float32,
-    "reward_efficiency": torch.float32,
-    "reward_interaction": torch.float32,
-}
-"""Per-step info fields carried into the TensorDict (``next`` entries), with their dtypes."""
 
 HYDRA_ONLY_KEYS = ("name", "backend")
 
@@ -53,6 +41,19 @@ def _plain(cfg: Mapping[str, Any]) -> dict:
     return dict(cfg)
 
 
+def scenario_params(cfg: DictConfig) -> ScenarioConfig:
+    """The validated scenario config (``HighwayConfig`` / ``IntersectionConfig``) of a composed
+    config's ``env`` and ``reward`` groups."""
+    spec = scenario_spec(cfg.env.name)
+    return build_config(spec.config, scenario_config(cfg.env, cfg.get("reward")))
+
+
+def make_scenario(cfg: DictConfig) -> gym.Env:
+    """The highway-env scenario of a composed config (``cfg.env``, ``cfg.reward``)."""
+    spec = scenario_spec(cfg.env.name)
+    return gym.make(spec.gym_id, config=scenario_config(cfg.env, cfg.get("reward")))
+
+
 def make_gym_env(env_id: str, config: dict, seed: int | None = None) -> GymEnv:
     """One scenario as a TorchRL ``GymEnv`` with the :data:`INFO_KEYS` read into the TensorDict."""
     import bida.envs  # noqa: F401  (registers the ids inside worker processes)
@@ -71,38 +72,16 @@ def make_env(
     """The TorchRL env of a composed config (``bida.config.compose``): ``cfg.env`` picks the
     scenario, ``cfg.reward`` its weights. With ``env.backend=highway_env``, ``num_envs > 1`` runs
     them in ``ParallelEnv`` workers; with ``env.backend=torch`` it is the world's batch size."""
-    from bida.envs import SCENARIOS
-
-    name = cfg.env.name
-    if name not in SCENARIOS:
-        raise ConfigError(
-            "env.name", f"unknown scenario {name!r} (choose from {', '.join(SCENARIOS)})"
-        )
+    spec = scenario_spec(cfg.env.name)
     backend = cfg.env.get("backend", "highway_env")
-    config = scenario_config(cfg.env, cfg.get("reward"))
     if backend == "torch":
-        from bida.envs.world.torchrl_env import WorldEnv
-
-        params = scenario_params(name, config)
-        return WorldEnv(params, batch=num_envs, device=device, seed=seed or 0)
+        return WorldEnv(scenario_params(cfg), batch=num_envs, device=device, seed=seed or 0)
     if backend != "highway_env":
-        raise ConfigError("env.backend", f"{backend!r} is not available for {name}")
-    factory = partial(make_gym_env, SCENARIOS[name], config)
+        raise ConfigError("env.backend", f"{backend!r} is not available for {spec.name}")
+    factory = partial(make_gym_env, spec.gym_id, scenario_config(cfg.env, cfg.get("reward")))
     if num_envs == 1:
         return factory(seed=seed)
     env = ParallelEnv(num_envs, factory, mp_start_method="spawn")
     if seed is not None:
         env.set_seed(seed)
     return env
-
-
-def scenario_params(name: str, config: dict):
-    """The validated scenario config (``HighwayConfig`` / ``IntersectionConfig``) of a
-    gymnasium ``config`` dict."""
-    from bida.envs.highway import HighwayConfig
-    from bida.envs.intersection import IntersectionConfig
-    from bida.envs.scenario import build_config
-
-    return build_config(
-        {"highway": HighwayConfig, "intersection": IntersectionConfig}[name], config
-    )

@@ -9,80 +9,19 @@ on the approaches; one that reaches the end of its route leaves the scene.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import torch
 
-from bida.envs.pedestrians import Pedestrian
-from bida.envs.roads import JunctionRoad, TJunction
-from bida.envs.scenario import KMH, Scenario, ScenarioConfig, require_pair
-from bida.envs.spawn import sample_intersection_scene
-from bida.envs.traffic import YieldingVehicle
-from bida.errors import require
+from bida.envs.core.config import IntersectionConfig
+from bida.envs.core.spawn import sample_intersection_scene
+from bida.envs.core.units import KMH
+from bida.envs.scenarios.base import Scenario
+from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.roads import JunctionRoad, TJunction
+from bida.envs.scenarios.traffic import YieldingVehicle
 
 
-@dataclass
-class RouteWeights:
-    """Relative frequency of each surrounding-vehicle route (see ``TJunction.routes``)."""
-
-    eastbound: float = 0.35
-    westbound: float = 0.35
-    east_right_into_side: float = 0.1
-    west_left_into_side: float = 0.1
-    side_right_out: float = 0.1
-
-
-@dataclass
-class IntersectionConfig(ScenarioConfig):
-    """T-intersection keys; Table I values by default (``conf/env/intersection.yaml``)."""
-
-    vehicles_count: int = 8
-    lanes: int = 2
-    speed_limit_kmh: float = 60.0
-    sv_speed_kmh: list[float] = field(default_factory=lambda: [30.0, 60.0])
-    sv_model: str = "idm"
-    duration: float = 30.0
-    ego_speed_kmh: float = 20.0
-    ego_target_speeds_kmh: list[float] = field(
-        default_factory=lambda: [0.0, 15.0, 30.0, 45.0, 60.0]
-    )
-    sensing_range: float = 60.0
-    corner_radius: float = 6.0
-    arm_length: float = 200.0
-    side_length: float = 60.0
-    ego_start_distance: float = 25.0
-    exit_distance: float = 20.0
-    spawn_range: list[float] = field(default_factory=lambda: [5.0, 120.0])
-    routes: RouteWeights = field(default_factory=RouteWeights)
-    pedestrians_per_crosswalk: int = 1
-    pedestrian_speed: list[float] = field(default_factory=lambda: [1.0, 1.5])
-    pedestrian_wait: list[float] = field(default_factory=lambda: [8.0, 25.0])
-    crosswalk_width: float = 3.0
-    kerb_width: float = 2.0
-    pedestrian_approach_margin: float = 1.5
-
-    SV_MODELS = ("idm",)
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(self.lanes == 2, "lanes", f"the T has one lane each way (2), got {self.lanes}")
-        near, far = require_pair(self.spawn_range, "spawn_range")
-        require(0 <= near < far <= self.arm_length, "spawn_range", "must lie within arm_length")
-        slow, fast = require_pair(self.pedestrian_speed, "pedestrian_speed")
-        require(0 < slow <= fast, "pedestrian_speed", "must be positive and ordered")
-        require_pair(self.pedestrian_wait, "pedestrian_wait")
-        require(self.pedestrians_per_crosswalk >= 0, "pedestrians_per_crosswalk", "must be >= 0")
-        require(
-            0 < self.ego_start_distance < self.side_length,
-            "ego_start_distance",
-            "must lie on the side road",
-        )
-        weights = [getattr(self.routes, k) for k in RouteWeights.__dataclass_fields__]
-        require(min(weights) >= 0 and sum(weights) > 0, "routes", "weights must be >= 0, not all 0")
-
-
-class TIntersectionScenario(Scenario):
+class IntersectionScenario(Scenario):
     """Left turn at an unsignalized T with crossing pedestrians; longitudinal meta-actions only.
 
     Success when the ego is ``exit_distance`` metres into the westbound lane past the junction:
@@ -180,6 +119,27 @@ class TIntersectionScenario(Scenario):
             or v.lane_index != v.destination_lane
             or v.lane.local_coordinates(v.position)[0] < v.lane.length - v.LENGTH
         ]
+
+    def reference_lanes(self) -> tuple[list, bool]:
+        """The ego's route through the junction, without lateral offsets."""
+        return list(self.junction.ego_route), False
+
+    def view_window(self, ahead: float | None = None) -> tuple[float, float, float, float]:
+        """The junction, the side road and both crosswalks."""
+        return -60.0, 60.0, -30.0, 50.0
+
+    def caption(self) -> str:
+        return (
+            f"T-intersection, {self.params.vehicles_count} SVs, pedestrians (red) on two crosswalks"
+        )
+
+    def autopilot(self) -> YieldingVehicle:
+        """IDM along the ego's route, yielding by priority and stopping for pedestrians."""
+        old, route = self.vehicle, list(self.junction.ego_route)
+        ego = YieldingVehicle(self.road, old.position, old.heading, old.speed, route=route)
+        ego.enable_lane_change = False
+        ego.destination_lane = route[-1]
+        return ego
 
     # --- task ----------------------------------------------------------------------------
     def route_progress(self) -> tuple[float, float]:

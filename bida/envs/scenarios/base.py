@@ -9,110 +9,24 @@ and the moment the task is complete (so ``task_time`` has the simulation's resol
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
 from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.observation import ObservationType
-from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
-from bida.envs.metrics import box_clearance
-from bida.envs.observation import FEATURES, scenario_observation
-from bida.envs.pedestrians import Pedestrian
-from bida.envs.reward import TERMS, RewardConfig, reward_terms, total_reward
-from bida.envs.traffic import MetaActions
-from bida.errors import ConfigError, require
+from bida.envs.core.config import ScenarioConfig, build_config
+from bida.envs.core.metrics import box_clearance
+from bida.envs.core.observation import FEATURES, scenario_observation
+from bida.envs.core.reward import TERMS, reward_terms, total_reward
+from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.traffic import MetaActions
+from bida.errors import ConfigError
 
 KMH = 1 / 3.6
-
-
-@dataclass
-class ScenarioConfig:
-    """Keys common to both scenarios (see ``conf/env/*.yaml`` for what each one means)."""
-
-    vehicles_count: int = 20
-    lanes: int = 5
-    lane_width: float = 3.5
-    speed_limit_kmh: float = 120.0
-    sv_speed_kmh: list[float] = field(default_factory=lambda: [80.0, 120.0])
-    sv_model: str = "idm_mobil"
-    simulation_frequency: int = 20
-    policy_frequency: int = 2
-    duration: float = 20.0
-    ego_speed_kmh: float = 100.0
-    ego_target_speeds_kmh: list[float] = field(
-        default_factory=lambda: [60.0, 75.0, 90.0, 105.0, 120.0]
-    )
-    ego_accel_limits: list[float] = field(default_factory=lambda: [-6.0, 3.0])
-    sensing_range: float = 100.0
-    observed_objects: int = 10
-    interaction_radius: float = 60.0
-    invasive_decel: float = -2.0
-    spawn_gap: float = 15.0
-    reward: RewardConfig = field(default_factory=RewardConfig)
-
-    SV_MODELS: ClassVar[tuple[str, ...]] = ("idm_mobil", "idm")
-
-    def __post_init__(self) -> None:
-        require(
-            self.vehicles_count >= 0, "vehicles_count", f"must be >= 0, got {self.vehicles_count}"
-        )
-        require(self.lanes >= 1, "lanes", f"must be >= 1, got {self.lanes}")
-        require(self.lane_width > 0, "lane_width", f"must be > 0, got {self.lane_width}")
-        require(self.speed_limit_kmh > 0, "speed_limit_kmh", "must be > 0")
-        low, high = require_pair(self.sv_speed_kmh, "sv_speed_kmh")
-        require(
-            0 <= low <= high <= self.speed_limit_kmh,
-            "sv_speed_kmh",
-            f"must satisfy 0 <= low <= high <= speed_limit_kmh, got {list(self.sv_speed_kmh)}",
-        )
-        require(
-            self.sv_model in self.SV_MODELS,
-            "sv_model",
-            f"must be one of {', '.join(self.SV_MODELS)}, got {self.sv_model!r}",
-        )
-        require(self.simulation_frequency > 0, "simulation_frequency", "must be > 0")
-        require(
-            self.policy_frequency > 0 and self.simulation_frequency % self.policy_frequency == 0,
-            "policy_frequency",
-            f"must divide simulation_frequency ({self.simulation_frequency}), "
-            f"got {self.policy_frequency}",
-        )
-        require(self.duration > 0, "duration", "must be > 0")
-        require(len(self.ego_target_speeds_kmh) >= 2, "ego_target_speeds_kmh", "needs >= 2 speeds")
-        require(
-            list(self.ego_target_speeds_kmh) == sorted(self.ego_target_speeds_kmh),
-            "ego_target_speeds_kmh",
-            "must be increasing",
-        )
-        a_min, a_max = require_pair(self.ego_accel_limits, "ego_accel_limits")
-        require(a_min < 0 < a_max, "ego_accel_limits", "must be [negative, positive]")
-        require(self.sensing_range > 0, "sensing_range", "must be > 0")
-        require(self.observed_objects >= 1, "observed_objects", "must be >= 1")
-        require(self.invasive_decel < 0, "invasive_decel", "must be < 0")
-
-    @property
-    def speed_limit(self) -> float:
-        return self.speed_limit_kmh * KMH
-
-
-def require_pair(values: list[float], key: str) -> tuple[float, float]:
-    require(len(values) == 2, key, f"must have two values, got {list(values)}")
-    return float(values[0]), float(values[1])
-
-
-def build_config(cls: type[ScenarioConfig], mapping: dict[str, Any]) -> ScenarioConfig:
-    """Typed, validated scenario config from a plain mapping; errors name the key."""
-    try:
-        merged = OmegaConf.merge(OmegaConf.structured(cls), mapping)
-        return OmegaConf.to_object(merged)
-    except OmegaConfBaseException as error:
-        key = error.full_key or "?"
-        raise ConfigError(str(key), str(error.msg).splitlines()[0]) from None
 
 
 class ScenarioObservation(ObservationType):
@@ -186,9 +100,9 @@ class Scenario(AbstractEnv):
         self._build_scene()
         self.sim_time = 0.0
         self.episode = EpisodeMetrics()
-        self._last_controls = (0.0, 0.0)
+        self.last_controls = (0.0, 0.0)
         self._decision = DecisionAccumulator()
-        self._hard_braking: set[int] = set()
+        self.hard_braking: set[int] = set()
 
     def _build_scene(self) -> None:
         raise NotImplementedError
@@ -198,6 +112,25 @@ class Scenario(AbstractEnv):
 
     def task_features(self) -> np.ndarray:
         """Two numbers that tell the policy where the task stands (row 0 of the observation)."""
+        raise NotImplementedError
+
+    def reference_lanes(self) -> tuple[list, bool]:
+        """The lanes the ego's reference path runs along (joined end to end) and whether the
+        lower level may plan lateral offsets from it."""
+        raise NotImplementedError
+
+    def view_window(self, ahead: float | None = None) -> tuple[float, float, float, float]:
+        """The part of the road worth showing, (x min, x max, y min, y max) [m]: where the
+        episode plays, or only `ahead` metres in front of the ego where the road is long."""
+        raise NotImplementedError
+
+    def caption(self) -> str:
+        """One line that says what a drawing of the current scene shows."""
+        raise NotImplementedError
+
+    def autopilot(self):
+        """A highway-env IDM vehicle at the ego's state that drives the ego's task by itself (the
+        direct rule-based driver); not yet on the road."""
         raise NotImplementedError
 
     def heading_to_path(self) -> float:
@@ -273,8 +206,8 @@ class Scenario(AbstractEnv):
                 braking += a
                 if a < p.invasive_decel:
                     hard_now.add(id(v))
-        ep.invasive_actions += len(hard_now - self._hard_braking)
-        self._hard_braking = hard_now
+        ep.invasive_actions += len(hard_now - self.hard_braking)
+        self.hard_braking = hard_now
         dec.interaction_sum += braking
         dec.accel_sum += float(ego.action["acceleration"])
         dec.steering_sum += float(ego.action["steering"])
@@ -302,7 +235,7 @@ class Scenario(AbstractEnv):
         dec, ep, p = self._decision, self.episode, self.params
         n = max(dec.substeps, 1)
         accel, steering = dec.accel_sum / n, dec.steering_sum / n
-        last_accel, last_steering = self._last_controls
+        last_accel, last_steering = self.last_controls
         t = torch.tensor
         terms = reward_terms(
             p.reward,
@@ -325,7 +258,7 @@ class Scenario(AbstractEnv):
         dec = self._decision
         dec.terms = self._rewards(action)
         n = max(dec.substeps, 1)
-        self._last_controls = (dec.accel_sum / n, dec.steering_sum / n)
+        self.last_controls = (dec.accel_sum / n, dec.steering_sum / n)
         return dec.terms["total"]
 
     def _is_terminated(self) -> bool:

@@ -2,42 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 import torch
 from highway_env.road.road import Road
 
-from bida.envs.roads import highway_network
-from bida.envs.scenario import Scenario, ScenarioConfig, require_pair
-from bida.envs.spawn import sample_highway_scene
-from bida.envs.traffic import SurroundingVehicle
-from bida.errors import require
-
-
-@dataclass
-class HighwayConfig(ScenarioConfig):
-    """Highway keys; Table I values by default (``conf/env/highway.yaml`` documents each)."""
-
-    road_length: float = 2000.0
-    ego_start: float = 300.0
-    spawn_window: list[float] = field(default_factory=lambda: [-80.0, 200.0])
-    target_lane_distance: list[int] = field(default_factory=lambda: [1, 2])
-    settle_lateral: float = 0.3
-    settle_heading: float = 0.05
-    spawn_headway: float = 1.0
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        behind, ahead = require_pair(self.spawn_window, "spawn_window")
-        require(behind < 0 < ahead, "spawn_window", "must be [negative, positive] metres")
-        near, far = require_pair(self.target_lane_distance, "target_lane_distance")
-        require(
-            1 <= near <= far <= self.lanes - 1,
-            "target_lane_distance",
-            f"must satisfy 1 <= near <= far <= lanes - 1 ({self.lanes - 1})",
-        )
-        require(self.ego_start + behind >= 0, "ego_start", "spawn window starts before the road")
+from bida.envs.core.config import HighwayConfig
+from bida.envs.core.spawn import sample_highway_scene
+from bida.envs.scenarios.base import Scenario
+from bida.envs.scenarios.roads import highway_network
+from bida.envs.scenarios.traffic import SurroundingVehicle
 
 
 class HighwayScenario(Scenario):
@@ -80,6 +53,34 @@ class HighwayScenario(Scenario):
             vehicle.enable_lane_change = p.sv_model == "idm_mobil"
             vehicle.DELTA = delta
             self.road.vehicles.append(vehicle)
+
+    def reference_lanes(self) -> tuple[list, bool]:
+        """The target lane's centreline, with lateral offsets."""
+        return [self.vehicle.target_lane_index], True
+
+    def view_window(self, ahead: float | None = None) -> tuple[float, float, float, float]:
+        """From 60 m behind the ego to `ahead` in front of it (default: as far as it can
+        drive in the episode)."""
+        x0, p = float(self.vehicle.position[0]), self.params
+        reach = p.duration * p.speed_limit if ahead is None else ahead
+        return x0 - 60, x0 + reach, -10.0, 10 + p.lanes * p.lane_width
+
+    def caption(self) -> str:
+        p = self.params
+        return f"highway, {p.vehicles_count} SVs: ego (green) to lane {self.target_lane}"
+
+    def autopilot(self) -> SurroundingVehicle:
+        """IDM + MOBIL towards the target lane."""
+        old = self.vehicle
+        ego = SurroundingVehicle(
+            self.road,
+            old.position,
+            old.heading,
+            old.speed,
+            route=[(old.lane_index[0], old.lane_index[1], self.target_lane)],
+        )
+        ego.enable_lane_change = True
+        return ego
 
     @property
     def road_width(self) -> float:

@@ -16,7 +16,7 @@ from highway_env.road.regulation import RegulatedRoad
 from highway_env.road.road import RoadNetwork
 from highway_env.utils import are_polygons_intersecting
 
-from bida.envs.pedestrians import Crosswalk, Pedestrian
+from bida.envs.scenarios.pedestrians import Crosswalk, Pedestrian
 
 LaneIndex = tuple[str, str, int]
 N, C, S = LineType.NONE, LineType.CONTINUOUS, LineType.STRIPED

@@ -1,0 +1,30 @@
+"""Scenes between the two backends: a highway-env scenario and one scene of a batched world.
+
+:func:`load_scene` / :func:`write_scene` convert either scenario through its converter in the
+registry; :func:`scene_world` is a one-scene world holding a highway-env scene (for the search
+and tests). The converters use only the public state of both sides.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from bida.envs.core.registry import make_world, scenario_spec
+from bida.envs.world.base import World
+
+
+def load_scene(world: World, env, index: int = 0) -> None:
+    """Copy the highway-env scene of `env` into scene `index` of `world`."""
+    scenario_spec(world.p).converter.load_scene(world, env, index)
+
+
+def write_scene(world: World, env, index: int = 0) -> None:
+    """Put scene `index` of `world` into the highway-env scenario `env`."""
+    scenario_spec(world.p).converter.write_scene(world, env, index)
+
+
+def scene_world(env, dtype: torch.dtype = torch.float32) -> World:
+    """A one-scene world holding `env`'s current highway-env scene."""
+    world = make_world(env.unwrapped.params, 1, dtype=dtype)
+    load_scene(world, env)
+    return world

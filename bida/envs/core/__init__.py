@@ -1,0 +1,1 @@
+"""Backend-neutral definitions both the highway-env scenarios and the batched worlds use."""

@@ -1,0 +1,24 @@
+"""The per-step info fields every backend reports (``info`` of a highway-env step, ``next``
+entries of a TensorDict), with their dtypes."""
+
+from __future__ import annotations
+
+import torch
+
+INFO_KEYS: dict[str, torch.dtype] = {
+    "crashed": torch.bool,
+    "success": torch.bool,
+    "timeout": torch.bool,
+    "no_feasible_plan": torch.bool,
+    "task_time": torch.float32,
+    "invasive_actions": torch.int64,
+    "min_distance": torch.float32,
+    "episode_min_distance": torch.float32,
+    "speed": torch.float32,
+    "reward_success": torch.float32,
+    "reward_safety": torch.float32,
+    "reward_comfort": torch.float32,
+    "reward_efficiency": torch.float32,
+    "reward_interaction": torch.float32,
+}
+"""Per-step info fields carried into the TensorDict (``next`` entries), with their dtypes."""
