@@ -13,15 +13,10 @@ Importing this package registers every scenario's gymnasium id (``bida/highway-v
 
 from __future__ import annotations
 
-import gymnasium as gym
-
 from bida.envs.core.info import INFO_KEYS
-from bida.envs.core.registry import SCENARIOS, ScenarioSpec, scenario_spec
+from bida.envs.core.registry import SCENARIOS, ScenarioSpec, register_gym_ids, scenario_spec
+from bida.envs.make import make_env, make_scenario
 
-for _spec in SCENARIOS.values():
-    if _spec.gym_id not in gym.registry:
-        gym.register(id=_spec.gym_id, entry_point=_spec.scenario_entry)
-
-from bida.envs.make import make_env, make_scenario  # noqa: E402
+register_gym_ids()
 
 __all__ = ["INFO_KEYS", "SCENARIOS", "ScenarioSpec", "make_env", "make_scenario", "scenario_spec"]

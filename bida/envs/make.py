@@ -16,7 +16,7 @@ from torchrl.envs.gym_like import default_info_dict_reader
 
 from bida.envs.core.config import ScenarioConfig, build_config
 from bida.envs.core.info import INFO_KEYS
-from bida.envs.core.registry import scenario_spec
+from bida.envs.core.registry import register_gym_ids, scenario_spec
 from bida.envs.world.env import WorldEnv
 from bida.errors import ConfigError
 
@@ -50,14 +50,14 @@ def scenario_params(cfg: DictConfig) -> ScenarioConfig:
 
 def make_scenario(cfg: DictConfig) -> gym.Env:
     """The highway-env scenario of a composed config (``cfg.env``, ``cfg.reward``)."""
+    register_gym_ids()
     spec = scenario_spec(cfg.env.name)
     return gym.make(spec.gym_id, config=scenario_config(cfg.env, cfg.get("reward")))
 
 
 def make_gym_env(env_id: str, config: dict, seed: int | None = None) -> GymEnv:
     """One scenario as a TorchRL ``GymEnv`` with the :data:`INFO_KEYS` read into the TensorDict."""
-    import bida.envs  # noqa: F401  (registers the ids inside worker processes)
-
+    register_gym_ids()  # inside worker processes too
     env = GymEnv(env_id, config=config)
     spec = {key: Unbounded(shape=(), dtype=dtype) for key, dtype in INFO_KEYS.items()}
     env.set_info_dict_reader(default_info_dict_reader(list(INFO_KEYS), spec=spec))

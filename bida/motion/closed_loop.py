@@ -11,13 +11,12 @@ outcome that ends the episode), and the ego brakes along its lane.
 Every simulation step is recorded (:class:`StepRecord`): the tracking error to the plan, the
 controls, the solver status.
 
-``python -m bida.motion.closed_loop --scenario highway --episodes 20`` runs the rule-based
-decision-maker through it and prints success, collisions, task time and tracking error.
+``python -m bida.motion closed-loop`` (:mod:`bida.motion.__main__`) runs the rule-based
+decision-maker through it.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections.abc import Callable
@@ -26,11 +25,9 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from bida.baselines.rule import RuleDriver
-from bida.envs import SCENARIOS
 from bida.envs.scenarios.base import Scenario
 from bida.envs.scenarios.traffic import EgoVehicle
-from bida.motion.config import MotionConfig, load_motion_config
+from bida.motion.config import MotionConfig
 from bida.motion.frenet import ReferencePath
 from bida.motion.lattice import (
     FrenetState,
@@ -296,39 +293,3 @@ def summarize(traces: list[EpisodeTrace]) -> dict[str, float]:
         plan_p99_ms=float(np.percentile(plan, 99)),
     )
     return summary
-
-
-def rule_episodes(
-    scenario: str,
-    episodes: int,
-    seed: int = 0,
-    config: dict | None = None,
-    motion: MotionConfig | None = None,
-) -> list[EpisodeTrace]:
-    """`episodes` seeded episodes (seed, seed + 1, ...) of the rule-based decision-maker through
-    planner + MPC on scenario ``highway`` or ``intersection`` (scenario `config` overrides)."""
-    env = gym.make(SCENARIOS[scenario], config=config or {})
-    lower = LowerLevel(motion or load_motion_config())
-    driver = RuleDriver()
-    traces = [run_episode(env, driver, lower, seed + i) for i in range(episodes)]
-    env.close()
-    return traces
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", choices=sorted(SCENARIOS), default="highway")
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--vehicles", type=int, default=None, help="vehicles_count override")
-    args = parser.parse_args(argv)
-    config = {} if args.vehicles is None else {"vehicles_count": args.vehicles}
-    traces = rule_episodes(args.scenario, args.episodes, args.seed, config)
-    for trace in traces:
-        print(f"seed {trace.seed}: {trace.outcome}, task time {trace.task_time:.2f} s")
-    for key, value in summarize(traces).items():
-        print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
-
-
-if __name__ == "__main__":
-    main()

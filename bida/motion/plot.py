@@ -1,22 +1,19 @@
 """Tracking plots of the closed loop: reference vs driven path, tracking error over time.
 
-``python -m bida.motion.plot`` drives one lane change (empty highway, 30 m/s) and one left turn
-(empty T-intersection) through planner + MPC and writes ``docs/lane_change_tracking.png`` and
-``docs/turn_tracking.png``.
+``python -m bida.motion plot`` (:mod:`bida.motion.__main__`) drives one lane change (empty
+highway, 30 m/s) and one left turn of the rule-based decision-maker (empty T-intersection)
+through planner + MPC and writes ``docs/lane_change_tracking.png`` and ``docs/turn_tracking.png``.
 """
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-from bida.baselines.rule import RuleDriver
 from bida.envs.scenarios.highway import HighwayScenario
-from bida.envs.scenarios.intersection import IntersectionScenario
-from bida.motion.closed_loop import EpisodeTrace, LowerLevel, run_episode
+from bida.motion.closed_loop import EpisodeTrace, LowerLevel
 from bida.motion.config import load_motion_config
 
 
@@ -59,25 +56,15 @@ def lane_change_trace(speed: float = 30.0) -> EpisodeTrace:
     return lower.trace
 
 
-def turn_trace() -> EpisodeTrace:
-    """The rule-based decision-maker's left turn at the empty T-intersection."""
-    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
-    return run_episode(env, RuleDriver(), LowerLevel(load_motion_config()), seed=0)
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("docs"))
-    out = parser.parse_args().out
+def write_tracking_figures(turn: EpisodeTrace, out: Path) -> list[Path]:
+    """Write the lane change's (driven here) and the left `turn`'s tracking figures into `out`
+    (the turn comes from a decision-maker, which this layer does not import)."""
     out.mkdir(parents=True, exist_ok=True)
     figures = {
         "lane_change_tracking.png": tracking_figure(lane_change_trace(), "lane change, 30 m/s"),
-        "turn_tracking.png": tracking_figure(turn_trace(), "left turn at the T-intersection"),
+        "turn_tracking.png": tracking_figure(turn, "left turn at the T-intersection"),
     }
     for name, fig in figures.items():
         fig.savefig(out / name, dpi=120)
-        print(out / name)
-
-
-if __name__ == "__main__":
-    main()
+        plt.close(fig)
+    return [out / name for name in figures]

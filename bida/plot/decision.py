@@ -1,6 +1,6 @@
 """One recorded decision as a static figure: the scene with the plan, and the search tree.
 
-Drawn from a :class:`~bida.recording.DecisionSnapshot`, the data the recorder logs to Rerun.
+Drawn from a :class:`~bida.recording.layout.DecisionSnapshot`, the data the recorder logs to Rerun.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bida.recording import CHOSEN, NODE, PLAN, DecisionSnapshot  # noqa: E402
+from bida.recording.layout import CHOSEN, NODE, PLAN, DecisionSnapshot  # noqa: E402
 
 
 def _rgb(color: tuple[int, int, int]) -> tuple[float, ...]:

@@ -10,7 +10,8 @@ from bida.envs.convert.episode import load_episode, write_episode
 from bida.envs.core.spawn import WAITS
 from bida.envs.scenarios.roads import TJunction
 from bida.envs.scenarios.traffic import YieldingVehicle
-from bida.envs.world.intersection import ROUTE, IntersectionWorld
+from bida.envs.world.intersection import IntersectionWorld
+from bida.envs.world.lanes import ROUTE
 
 
 def _full_route(junction: TJunction, remaining: list, destination) -> list:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
+import gymnasium as gym
+
 from bida.envs.core.config import HighwayConfig, IntersectionConfig, ScenarioConfig
 from bida.errors import ConfigError
 
@@ -92,6 +94,13 @@ def scenario_spec(scenario: str | ScenarioConfig) -> ScenarioSpec:
             "env.name", f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})"
         )
     return SCENARIOS[scenario]
+
+
+def register_gym_ids() -> None:
+    """Register every scenario's gymnasium id (once per process: workers call it too)."""
+    for spec in SCENARIOS.values():
+        if spec.gym_id not in gym.registry:
+            gym.register(id=spec.gym_id, entry_point=spec.scenario_entry)
 
 
 def make_world(params: ScenarioConfig, batch: int, **kwargs) -> World:

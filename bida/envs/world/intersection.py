@@ -26,31 +26,23 @@ from bida.envs.core.units import KMH
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.roads import JunctionRoad, TJunction
 from bida.envs.world.base import EgoTask, World
-from bida.envs.world.lanes import LaneTable
+from bida.envs.world.lanes import ROUTE, LaneTable
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
     bicycle_step,
     clip_actions,
-    corners_inside,
     desired_gap,
     idm_acceleration,
     lane_keeping_steering,
-    rectangles_overlap,
     wrap_to_pi,
 )
+from bida.envs.world.pedestrians import CrosswalkPedestrians
+from bida.envs.world.regulation import PREDICTION_TIMES, PriorityRegulation
 
 SLOWER, IDLE, FASTER = range(3)
-ROUTE = 3  # lanes per route; ``route_pos == ROUTE``: the route is used up
 PARKED = 1.0e4  # where departed vehicles wait [m]
-PREDICTION_TIMES = torch.arange(0.25, 3.0, 0.25).tolist()  # RegulatedRoad.is_conflict_possible
-CONFLICT_SCALE = (1.5, 0.9)  # ... its rectangles: 1.5 x length, 0.9 x width
-WALKER_REACH = (
-    math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
-) / 2  # centre distance below which a vehicle and a pedestrian may touch (half diagonals)
-
-
-class IntersectionWorld(World):
+class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
     """``B`` T-intersection scenes; `step` takes one longitudinal meta-action per scene."""
 
     faster, slower = FASTER, SLOWER
@@ -189,18 +181,6 @@ class IntersectionWorld(World):
             gone, torch.zeros_like(state["steering"]), state["steering"]
         )
 
-    def _place_walkers(self, state: TensorDict) -> None:
-        state["walk_x"], state["walk_y"], state["walk_heading"] = self._walker_pose(
-            state["walk_crosswalk"], state["walk_along"], state["walk_forward"]
-        )
-
-    def _walker_pose(self, cw: Tensor, along: Tensor, forward: Tensor) -> tuple[Tensor, ...]:
-        """(x, y, heading) of pedestrians `along` their crosswalks `cw`, walking `forward`."""
-        ux, uy = self.cw_dir[cw, 0], self.cw_dir[cw, 1]
-        sign = torch.where(forward, 1.0, -1.0).to(self.dtype)
-        x, y = self.cw_start[cw, 0] + along * ux, self.cw_start[cw, 1] + along * uy
-        return x, y, torch.atan2(sign * uy, sign * ux)
-
     # --- geometry ----------------------------------------------------------------------------
     def positions_changed(self) -> None:
         """Forget the lane coordinates and front vehicles of the old positions."""
@@ -297,48 +277,6 @@ class IntersectionWorld(World):
         along, _ = self._on_lanes(s["lane"])
         return along.gather(-1, front.clamp(min=0)[..., None]).squeeze(-1)
 
-    def _crosswalk_stop(self) -> tuple[Tensor, Tensor]:
-        """(distance to the stop line of the next occupied crosswalk on the current or next
-        lane of the route, whether there is one) [B, N], as ``JunctionRoad``."""
-        s, lanes = self.state, self.lanes
-        lane, route, pos = s["lane"], s["route"], s["route_pos"]
-        slots = torch.arange(ROUTE, device=self.device)
-        in_rest = (route == lane[..., None]) & (slots >= pos[..., None])
-        k = torch.where(in_rest.any(-1), in_rest.long().argmax(-1) + 1, pos)
-        nxt = route.gather(-1, k.clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
-        has_next = k < ROUTE
-        along, _ = self._lane_coordinates(lane)
-        occupied = self._occupied_crosswalks()  # [B, C]
-        distance = torch.stack(
-            [
-                self.stops[lane] - along[..., None],
-                lanes.length[lane][..., None] - along[..., None] + self.stops[nxt],
-            ],
-            -2,
-        )  # [B, N, 2, C]
-        valid = (
-            ~distance.isnan()
-            & (distance > -MODEL.length / 2)
-            & occupied[:, None, None, :]
-            & torch.stack([torch.ones_like(has_next), has_next], -1)[..., None]
-        )
-        flat, ok = distance.flatten(-2), valid.flatten(-2)
-        first = ok.long().argmax(-1, keepdim=True)
-        return flat.gather(-1, first).squeeze(-1).clamp(min=0), ok.any(-1)
-
-    def _occupied_crosswalks(self) -> Tensor:
-        s = self.state
-        cw = s["walk_crosswalk"]
-        along, forward = s["walk_along"], s["walk_forward"]
-        start, end, margin = self.cw_from[cw], self.cw_to[cw], self.p.pedestrian_approach_margin
-        on_road = (start <= along) & (along <= end)
-        coming = (s["walk_v"] != 0) & torch.where(
-            along < start, forward & (start - along <= margin), ~forward & (along - end <= margin)
-        )
-        busy = on_road | coming
-        onehot = torch.nn.functional.one_hot(cw, len(self.crosswalks)).bool()
-        return (onehot & busy[..., None]).any(1)
-
     def _act(self) -> tuple[Tensor, Tensor]:
         """Steering and acceleration of every vehicle (highway-env's ``act``)."""
         s = self.state
@@ -373,115 +311,6 @@ class IntersectionWorld(World):
         accel = torch.where(s["crashed"] & self._sv, s["accel"], accel)
         steering = torch.where(s["crashed"] & self._sv, s["steering"], steering)
         return steering, accel
-
-    def _regulate(self) -> None:
-        """``RegulatedRoad.enforce_road_rules``: release last round's yielders (to the speed
-        limit), then make the lower-priority vehicle of each predicted conflict stop."""
-        s, lanes = self.state, self.lanes
-        release = s["yielding"]
-        s["target_speed"] = torch.where(release, lanes.speed_limit[s["lane"]], s["target_speed"])
-        s["yielding"] = torch.zeros_like(release)
-        x, y, h = self._predict()
-        length, width = MODEL.length * CONFLICT_SCALE[0], MODEL.width * CONFLICT_SCALE[1]
-        xi, yi, hi = x[:, :, None], y[:, :, None], h[:, :, None]
-        xj, yj, hj = x[:, None], y[:, None], h[:, None]
-        both = s["present"][:, :, None] & s["present"][:, None] & self._upper
-        near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
-        if self.device.type == "cpu":  # only the close pairs (highway-env's pre-check)
-            b, i, j, t = near.nonzero(as_tuple=True)
-            hit = corners_inside(
-                x[b, i, t],
-                y[b, i, t],
-                h[b, i, t],
-                x[b, j, t],
-                y[b, j, t],
-                h[b, j, t],
-                length,
-                width,
-            )
-            conflict = torch.zeros_like(both)
-            conflict[b[hit], i[hit], j[hit]] = True
-        else:
-            conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
-        conflict = conflict | conflict.transpose(1, 2)
-        priority = lanes.priority[s["lane"]]
-        dx = s["x"][:, None] - s["x"][:, :, None]
-        dy = s["y"][:, None] - s["y"][:, :, None]
-        ahead = torch.cos(s["heading"])[..., None] * dx + torch.sin(s["heading"])[..., None] * dy
-        pi, pj = priority[:, :, None], priority[:, None]
-        first_yields = (pi < pj) | ((pi == pj) & (ahead > ahead.transpose(1, 2)))  # pair (i, j)
-        yields = conflict & torch.where(self._upper, first_yields, ~first_yields.transpose(1, 2))
-        yields = yields & self._sv[None, :, None]
-        new = yields.any(-1)
-        last = torch.where(yields, torch.arange(self.n, device=self.device), -1).amax(-1)
-        s["target_speed"] = torch.where(new, torch.zeros_like(s["target_speed"]), s["target_speed"])
-        s["yielding"] = new
-        s["yield_to"] = torch.where(new, last, s["yield_to"])
-
-    def _predict(self) -> tuple[Tensor, Tensor, Tensor]:
-        """``predict_trajectory_constant_speed``: positions and headings [B, N, T] along the
-        rest of each route, from the coordinate on the current lane."""
-        s, lanes = self.state, self.lanes
-        along, _ = self._lane_coordinates(s["lane"])
-        rest = torch.arange(ROUTE, device=self.device) + s["route_pos"][..., None]
-        lanes_ahead = torch.where(
-            rest < ROUTE, s["route"].gather(-1, rest.clamp(max=ROUTE - 1)), -1
-        )
-        used_up = s["route_pos"] >= ROUTE
-        lanes_ahead[..., 0] = torch.where(used_up, s["lane"], lanes_ahead[..., 0])
-        count = torch.where(used_up, 1, ROUTE - s["route_pos"])[..., None]
-        lon = along[..., None] + s["speed"][..., None] * self.times
-        k = torch.zeros_like(lon, dtype=torch.long)
-        current = lanes_ahead[..., :1].expand_as(k)
-        for _ in range(ROUTE - 1):
-            advance = (k + 1 < count) & (lon > lanes.length[current])
-            lon = lon - torch.where(advance, lanes.length[current], torch.zeros_like(lon))
-            k = k + advance.long()
-            current = lanes_ahead.gather(-1, k)
-        x, y = lanes.position(current, lon)
-        return x, y, lanes.heading_at(current, lon)
-
-    def _walk(self, dt: float) -> None:
-        """:class:`bida.envs.pedestrians.Pedestrian` ``step`` for every pedestrian."""
-        s = self.state
-        waiting = s["walk_wait"] > 0
-        wait = (s["walk_wait"] - dt).clamp(min=0)
-        sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
-        along = s["walk_along"] + sign * s["walk_speed"] * dt
-        cw = s["walk_crosswalk"]
-        px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
-        slow = s["present"] & (s["speed"] < Pedestrian.STANDING_SPEED)
-        gap = torch.hypot(s["x"][:, None] - px[..., None], s["y"][:, None] - py[..., None])
-        blocked = ~waiting & ((gap < WALKER_REACH) & slow[:, None]).any(-1)
-        moving = ~waiting & ~blocked
-        out = moving & ((along < 0) | (along > self.cw_length[cw]))
-        turn = s["walk_turns"].clamp(max=WAITS - 1)
-        draw = s["walk_waits"].gather(-1, turn[..., None]).squeeze(-1)
-        s["walk_v"] = torch.where(
-            waiting,
-            torch.where(wait > 0, 0.0, s["walk_speed"]),
-            torch.where(moving & ~out, s["walk_speed"], 0.0),
-        )
-        s["walk_wait"] = torch.where(waiting, wait, torch.where(out, draw, s["walk_wait"]))
-        along = torch.minimum(along.clamp(min=0), self.cw_length[cw])
-        s["walk_along"] = torch.where(moving, along, s["walk_along"])
-        s["walk_forward"] = s["walk_forward"] ^ out
-        s["walk_turns"] = s["walk_turns"] + out.long()
-        pose = self._walker_pose(cw, s["walk_along"], s["walk_forward"])
-        for key, value in zip(("walk_x", "walk_y", "walk_heading"), pose, strict=True):
-            s[key] = torch.where(moving, value, s[key])
-
-    def _walker_contact(self) -> tuple[Tensor, Tensor]:
-        """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""
-        s = self.state
-        xv, yv, hv = s["x"][:, :, None], s["y"][:, :, None], s["heading"][:, :, None]
-        xp, yp, hp = s["walk_x"][:, None], s["walk_y"][:, None], s["walk_heading"][:, None]
-        close = torch.hypot(xp - xv, yp - yv) <= WALKER_REACH
-        touch = close & rectangles_overlap(
-            xv, yv, hv, xp, yp, hp, MODEL.length, MODEL.width, (Pedestrian.LENGTH, Pedestrian.WIDTH)
-        )
-        touch = touch & s["present"][..., None]
-        return touch.any(-1), touch.any(1)
 
     def _simulation_step(self, dt: float) -> None:
         s, p = self.state, self.p

@@ -7,139 +7,34 @@ vehicles must), pedestrians (``scene/pedestrians``), the planned trajectory (``s
 MPC's predicted horizon (``scene/mpc``), tracking errors (``tracking/*``), controls
 (``controls/*``), the reward terms (``reward/*``) and, at each decision, the search tree laid
 out by depth and action (``tree/*``). The scene and tree data of each decision are also kept as
-:class:`DecisionSnapshot` for static figures (:mod:`bida.plot.decision`).
-
-``python -m bida.recording --scenario intersection --out x.rrd --png x.png`` records an MCTS
-episode through the planner + MPC and draws one decision.
+:class:`~bida.recording.layout.DecisionSnapshot` for static figures (:mod:`bida.plot.decision`).
 """
 
 from __future__ import annotations
 
-import argparse
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.motion.closed_loop import LowerLevel
-
-EGO, VEHICLE, PEDESTRIAN = (40, 180, 60), (70, 120, 220), (220, 50, 50)
-PLAN, HORIZON, CHOSEN, NODE = (255, 150, 0), (200, 0, 200), (230, 30, 30), (120, 120, 120)
-
-
-# --- the data of a frame ---------------------------------------------------------------
-@dataclass(frozen=True)
-class RoadUsers:
-    """The road users of one frame: ego first, then vehicles, then pedestrians."""
-
-    ids: np.ndarray  # [n] stable within an episode; the ego is 0
-    kinds: list[str]  # ego | vehicle | pedestrian
-    centres: np.ndarray  # [n, 2]
-    outlines: np.ndarray  # [n, 5, 2] closed oriented rectangles
-    speeds: np.ndarray  # [n] [m/s]
-
-    @property
-    def labels(self) -> list[str]:
-        names = [
-            "ego" if k == "ego" else f"#{i}" for i, k in zip(self.ids, self.kinds, strict=True)
-        ]
-        return [f"{n} {3.6 * v:.0f} km/h" for n, v in zip(names, self.speeds, strict=True)]
-
-    def colors(self) -> list[tuple[int, int, int]]:
-        return [{"ego": EGO, "vehicle": VEHICLE, "pedestrian": PEDESTRIAN}[k] for k in self.kinds]
-
-
-def outline(x: float, y: float, heading: float, length: float, width: float) -> np.ndarray:
-    """The closed rectangle ``[5, 2]`` of a box centred at (x, y) along `heading`."""
-    corners = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1], [1, 1]]) * [length / 2, width / 2]
-    c, s = np.cos(heading), np.sin(heading)
-    return corners @ np.array([[c, s], [-s, c]]) + [x, y]
-
-
-def lane_lines(road, spacing: float = 2.0) -> list[np.ndarray]:
-    """Both sides of every lane of a highway-env road network, sampled every `spacing` m."""
-    lines = []
-    for lanes in (to for frm in road.network.graph.values() for to in frm.values()):
-        for lane in lanes:
-            s = np.linspace(0.0, lane.length, max(2, int(lane.length / spacing) + 1))
-            for side in (-0.5, 0.5):
-                lines.append(np.array([lane.position(si, side * lane.width_at(si)) for si in s]))
-    return lines
-
-
-@dataclass
-class TreeLayout:
-    """A search tree drawn as a graph: depth to the right, siblings ordered by action."""
-
-    positions: np.ndarray  # [m, 2]
-    parents: np.ndarray  # [m] index of the parent, -1 at the root
-    labels: list[str]
-    chosen: np.ndarray  # [m] bool: the chosen root action's node
-    q: np.ndarray  # [m]
-
-    def edges(self) -> list[np.ndarray]:
-        return [self.positions[[p, i]] for i, p in enumerate(self.parents) if p >= 0]
-
-
-def tree_layout(export: TensorDict, action_names: dict[int, str] | None = None) -> TreeLayout:
-    """Lay out ``Tree.export`` of one root (batch ``[]`` or ``[1]``): a node's y is the mean of
-    its children's, leaves take consecutive rows in depth-first order by action."""
-    if export.batch_dims:
-        export = export[0]
-    valid = export["valid"].numpy()
-    parent = export["parent"].numpy()[valid]
-    action = export["action"].numpy()[valid]
-    depth = export["depth"].numpy()[valid]
-    visits, q = export["visits"].numpy()[valid], export["q"].numpy()[valid].astype(float)
-    prior = export["prior"].numpy()
-    chosen_action = int(export["chosen"])
-    children: dict[int, list[int]] = {}
-    for i in range(1, len(parent)):
-        children.setdefault(int(parent[i]), []).append(i)
-    y = np.zeros(len(parent))
-    row = 0
-    stack: list[tuple[int, bool]] = [(0, False)]
-    while stack:  # post-order walk: children (by action) before their parent
-        node, expanded = stack.pop()
-        kids = sorted(children.get(node, []), key=lambda k: action[k])
-        if not kids:
-            y[node], row = row, row + 1
-        elif expanded:
-            y[node] = np.mean(y[kids])
-        else:
-            stack.append((node, True))
-            stack.extend((k, False) for k in reversed(kids))
-    names = action_names or {}
-    labels = []
-    for i in range(len(parent)):
-        head = "root" if i == 0 else names.get(int(action[i]), f"a{action[i]}")
-        p = "" if i == 0 else f" P{prior[parent[i], action[i]]:.2f}"
-        labels.append(f"{head} N{int(visits[i])} Q{q[i]:.2f}{p}")
-    return TreeLayout(
-        positions=np.stack([depth.astype(float), y], axis=1),
-        parents=parent.astype(int),
-        labels=labels,
-        chosen=(parent == 0) & (action == chosen_action),
-        q=q,
-    )
-
-
-@dataclass
-class DecisionSnapshot:
-    """What a decision saw and did: the scene, the tree, the plan that followed."""
-
-    time: float
-    action: str
-    users: RoadUsers
-    lanes: list[np.ndarray]
-    tree: TreeLayout | None
-    plan: np.ndarray | None = None  # [T, 2]
+from bida.recording.layout import (
+    CHOSEN,
+    HORIZON,
+    NODE,
+    PLAN,
+    DecisionSnapshot,
+    RoadUsers,
+    TreeLayout,
+    lane_lines,
+    outline,
+    tree_layout,
+)
 
 
 # --- the lower level's MPC result -------------------------------------------------------
@@ -315,7 +210,7 @@ class Recorder:
         self.rec.disconnect()
 
 
-def blueprint(env) -> rrb.Blueprint:
+def blueprint(env: gym.Env) -> rrb.Blueprint:
     """The viewer's layout: the scene (around the ego's route) over the time series, the
     search tree beside them."""
     x0, x1, y0, y1 = env.unwrapped.view_window()
@@ -340,59 +235,3 @@ def blueprint(env) -> rrb.Blueprint:
         ),
         collapse_panels=True,
     )
-
-
-# --- a recorded MCTS episode -----------------------------------------------------------
-def record_search_episode(
-    cfg: DictConfig, path: Path, seed: int = 0, decisions: int = 4
-) -> Recorder:
-    """Record up to `decisions` decisions of the search ``cfg.method`` (``bida`` or ``mcts``, as
-    ``bida.evaluate`` runs it) driving the ego through the planner + MPC; the closed recorder
-    keeps its snapshots."""
-    from bida.deciders import make_decider
-    from bida.envs.make import make_scenario
-
-    decide = make_decider(cfg)
-    env = make_scenario(cfg)
-    obs, _ = env.reset(seed=seed)
-    lower = LowerLevel(OmegaConf.to_object(cfg.motion))
-    lower.attach(env, seed)
-    recorder = Recorder(path, env, lower)
-    for _ in range(decisions):
-        action = decide(env, obs)
-        recorder.decision(decide.last.tree.export(decide.last.action), action)
-        obs, _, terminated, truncated, info = env.step(action)
-        recorder.step(env, info, lower)
-        if terminated or truncated:
-            break
-    recorder.close()
-    env.close()
-    return recorder
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m bida.recording",
-        description=__doc__.splitlines()[0],
-        epilog="Other arguments are config overrides, e.g. env=highway method=bida checkpoint=DIR",
-    )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--decisions", type=int, default=6)
-    parser.add_argument("--out", type=Path, required=True, help="the .rrd to write")
-    parser.add_argument("--png", type=Path, help="draw one decision here")
-    parser.add_argument("--decision", type=int, default=-1, help="which decision to draw")
-    args, overrides = parser.parse_known_args(argv)
-    from bida.config import compose
-
-    cfg = compose(["method=mcts", *overrides])
-    recorder = record_search_episode(cfg, args.out, args.seed, args.decisions)
-    print(f"wrote {args.out} ({len(recorder.decisions)} decisions)")
-    if args.png is not None:
-        from bida.plot.decision import draw_decision
-
-        draw_decision(recorder.decisions[args.decision], args.png)
-        print(f"wrote {args.png}")
-
-
-if __name__ == "__main__":
-    main()

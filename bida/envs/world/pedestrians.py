@@ -1,0 +1,136 @@
+"""The pedestrians of the batched T-intersection: highway-env scenario's ``Pedestrian`` for
+every crosswalk walker at once (walking, kerb waits, blocked by standing vehicles, contacts),
+and which crosswalks are busy for the vehicles' stops."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.core.spawn import WAITS
+from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.world.lanes import ROUTE, LaneTable
+from bida.envs.world.models import MODEL, rectangles_overlap
+
+WALKER_REACH = (
+    math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
+) / 2
+"""Centre distance below which a vehicle and a pedestrian may touch (half diagonals) [m]."""
+
+
+class CrosswalkPedestrians:
+    """Pedestrian steps and crosswalk stops of
+    :class:`~bida.envs.world.intersection.IntersectionWorld` (a mixin over its ``state``, lanes,
+    crosswalk tensors ``cw_*`` and stop lines ``stops``)."""
+
+    state: TensorDict
+    p: object
+    dtype: torch.dtype
+    crosswalks: list
+    cw_start: Tensor
+    cw_dir: Tensor
+    cw_length: Tensor
+    cw_from: Tensor
+    cw_to: Tensor
+    stops: Tensor
+    lanes: LaneTable
+    device: torch.device
+
+    def _place_walkers(self, state: TensorDict) -> None:
+        state["walk_x"], state["walk_y"], state["walk_heading"] = self._walker_pose(
+            state["walk_crosswalk"], state["walk_along"], state["walk_forward"]
+        )
+
+    def _walker_pose(self, cw: Tensor, along: Tensor, forward: Tensor) -> tuple[Tensor, ...]:
+        """(x, y, heading) of pedestrians `along` their crosswalks `cw`, walking `forward`."""
+        ux, uy = self.cw_dir[cw, 0], self.cw_dir[cw, 1]
+        sign = torch.where(forward, 1.0, -1.0).to(self.dtype)
+        x, y = self.cw_start[cw, 0] + along * ux, self.cw_start[cw, 1] + along * uy
+        return x, y, torch.atan2(sign * uy, sign * ux)
+
+    def _crosswalk_stop(self) -> tuple[Tensor, Tensor]:
+        """(distance to the stop line of the next occupied crosswalk on the current or next
+        lane of the route, whether there is one) [B, N], as ``JunctionRoad``."""
+        s, lanes = self.state, self.lanes
+        lane, route, pos = s["lane"], s["route"], s["route_pos"]
+        slots = torch.arange(ROUTE, device=self.device)
+        in_rest = (route == lane[..., None]) & (slots >= pos[..., None])
+        k = torch.where(in_rest.any(-1), in_rest.long().argmax(-1) + 1, pos)
+        nxt = route.gather(-1, k.clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
+        has_next = k < ROUTE
+        along, _ = self._lane_coordinates(lane)
+        occupied = self._occupied_crosswalks()  # [B, C]
+        distance = torch.stack(
+            [
+                self.stops[lane] - along[..., None],
+                lanes.length[lane][..., None] - along[..., None] + self.stops[nxt],
+            ],
+            -2,
+        )  # [B, N, 2, C]
+        valid = (
+            ~distance.isnan()
+            & (distance > -MODEL.length / 2)
+            & occupied[:, None, None, :]
+            & torch.stack([torch.ones_like(has_next), has_next], -1)[..., None]
+        )
+        flat, ok = distance.flatten(-2), valid.flatten(-2)
+        first = ok.long().argmax(-1, keepdim=True)
+        return flat.gather(-1, first).squeeze(-1).clamp(min=0), ok.any(-1)
+
+    def _occupied_crosswalks(self) -> Tensor:
+        """Crosswalks [B, C] with a pedestrian on the road or about to step onto it."""
+        s = self.state
+        cw = s["walk_crosswalk"]
+        along, forward = s["walk_along"], s["walk_forward"]
+        start, end, margin = self.cw_from[cw], self.cw_to[cw], self.p.pedestrian_approach_margin
+        on_road = (start <= along) & (along <= end)
+        coming = (s["walk_v"] != 0) & torch.where(
+            along < start, forward & (start - along <= margin), ~forward & (along - end <= margin)
+        )
+        busy = on_road | coming
+        onehot = torch.nn.functional.one_hot(cw, len(self.crosswalks)).bool()
+        return (onehot & busy[..., None]).any(1)
+    def _walk(self, dt: float) -> None:
+        """:class:`bida.envs.pedestrians.Pedestrian` ``step`` for every pedestrian."""
+        s = self.state
+        waiting = s["walk_wait"] > 0
+        wait = (s["walk_wait"] - dt).clamp(min=0)
+        sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
+        along = s["walk_along"] + sign * s["walk_speed"] * dt
+        cw = s["walk_crosswalk"]
+        px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
+        slow = s["present"] & (s["speed"] < Pedestrian.STANDING_SPEED)
+        gap = torch.hypot(s["x"][:, None] - px[..., None], s["y"][:, None] - py[..., None])
+        blocked = ~waiting & ((gap < WALKER_REACH) & slow[:, None]).any(-1)
+        moving = ~waiting & ~blocked
+        out = moving & ((along < 0) | (along > self.cw_length[cw]))
+        turn = s["walk_turns"].clamp(max=WAITS - 1)
+        draw = s["walk_waits"].gather(-1, turn[..., None]).squeeze(-1)
+        s["walk_v"] = torch.where(
+            waiting,
+            torch.where(wait > 0, 0.0, s["walk_speed"]),
+            torch.where(moving & ~out, s["walk_speed"], 0.0),
+        )
+        s["walk_wait"] = torch.where(waiting, wait, torch.where(out, draw, s["walk_wait"]))
+        along = torch.minimum(along.clamp(min=0), self.cw_length[cw])
+        s["walk_along"] = torch.where(moving, along, s["walk_along"])
+        s["walk_forward"] = s["walk_forward"] ^ out
+        s["walk_turns"] = s["walk_turns"] + out.long()
+        pose = self._walker_pose(cw, s["walk_along"], s["walk_forward"])
+        for key, value in zip(("walk_x", "walk_y", "walk_heading"), pose, strict=True):
+            s[key] = torch.where(moving, value, s[key])
+
+    def _walker_contact(self) -> tuple[Tensor, Tensor]:
+        """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""
+        s = self.state
+        xv, yv, hv = s["x"][:, :, None], s["y"][:, :, None], s["heading"][:, :, None]
+        xp, yp, hp = s["walk_x"][:, None], s["walk_y"][:, None], s["walk_heading"][:, None]
+        close = torch.hypot(xp - xv, yp - yv) <= WALKER_REACH
+        touch = close & rectangles_overlap(
+            xv, yv, hv, xp, yp, hp, MODEL.length, MODEL.width, (Pedestrian.LENGTH, Pedestrian.WIDTH)
+        )
+        touch = touch & s["present"][..., None]
+        return touch.any(-1), touch.any(1)
