@@ -15,6 +15,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from bida.envs.core.config import ScenarioConfig
 from bida.envs.core.metrics import box_clearance, count_onsets
 from bida.envs.core.reward import reward_terms, total_reward
 from bida.envs.core.units import KMH
@@ -38,7 +39,15 @@ class World:
     slower: int
     n_actions: int
 
-    def __init__(self, params, batch: int, device, dtype: torch.dtype, seed: int) -> None:
+    def __init__(
+        self,
+        params: ScenarioConfig,
+        batch: int,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+        seed: int = 0,
+    ) -> None:
+        """`batch` scenes of scenario config `params`, drawn from a generator seeded `seed`."""
         self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype
         self.generator = torch.Generator().manual_seed(seed)
         self.n = params.vehicles_count + 1
@@ -51,6 +60,20 @@ class World:
         pairs = self._upper.nonzero(as_tuple=True)
         scenes = torch.arange(batch, device=self.device)[:, None].expand(-1, pairs[0].numel())
         self._all_pairs = (scenes, pairs[0].expand_as(scenes), pairs[1].expand_as(scenes))
+        self._setup()
+        self.state = self.empty_state()
+        self.reset()
+
+    def _setup(self) -> None:
+        """The scenario's constant tensors (road, routes, buffers), before the first scenes."""
+
+    def empty_state(self, batch: int | None = None) -> TensorDict:
+        """A zeroed state of `batch` scenes (the world's batch size by default)."""
+        raise NotImplementedError
+
+    def reset(self, mask: Tensor | None = None) -> None:
+        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
+        raise NotImplementedError
 
     # --- state -----------------------------------------------------------------------------
     def _common_state(self, batch: int) -> dict[str, Tensor]:

@@ -37,21 +37,13 @@ class HighwayWorld(World):
     faster, slower = FASTER, SLOWER
     n_actions = 5
 
-    def __init__(
-        self,
-        params: HighwayConfig,
-        batch: int,
-        device: str | torch.device = "cpu",
-        dtype: torch.dtype = torch.float32,
-        seed: int = 0,
-    ) -> None:
-        super().__init__(params, batch, device, dtype, seed)
+    p: HighwayConfig
+
+    def _setup(self) -> None:
         self._inf = torch.full(
-            (batch, self.n, self.n), float("inf"), dtype=dtype, device=self.device
+            (self.batch, self.n, self.n), float("inf"), dtype=self.dtype, device=self.device
         )
         self._cache: dict[str, Tensor] | None = None
-        self.state = self.empty_state()
-        self.reset()
 
     # --- state -----------------------------------------------------------------------------
     def empty_state(self, batch: int | None = None) -> TensorDict:

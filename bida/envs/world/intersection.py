@@ -48,16 +48,10 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
     faster, slower = FASTER, SLOWER
     n_actions = 3
 
-    def __init__(
-        self,
-        params: IntersectionConfig,
-        batch: int,
-        device: str | torch.device = "cpu",
-        dtype: torch.dtype = torch.float32,
-        seed: int = 0,
-    ) -> None:
-        super().__init__(params, batch, device, dtype, seed)
-        p = params
+    p: IntersectionConfig
+
+    def _setup(self) -> None:
+        p, dtype = self.p, self.dtype
         self.junction = TJunction(
             p.lane_width, p.lane_width + p.corner_radius, p.arm_length, p.side_length
         )
@@ -90,8 +84,6 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         self.times = torch.tensor(PREDICTION_TIMES, dtype=dtype, device=self.device)
         self._coords: tuple[Tensor, Tensor] | None = None
         self._fronts: list[tuple[Tensor, Tensor, tuple[Tensor, Tensor]]] = []
-        self.state = self.empty_state()
-        self.reset()
 
     def _only_successor(self, network, lane) -> int:
         """The lane highway-env's ``next_lane`` falls back to past a route's end: the one lane
