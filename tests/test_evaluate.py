@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bida.baselines.rule import RuleDriver
-from tests.conftest import drive, run_cli, standing_pedestrian
+from tests.helpers import drive, run_cli, standing_pedestrian
 
 
 def test_evaluate_cli_writes_episodes_and_results(tmp_path):
@@ -54,18 +54,6 @@ def test_rule_driver_completes_an_empty_scene(scenario, request):
     env = request.getfixturevalue(scenario)
     info = drive(env, RuleDriver())
     assert info["success"] and np.isfinite(info["task_time"])
-
-
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    """A few hundred SAC steps on the batched T: networks for ``bida`` and ``sac``."""
-    from bida.config import compose
-    from bida.train import train
-
-    run_dir = tmp_path_factory.mktemp("smoke") / "run"
-    overrides = ["algo=sac", "train=smoke", "train.steps=50", "env=intersection"]
-    train(compose([*overrides, "env.backend=torch"], "training"), run_dir)
-    return run_dir
 
 
 @pytest.mark.parametrize("method", ["sac", "bida", "mcts"])
@@ -117,7 +105,7 @@ def test_direct_rule_driver_completes_an_empty_scene(scenario, request):
 def test_direct_rule_driver_yields_to_priority_traffic(empty_intersection):
     from bida.baselines.rule import take_over
     from bida.envs.scenarios.traffic import YieldingVehicle
-    from tests.conftest import put_on_lane
+    from tests.helpers import put_on_lane
 
     env = empty_intersection
     route = env.junction.routes["eastbound"]

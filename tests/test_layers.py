@@ -152,7 +152,7 @@ def test_no_upward_imports():
     [
         ({"bida.envs.core.a": {"bida.envs.world.b"}, "bida.envs.world.b": set()}, False, True),
         (
-            {"bida.envs.world.a": {"bida.envs.world.b"}, "bida.envs.world.b": {"bida.envs.world.a"}},
+            {"bida.motion.a": {"bida.motion.b"}, "bida.motion.b": {"bida.motion.a"}},
             True,
             False,
         ),

@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from bida.config import CONF_DIR, compose
 from bida.report import METHODS, PAPER, SCENARIOS, Cell, pool, render
 from bida.stats import bootstrap_mean, normal_quantile, wilson, wilson_count
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 
 # --- stats -----------------------------------------------------------------------------

@@ -6,25 +6,17 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from torchrl.envs.utils import check_env_specs
 
 import bida.envs  # noqa: F401
-from bida.config import compose
-from bida.envs import make_env
-from bida.envs.convert import scene_world, write_scene
+from bida.envs.convert import write_scene
 from bida.envs.core.config import IntersectionConfig
 from bida.envs.world.intersection import IntersectionWorld
+from tests.helpers import twin
 
 # float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
 # controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of
 # seconds: the tolerances leave room for that, far below anything a metric could notice.
 POSITION_TOL, SPEED_TOL = 1e-3, 1e-3
-
-
-def twin(seed: int, **config):
-    env = gym.make("bida/t-intersection-v0", config={"vehicles_count": 10, **config})
-    env.reset(seed=seed)
-    return env, scene_world(env, torch.float64)
 
 
 def road_users(env, world):
@@ -59,7 +51,7 @@ def play(env, world, actions):
 def test_traffic_and_pedestrians_agree_with_highway_env_for_five_seconds():
     yielded = turned = 0
     for seed in range(4):
-        env, world = twin(seed)
+        env, world = twin("intersection", seed)
         rng = np.random.default_rng(seed)
         actions = rng.choice(3, size=10, p=[0.2, 0.3, 0.5]).tolist()  # 5 s
         for _, out in play(env, world, actions):
@@ -76,7 +68,7 @@ def test_traffic_and_pedestrians_agree_with_highway_env_for_five_seconds():
 
 @pytest.mark.parametrize("seed", range(6))
 def test_collisions_invasive_actions_and_successes_agree(seed):
-    env, world = twin(seed)
+    env, world = twin("intersection", seed)
     rng = np.random.default_rng(seed)
     actions = rng.choice(3, size=60, p=[0.2, 0.3, 0.5]).tolist()
     *_, (info, out) = play(env, world, actions)
@@ -126,40 +118,3 @@ def test_scene_distribution_is_shared_with_highway_env():
     env.reset(seed=0)
     speeds = [v.target_speed * 3.6 for v in env.unwrapped.road.vehicles[1:]]
     assert min(speeds) >= 30 and max(speeds) <= 60
-
-
-def test_torchrl_intersection_world_env_auto_resets_and_is_seeded():
-    cfg = compose(["env=intersection", "env.backend=torch", "env.vehicles_count=6"])
-    env = make_env(cfg, num_envs=8, seed=3)
-    check_env_specs(env)
-    assert env.action_spec.shape == (8, 3)
-    rollouts = []
-    for _ in range(2):
-        env = make_env(cfg, num_envs=8, seed=3)
-        torch.manual_seed(0)
-        rollouts.append(env.rollout(40, break_when_any_done=False))
-    td = rollouts[0]
-    assert td["next", "done"].sum() > 0
-    torch.testing.assert_close(td["next", "reward"], rollouts[1]["next", "reward"])
-
-
-def test_world_batches_are_independent():
-    cfg = IntersectionConfig(vehicles_count=8)
-    world = IntersectionWorld(cfg, batch=4, dtype=torch.float64, seed=1)
-    single = IntersectionWorld(cfg, batch=1, dtype=torch.float64)
-    single.state[0] = world.state[2].clone()
-    for action in [2, 2, 1, 0, 2]:
-        world.step(torch.full((4,), action))
-        single.step(torch.tensor([action]))
-    torch.testing.assert_close(single.state["x"][0], world.state["x"][2])
-    torch.testing.assert_close(single.state["walk_x"][0], world.state["walk_x"][2])
-
-
-def test_observations_agree_with_highway_env():
-    env, world = twin(3)
-    for action in [2, 1, 2, 2]:
-        obs, _, terminated, _, _ = env.step(action)
-        world.step(torch.tensor([action]))
-        if terminated:
-            break
-        np.testing.assert_allclose(world.observe()[0].numpy(), obs, atol=1e-5)

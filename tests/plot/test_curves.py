@@ -8,7 +8,7 @@ import subprocess
 import pytest
 
 from bida.plot.curves import bootstrap_band, reward_curves
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 SMOKE = ["train=smoke", "train.steps=100", "env.vehicles_count=6", "env=intersection"]
 

@@ -9,7 +9,7 @@ import torch
 
 from bida.envs.core.metrics import box_clearance, count_onsets
 from bida.envs.core.reward import RewardConfig, reward_terms, total_reward
-from tests.conftest import put_on_lane
+from tests.helpers import put_on_lane
 
 KMH = 1 / 3.6
 

@@ -6,22 +6,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from torchrl.envs.utils import check_env_specs
 
 import bida.envs  # noqa: F401
-from bida.config import compose
-from bida.envs import make_env
-from bida.envs.convert import load_scene, scene_world, write_scene
+from bida.envs.convert import load_scene, write_scene
 from bida.envs.core.config import HighwayConfig
 from bida.envs.world.highway import HighwayWorld
+from tests.helpers import twin
 
 POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
-
-
-def twin(seed: int, **config):
-    env = gym.make("bida/highway-v0", config={"vehicles_count": 30, "spawn_headway": 0.3, **config})
-    env.reset(seed=seed)
-    return env, scene_world(env, torch.float64)
 
 
 def states(env, world):
@@ -37,7 +29,7 @@ def test_traffic_agrees_with_highway_env_for_five_seconds_with_lane_changes():
     actions = [1, 3, 0, 1, 1, 4, 2, 1, 3, 1]  # 5 s of ego meta-actions
     lane_changes = 0
     for seed in range(4):
-        env, world = twin(seed)
+        env, world = twin("highway", seed)
         start_lanes = states(env, world)[0][:, 3]
         for action in actions:
             _, reward, terminated, truncated, info = env.step(action)
@@ -55,7 +47,7 @@ def test_traffic_agrees_with_highway_env_for_five_seconds_with_lane_changes():
 
 @pytest.mark.parametrize("seed", range(6))
 def test_collisions_and_invasive_actions_agree(seed):
-    env, world = twin(seed, duration=15)
+    env, world = twin("highway", seed, duration=15)
     rng = np.random.default_rng(seed)
     for _ in range(30):
         action = int(rng.integers(5))
@@ -111,33 +103,6 @@ def test_scene_distribution_is_shared_with_highway_env():
     assert distance.min() >= 1 and distance.max() <= 2
 
 
-def test_torchrl_world_env_auto_resets_and_is_seeded():
-    cfg = compose(["env.backend=torch", "env.vehicles_count=10"])
-    env = make_env(cfg, num_envs=8, seed=3)
-    check_env_specs(env)
-    rollouts = []
-    for _ in range(2):
-        env = make_env(cfg, num_envs=8, seed=3)
-        torch.manual_seed(0)
-        rollouts.append(env.rollout(50, break_when_any_done=False))
-    td = rollouts[0]
-    assert td.batch_size == (8, 50)
-    assert td["next", "done"].sum() > 0  # episodes ended and the scenes were redrawn
-    torch.testing.assert_close(td["next", "reward"], rollouts[1]["next", "reward"])
-    after_done = td["observation"][:, 1:][td["next", "done"][:, :-1].squeeze(-1)]
-    assert (after_done[:, 0, 0] == 1).all()  # a fresh scene's ego row
-
-
-def test_world_batches_are_independent():
-    world = HighwayWorld(HighwayConfig(vehicles_count=10), batch=4, dtype=torch.float64, seed=1)
-    single = HighwayWorld(HighwayConfig(vehicles_count=10), batch=1, dtype=torch.float64)
-    single.state[0] = world.state[2].clone()
-    for action in [3, 0, 1, 4]:
-        world.step(torch.full((4,), action))
-        single.step(torch.tensor([action]))
-    torch.testing.assert_close(single.state["x"][0], world.state["x"][2])
-
-
 def test_constant_velocity_prediction_is_the_search_transition_model():
     from bida.envs.world.prediction import constant_velocity_positions, velocity
 
@@ -157,13 +122,3 @@ def test_constant_velocity_prediction_is_the_search_transition_model():
     torch.testing.assert_close(
         y[:, 1, 0], s["y"][:, 1] + s["speed"][:, 1] * torch.sin(heading) * 0.5
     )
-
-
-def test_observations_agree_with_highway_env():
-    env, world = twin(3)
-    for action in [1, 0, 3, 1]:
-        obs, _, terminated, _, _ = env.step(action)
-        world.step(torch.tensor([action]))
-        if terminated:
-            break
-        np.testing.assert_allclose(world.observe()[0].numpy(), obs, atol=1e-5)

@@ -10,7 +10,7 @@ import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.baselines.rule import RuleDriver
 from bida.envs.scenarios.traffic import YieldingVehicle
 from bida.errors import ConfigError
-from tests.conftest import drive, place_ego, put_on_lane, standing_pedestrian
+from tests.helpers import drive, place_ego, put_on_lane, standing_pedestrian
 
 KMH = 1 / 3.6
 

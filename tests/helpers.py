@@ -1,0 +1,73 @@
+"""Helpers the tests share: real scenarios, built small, and their twins on the batched world."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import bida.envs  # noqa: F401  (registers the gymnasium ids)
+from bida.envs.convert import scene_world
+from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.traffic import SurroundingVehicle, YieldingVehicle
+
+TWIN_CONFIGS = {
+    "highway": ("bida/highway-v0", {"vehicles_count": 30, "spawn_headway": 0.3}),
+    "intersection": ("bida/t-intersection-v0", {"vehicles_count": 10}),
+}
+"""Dense scenes of each scenario for the twin-agreement tests."""
+
+
+def twin(scenario: str, seed: int, **config):
+    """A seeded highway-env scenario and a float64 one-scene world holding the same scene."""
+    env_id, defaults = TWIN_CONFIGS[scenario]
+    env = gym.make(env_id, config={**defaults, **config})
+    env.reset(seed=seed)
+    return env, scene_world(env, torch.float64)
+
+
+def put_on_lane(env, lane_index, s: float, speed: float, cls=SurroundingVehicle, **kwargs):
+    """Add a surrounding vehicle at longitudinal position `s` of a lane, cruising at `speed`."""
+    lane = env.road.network.get_lane(lane_index)
+    vehicle = cls(env.road, lane.position(s, 0.0), lane.heading_at(s), speed, **kwargs)
+    vehicle.target_speed = speed
+    vehicle.enable_lane_change = False
+    if cls is YieldingVehicle:
+        vehicle.destination_lane = kwargs["route"][-1]
+    env.road.vehicles.append(vehicle)
+    return vehicle
+
+
+def place_ego(env, lane_index, s: float) -> None:
+    lane = env.road.network.get_lane(lane_index)
+    ego = env.vehicle
+    ego.position = np.array(lane.position(s, 0.0))
+    ego.heading = lane.heading_at(s)
+    ego.lane_index, ego.lane = lane_index, lane
+    ego.target_lane_index = lane_index
+
+
+def drive(env, choose) -> dict:
+    """Step `env` with the action `choose(env)` until its episode ends; the last step's info."""
+    while True:
+        _, _, terminated, truncated, info = env.step(choose(env))
+        if terminated or truncated:
+            return info
+
+
+def standing_pedestrian(env, crosswalk, along: float) -> Pedestrian:
+    """A pedestrian who stands `along` metres into `crosswalk` (waiting 100 s), on the road."""
+    walker = Pedestrian(env.road, crosswalk, along=along, speed=0.0, forward=True, waits=[100.0])
+    walker.wait = 100.0
+    env.road.pedestrians.append(walker)
+    return walker
+
+
+def run_cli(module: str, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    """``python -m <module> <args>`` in a subprocess, output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout
+    )
