@@ -13,13 +13,10 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import replace
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
 import bida.envs  # noqa: F401
 from bida.envs.convert import scene_world
@@ -30,7 +27,6 @@ from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
 from bida.search import HighwayModel, IntersectionModel, SearchConfig, search
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "search" / "default.yaml"
 SCENARIOS = {
     "highway": ("bida/highway-v0", HighwayConfig, HighwayModel),
     "intersection": ("bida/t-intersection-v0", IntersectionConfig, IntersectionModel),
@@ -85,23 +81,24 @@ def main() -> None:
     print(f"highway-env {args.env}, {vehicles} SVs: {peer * 1e3:.1f} ms per decision step (peer)")
     single = scene_world(env)
     batched = make_world(params, args.batch, seed=1)
-    base = SearchConfig(**OmegaConf.to_container(OmegaConf.load(CONF)))
     overrides = {"simulations": args.simulations, "parallel": args.parallel}
-    base = replace(base, **{key: value for key, value in overrides.items() if value})
-    print(f"search: {base.simulations} simulations, waves of {base.parallel}, dt {base.model_dt} s")
+    config = SearchConfig(**{key: value for key, value in overrides.items() if value})
+    print(
+        f"search: {config.simulations} simulations, waves of {config.parallel}, "
+        f"dt {config.model_dt} s"
+    )
     for method in ("bida", "mcts"):
-        config = replace(base, method=method)
         model = model_class(single, dt=config.model_dt)
         root = model.root(single)
         obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
         spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
         policy, value = Timed(PolicyNet(spec).eval()), Timed(StateValueNet(spec).eval())
-        search(model, root, config, policy, value)  # warm-up
+        search(model, root, config, policy, value, method=method)  # warm-up
         policy.seconds = value.seconds = 0.0
         latencies = []
         for decision in range(args.decisions):
             start = time.perf_counter()
-            search(model, root, config, policy, value, seed=decision)
+            search(model, root, config, policy, value, seed=decision, method=method)
             latencies.append(time.perf_counter() - start)
         p50, p99 = np.percentile(latencies, [50, 99])
         share = (policy.seconds + value.seconds) / sum(latencies)
@@ -112,7 +109,7 @@ def main() -> None:
         roots = model_class(batched, dt=config.model_dt).root(batched)
         policy.seconds = value.seconds = 0.0
         start = time.perf_counter()
-        search(model, roots, config, policy, value)
+        search(model, roots, config, policy, value, method=method)
         seconds = time.perf_counter() - start
         rate = args.batch * config.simulations / seconds
         print(

@@ -1,9 +1,11 @@
 """Hydra configuration: structured schemas for every group, composition, one-line errors.
 
-``conf/`` holds the YAML; the dataclasses below (and the scenario / algorithm configs they build
-on) are the schemas, so an unknown key or a wrong type fails at composition, and each
-``__post_init__`` checks values. :func:`compose` is what scripts and notebooks call;
-:func:`hydra_main` wraps a CLI entry point so that bad input ends with one line naming the key.
+The dataclasses below (and the scenario / algorithm configs they build on) are the schemas and
+hold every default, each documented where it is set; ``conf/`` only selects the groups and
+overrides what a preset changes. An unknown key, a wrong type or a value outside a choice's enum
+fails at composition, and each ``__post_init__`` checks values. :func:`compose` is what scripts
+and notebooks call; :func:`hydra_main` wraps a CLI entry point so that bad input ends with one
+line naming the key.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import functools
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum, auto
 from typing import Any
 
 import hydra
@@ -32,11 +35,32 @@ from bida.paths import CONF_DIR
 from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
 from bida.search.config import SearchConfig
 
-BACKENDS = ("highway_env", "torch")
-METHODS = ("bida", "mcts", "sac", "rule", "random")
-"""Decision-makers ``bida.evaluate`` can run (``method=``): the search with the trained networks,
-plain MCTS, the trained policy alone (greedy), the rule-based driver, uniform random."""
-NEEDS_CHECKPOINT = ("bida", "sac")
+
+class Method(StrEnum):
+    """The decision-makers ``bida.evaluate`` runs (``method=``)."""
+
+    bida = auto()
+    """the tree search with the trained networks (PUCT, prior, value network)"""
+    mcts = auto()
+    """plain MCTS (UCB1, random rollouts)"""
+    sac = auto()
+    """the trained policy alone, greedy"""
+    rule = auto()
+    """the rule-based driver (MOBIL on the highway, IDM + gap acceptance at the T)"""
+    random = auto()
+    """uniformly random meta-actions"""
+
+
+NEEDS_CHECKPOINT = (Method.bida, Method.sac)
+
+
+class Backend(StrEnum):
+    """What simulates a scenario."""
+
+    highway_env = auto()
+    """highway-env itself, one scene per environment"""
+    torch = auto()
+    """the batched torch world"""
 
 
 @dataclass
@@ -44,45 +68,41 @@ class EnvIdentity:
     """Which scenario, simulated by which backend."""
 
     name: str = MISSING
-    backend: str = "highway_env"
+    """the scenario (each schema sets its own)"""
+    backend: Backend = Backend.highway_env
+    """what simulates it: highway-env or the batched torch world"""
 
 
 @dataclass
 class HighwayEnvConfig(HighwayConfig, EnvIdentity):
-    name: str = "highway"
+    """``env=highway``: the highway scenario's keys and its identity."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        _check_backend(self.backend)
+    name: str = "highway"
+    """the scenario"""
 
 
 @dataclass
 class IntersectionEnvConfig(IntersectionConfig, EnvIdentity):
+    """``env=intersection``: the T-intersection scenario's keys and its identity."""
+
     name: str = "intersection"
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        _check_backend(self.backend)
-
-
-def _check_backend(backend: str) -> None:
-    require(
-        backend in BACKENDS, "backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}"
-    )
+    """the scenario"""
 
 
 @dataclass
 class EvalConfig:
-    """Test episodes: how many, the seed of the first (episode i uses seed + i), and whether on
-    highway-env the ego is driven by the lattice planner + MPC (``closed_loop``) or by
-    highway-env's own controllers; with ``resume`` the episodes a killed run in the same run dir
-    finished are kept, not run again."""
+    """The test episodes of ``bida.evaluate``."""
 
     episodes: int = 20
+    """test episodes to run"""
     seed: int = 0
+    """seed of the first episode (episode i uses seed + i)"""
     closed_loop: bool = True
+    """highway_env: the ego is driven by the planner + MPC (false: highway-env's controllers)"""
     resume: bool = True
+    """keep the episodes a killed run in the same run dir finished (highway_env)"""
     progress: bool = True
+    """show a progress bar over the episodes"""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
@@ -90,10 +110,12 @@ class EvalConfig:
 
 @dataclass
 class RecordConfig:
-    """Rerun recordings of the first `episodes` test episodes (highway-env backend)."""
+    """Rerun recordings (highway_env backend): ``<run dir>/recordings/*.rrd``."""
 
     enabled: bool = False
+    """record the test episodes"""
     episodes: int = 1
+    """the first this many episodes"""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 0, "episodes", f"must be >= 0, got {self.episodes}")
@@ -101,18 +123,32 @@ class RecordConfig:
 
 @dataclass
 class Config:
+    """bida's root config: the groups (``algo``, ``env``, ...) and the evaluation's choices."""
+
     algo: Any = MISSING
+    """the algorithm (``algo=sac|ppo|trpo``)"""
     env: Any = MISSING
+    """the scenario (``env=highway|intersection``)"""
     reward: RewardConfig = field(default_factory=RewardConfig)
+    """the reward's weights and constants"""
     seed: int = 0
-    method: str = "rule"
+    """seed of a training run (networks, exploration, environments)"""
+    method: Method = Method.rule
+    """the decision-maker bida.evaluate runs"""
     checkpoint: str | None = None
+    """training run dir whose networks method=bida / sac use"""
     eval: EvalConfig = field(default_factory=EvalConfig)
+    """the test episodes"""
     record: RecordConfig = field(default_factory=RecordConfig)
+    """recordings of test episodes"""
     rule: RuleConfig = field(default_factory=RuleConfig)
+    """the rule-based drivers"""
     train: TrainConfig = field(default_factory=TrainConfig)
+    """the training run"""
     search: SearchConfig = field(default_factory=SearchConfig)
+    """the tree search of method=bida / mcts"""
     motion: MotionConfig = field(default_factory=MotionConfig)
+    """the lower level: lattice planner and MPC"""
 
 
 SCHEMAS = {
@@ -121,10 +157,17 @@ SCHEMAS = {
     ("algo", "sac_schema"): SACConfig,
     ("algo", "ppo_schema"): PPOConfig,
     ("algo", "trpo_schema"): TRPOConfig,
+    ("reward", "default"): RewardConfig,
+    ("train", "default"): TrainConfig,
+    ("search", "default"): SearchConfig,
+    ("motion", "default"): MotionConfig,
 }
+"""The structured configs Hydra finds by group and name: each option's schema (selected by its
+YAML), and the ``default`` option of the groups whose defaults are their schema's alone."""
 
 
 def register_schemas() -> None:
+    """Put :data:`SCHEMAS` and the root schema into Hydra's config store."""
     store = ConfigStore.instance()
     store.store(name="config_schema", node=Config)
     for (group, name), node in SCHEMAS.items():
@@ -143,11 +186,6 @@ def validate(cfg: DictConfig) -> DictConfig:
             raise error.under(key) from None
         except OmegaConfBaseException as error:
             raise _from_omegaconf(error) from None
-    require(
-        cfg.method in METHODS,
-        "method",
-        f"no method {cfg.method!r} (choose from {', '.join(METHODS)})",
-    )
     require(
         cfg.method not in NEEDS_CHECKPOINT or bool(cfg.checkpoint),
         "checkpoint",

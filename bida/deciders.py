@@ -102,8 +102,8 @@ class _Search:
     """The search's configuration and networks (``bida`` only) for one evaluation."""
 
     def __init__(self, cfg: DictConfig) -> None:
-        fields = {**OmegaConf.to_container(cfg.search), "method": cfg.method}
-        self.config = SearchConfig(**fields)
+        self.config = SearchConfig(**OmegaConf.to_container(cfg.search))
+        self.method = cfg.method
         self.prior = self.value = None
         if cfg.method == "bida":
             self.prior, self.value = load_agent(cfg.checkpoint)
@@ -115,7 +115,8 @@ class _Search:
         """One search from every scene of `world`; the seed differs per decision and scene."""
         seeds = self.seed + self.decisions * world.batch + torch.arange(world.batch)
         self.decisions += 1
-        self.last = search(model, model.root(world), self.config, self.prior, self.value, seeds)
+        root = model.root(world)
+        self.last = search(model, root, self.config, self.prior, self.value, seeds, self.method)
         return self.last.action
 
 

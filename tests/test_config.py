@@ -6,7 +6,7 @@ import pytest
 
 from bida.config import compose
 from bida.errors import ConfigError
-from tests.conftest import run_cli
+from tests.helpers import run_cli
 
 
 def test_compose_matches_the_cli_defaults():
@@ -33,6 +33,13 @@ def test_compose_matches_the_cli_defaults():
         (["reward.safety=-1"], "reward.safety"),
         (["algo.lr=0"], "algo.lr"),
         (["method=nope"], "method"),
+        (["env.backend=gpu"], "env.backend"),
+        (["env.sv_model=nope"], "env.sv_model"),
+        (["env=intersection", "env.sv_model=idm_mobil"], "env.sv_model"),
+        (["search.decision=best"], "search.decision"),
+        (["search.method=mcts"], "search.method"),
+        (["motion.mpc.solver=nope"], "motion.mpc.solver"),
+        (["algo=trpo", "algo.gae_lambda=2"], "algo.gae_lambda"),
         (["env.policy_frequency=3"], "env.policy_frequency"),
     ],
 )

@@ -12,7 +12,7 @@ import pytest
 
 from bida.config import compose
 from bida.plot.decision import draw_decision
-from bida.recording import record_search_episode
+from bida.recording.episode import record_search_episode
 from bida.view import viewer_command
 
 RERUN = Path(sys.executable).with_name("rerun")

@@ -4,13 +4,13 @@ constant-velocity models of the highway and the T-intersection."""
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
+from bida.config import compose
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.observation import FEATURES
 from bida.envs.world import intersection as junction
@@ -20,8 +20,6 @@ from bida.errors import ConfigError
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.networks import NetworkSpec
 from bida.search import HighwayModel, IntersectionModel, Root, SearchConfig, Step, search
-
-CONF = Path(__file__).resolve().parents[1] / "conf" / "search" / "default.yaml"
 
 
 class TableMDP:
@@ -87,10 +85,8 @@ def test_root_q_converges_to_the_optimal_values(method, parallel):
     best = int(truth.argmax())
     errors = []
     for budget in (100, 1000, 2000):
-        config = SearchConfig(
-            method=method, simulations=budget, parallel=parallel, max_depth=3, gamma=gamma
-        )
-        result = search(mdp, mdp.root([0]), config, uniform_prior(3), zero_value)
+        config = SearchConfig(simulations=budget, parallel=parallel, max_depth=3, gamma=gamma)
+        result = search(mdp, mdp.root([0]), config, uniform_prior(3), zero_value, method=method)
         q, visited = result.tree.q[0, 0], result.tree.child_visits[0, 0] > 0
         assert (q[visited] <= truth[visited] + 1e-9).all()
         errors.append(float(truth[best] - q[best]))
@@ -146,12 +142,12 @@ def test_a_wave_spreads_its_walkers_by_virtual_visits_within_the_budget(method):
     """One wave of as many walkers as actions from a fresh root tries every action once; a
     budget that is no multiple of the wave is still spent exactly."""
     mdp = tree_mdp(actions=4, depth=3)
-    first = SearchConfig(method=method, simulations=4, parallel=4, max_depth=3)
-    tree = search(mdp, mdp.root([0]), first, uniform_prior(4), zero_value).tree
+    first = SearchConfig(simulations=4, parallel=4, max_depth=3)
+    tree = search(mdp, mdp.root([0]), first, uniform_prior(4), zero_value, method=method).tree
     assert torch.equal(tree.child_visits[0, 0], torch.ones(4, dtype=tree.child_visits.dtype))
     assert int(tree.n_nodes[0]) == 5
     config = replace(first, simulations=23, parallel=5)
-    tree = search(mdp, mdp.root([0]), config, uniform_prior(4), zero_value).tree
+    tree = search(mdp, mdp.root([0]), config, uniform_prior(4), zero_value, method=method).tree
     assert float(tree.child_visits[0, 0].sum()) == 23
     size = int(tree.n_nodes[0])
     assert size <= 24 and (tree.parent[0, 1:size] >= 0).all()
@@ -282,14 +278,14 @@ def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(met
     action whose return is the lowest, as it collides), and closed loop in the world (the
     vehicle has priority and keeps going) the ego does not collide in the next 3 s."""
     world = junction_scene(sv_x=-30.0)
-    config = replace(SearchConfig(), method=method, rollout_horizon=2)
+    config = SearchConfig(rollout_horizon=2)
     model = IntersectionModel(world, dt=config.model_dt)
     prior, value = nets(model, model.root(world))
-    first = search(model, model.root(world), config, prior, value)
+    first = search(model, model.root(world), config, prior, value, method=method)
     assert int(first.action) != junction.FASTER
     assert int(first.tree.q[0, 0].argmin()) == junction.FASTER
     for decision in range(6):
-        action = search(model, model.root(world), config, prior, value, seed=decision).action
+        action = search(model, model.root(world), config, prior, value, decision, method).action
         out = world.step(action)
         assert not bool(out["crashed"][0]), f"collision at decision {decision}"
 
@@ -299,13 +295,13 @@ def test_batched_search_equals_single_root_searches(method):
     params = HighwayConfig(vehicles_count=6)
     world = HighwayWorld(params, batch=3, seed=1)
     model = HighwayModel(world, dt=0.125)
-    config = SearchConfig(method=method, simulations=25, parallel=4, max_depth=4, rollout_horizon=2)
+    config = SearchConfig(simulations=25, parallel=4, max_depth=4, rollout_horizon=2)
     root = model.root(world)
     prior, value = nets(model, root)
     seeds = torch.tensor([11, 12, 13])
-    batched = search(model, root, config, prior, value, seed=seeds)
+    batched = search(model, root, config, prior, value, seed=seeds, method=method)
     for i in range(3):
-        single = search(model, model.root(world, i), config, prior, value, seed=seeds[i : i + 1])
+        single = search(model, model.root(world, i), config, prior, value, seeds[i : i + 1], method)
         assert torch.equal(single.action, batched.action[i : i + 1])
         for key in ("parent", "action", "child_visits", "n_nodes"):
             assert torch.equal(getattr(single.tree, key)[0], getattr(batched.tree, key)[i]), key
@@ -338,13 +334,13 @@ def test_a_standing_leader_makes_both_searches_change_right_or_brake(method):
     rollouts. The first decision avoids the leader, and closed loop in the world (IDM
     traffic) the ego does not collide in the 2 s it would take to reach it."""
     params, world = blocked_scene()
-    config = replace(SearchConfig(), method=method, simulations=40, rollout_horizon=2)
+    config = SearchConfig(simulations=40, rollout_horizon=2)
     model = HighwayModel(world, dt=config.model_dt)
     prior, value = nets(model, model.root(world))
-    first = search(model, model.root(world), config, prior, value).action
+    first = search(model, model.root(world), config, prior, value, method=method).action
     assert int(first) in (LANE_RIGHT, SLOWER)
     for decision in range(4):
-        action = search(model, model.root(world), config, prior, value, seed=decision).action
+        action = search(model, model.root(world), config, prior, value, decision, method).action
         out = world.step(action)
         assert not bool(out["crashed"][0]), f"collision at decision {decision}"
 
@@ -366,15 +362,14 @@ def test_export_holds_one_decision_tree():
     assert torch.allclose(tree["prior"][:, 0].sum(-1), torch.ones(2))
 
 
-def test_config_file_builds_the_dataclass_and_bad_values_name_their_key():
-    cfg = SearchConfig(**OmegaConf.to_container(OmegaConf.load(CONF)))
-    assert cfg == SearchConfig()
+def test_the_composed_config_builds_the_dataclass_and_bad_values_name_their_key():
+    assert OmegaConf.to_object(compose().search) == SearchConfig()
     with pytest.raises(ConfigError, match="simulations"):
         SearchConfig(simulations=0)
     with pytest.raises(ConfigError, match="parallel"):
         SearchConfig(parallel=0)
-    with pytest.raises(ConfigError, match="decision"):
-        SearchConfig(decision="best")
+    with pytest.raises(ConfigError, match="search.decision"):
+        compose(["search.decision=best"])
     world = HighwayWorld(HighwayConfig(vehicles_count=1), batch=1)
     with pytest.raises(ConfigError, match="model_dt"):
         HighwayModel(world, dt=0.3)

@@ -28,15 +28,23 @@ from bida.errors import require
 
 @dataclass
 class RuleConfig:
-    """Thresholds of the rule-based drivers (``rule.*`` in the config)."""
+    """Thresholds of the rule-based drivers (``rule.*`` in the config): MOBIL on the highway,
+    IDM + gap acceptance at the T."""
 
     brake_below: float = -0.5
+    """IDM acceleration below which the driver picks SLOWER [m/s^2]"""
     accelerate_above: float = 0.5
+    """IDM acceleration above which the driver picks FASTER [m/s^2]"""
     critical_gap_s: float = 5.0
+    """T: accepted time gap to the conflict point [s]"""
     conflict_range: float = 80.0
+    """T: vehicles farther than this are ignored [m]"""
     stop_margin: float = 1.0
+    """T: wait this far before the side road's crosswalk [m]"""
     max_braking_imposed: float | None = None
+    """highway: MOBIL's b_safe [m/s^2]; null = highway-env's value"""
     direct: bool = False
+    """true: highway-env's IDM / MOBIL drive the ego itself (no meta-actions)"""
 
     def __post_init__(self) -> None:
         require(

@@ -1,16 +1,16 @@
-"""Schemas of the lower level (``conf/motion/default.yaml``): lattice planner, MPC, closed loop."""
+"""Schemas of the lower level (paper Sec. III-A.3): a Frenet lattice planner at each decision,
+a kinematic-bicycle MPC (CasADi) at every simulation step; each default is set here."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, ClassVar
+from enum import StrEnum, auto
+from typing import Any
 
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from bida.errors import ConfigError, require
-from bida.paths import CONF_DIR
 
 
 def _positive(values: list[float], key: str) -> None:
@@ -23,32 +23,59 @@ class LatticeConfig:
     """Frenet lattice: which end states are sampled, the limits they must keep, their cost."""
 
     dt: float = 0.1
+    """time step of the planned trajectories [s]"""
     path_spacing: float = 0.5
+    """reference paths (lane centrelines) are sampled this often [m]"""
     end_times: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0])
+    """sampled manoeuvre durations [s]; the horizon is the longest"""
     lateral_offsets: list[float] = field(default_factory=lambda: [-0.25, 0.0, 0.25])
+    """sampled end offsets around the target lane's centre [m]"""
     speed_offsets: list[float] = field(default_factory=lambda: [-2.0, 0.0, 2.0])
+    """sampled end speeds around the target speed [m/s]"""
     max_speed: float = 36.0
+    """reject faster plans [m/s]"""
     speed_reach: float = 0.6
+    """end speeds are clipped to v0 + speed_reach * accel_limits * T"""
     accel_limits: list[float] = field(default_factory=lambda: [-6.0, 3.0])
+    """reject plans outside these tangential accelerations [m/s^2]"""
     max_curvature: float = 0.12
+    """reject plans curving more [1/m] (MPC steering bound: ~0.13)"""
     max_lateral_accel: float = 5.0
+    """reject plans with more lateral acceleration [m/s^2]"""
     curve_lateral_accel: float = 3.0
+    """the target speed is capped to take curves ahead with this [m/s^2]"""
     low_speed: float = 1.0
+    """below this [m/s] curvature is not checked, heading follows the path"""
     safety_margin: float = 0.5
+    """reject plans closer than this to a predicted road user [m]"""
     stop_margin: float = 0.5
+    """at target speed 0 the ego's front stops this far before a stop line [m]"""
     stop_offsets: list[float] = field(default_factory=lambda: [0.0, 1.0, 2.0])
+    """sampled stopping points this much further back [m]"""
     braking_decels: list[float] = field(default_factory=lambda: [-2.0, -4.0, -6.0])
+    """emergency stops tried when no plan passes [m/s^2]"""
     circles: int = 3
+    """covering circles per road user for the clearance"""
     ignore_followers: bool = True
+    """users right behind the ego in its lane keep their own distance"""
     replan_tolerance: float = 0.5
+    """replan from the previous plan while the ego is this close to it [m]"""
     w_lateral_jerk: float = 1.0
+    """cost: integral of squared lateral jerk"""
     w_longitudinal_jerk: float = 0.03
+    """cost: integral of squared longitudinal jerk (a speed step is reached in 1-2 s)"""
     w_time: float = 10.0
+    """cost per second of manoeuvre"""
     w_lateral_offset: float = 200.0
+    """cost per squared metre off the target lane's centre (settle on it)"""
     w_speed: float = 20.0
+    """cost per squared m/s off the target speed (reach the meta-action's)"""
     w_proximity: float = 5.0
+    """cost of proximity: integral of exp(-clearance / proximity_scale)"""
     w_stop_gap: float = 2.0
+    """cost per squared metre a stop ends short of its stop line's margin"""
     proximity_scale: float = 2.0
+    """length scale of the proximity cost [m]"""
 
     def __post_init__(self) -> None:
         require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
@@ -95,32 +122,79 @@ class LatticeConfig:
         return max(self.end_times)
 
 
+class Solver(StrEnum):
+    """The CasADi ``nlpsol`` plugin the MPC solves with."""
+
+    sqpmethod = auto()
+    """SQP with qrqp QPs"""
+    ipopt = auto()
+    """interior point"""
+
+
+def _solver_options() -> dict[str, Any]:
+    """``casadi.nlpsol`` options of each solver: quiet, failures left to the fallback."""
+    return {
+        "sqpmethod": {
+            "qpsol": "qrqp",
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "print_time": False,
+            "error_on_fail": False,
+        },
+        "ipopt": {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt": {"print_level": 0, "sb": "yes"},
+        },
+    }
+
+
 @dataclass
 class MPCConfig:
     """Kinematic-bicycle MPC: horizon, weights, bounds, solver, fallback."""
 
     horizon: int = 20
+    """prediction horizon N [steps]"""
     dt: float = 0.1
+    """time step [s]"""
     substeps: int = 2
+    """Euler steps per MPC step (dt / substeps = the simulator's 0.05 s)"""
     w_lateral: float = 20.0
+    """cost per squared metre of lateral error to the reference"""
     w_longitudinal: float = 1.0
+    """cost per squared metre of longitudinal error"""
     w_heading: float = 10.0
+    """cost per squared radian of heading error"""
     w_speed: float = 1.0
+    """cost per squared m/s of speed error"""
     w_accel: float = 0.05
+    """cost per squared m/s^2 of acceleration"""
     w_steering: float = 1.0
+    """cost per squared radian of steering"""
     w_accel_rate: float = 0.5
+    """cost per squared change of acceleration between steps"""
     w_steering_rate: float = 20.0
+    """cost per squared change of steering between steps"""
     terminal_factor: float = 2.0
+    """the last step's tracking terms count this much more"""
     accel_limits: list[float] = field(default_factory=lambda: [-6.0, 3.0])
+    """acceleration bounds [m/s^2] (the scenario's ego_accel_limits)"""
     max_steering: float = 0.6
+    """steering bound [rad]"""
     max_steering_rate: float = 1.0
+    """steering rate bound [rad/s]"""
     max_speed: float = 40.0
-    solver: str = "sqpmethod"
+    """speed bound [m/s] (highway-env's Vehicle.MAX_SPEED)"""
+    solver: Solver = Solver.sqpmethod
+    """sqpmethod (SQP with qrqp QPs) or ipopt"""
     max_iter: int = 10
-    solver_options: dict[str, Any] = field(default_factory=dict)
+    """SQP / IPOPT iterations per call"""
+    solver_options: dict[str, Any] = field(default_factory=_solver_options)
+    """casadi.nlpsol options of each solver, by its name"""
     fallback_decel: float = -4.0
-
-    SOLVERS: ClassVar[tuple[str, ...]] = ("sqpmethod", "ipopt")
+    """on solver failure: brake with this along the current lane [m/s^2]"""
 
     def __post_init__(self) -> None:
         require(self.horizon >= 1, "horizon", f"must be >= 1, got {self.horizon}")
@@ -136,11 +210,6 @@ class MPCConfig:
         require(0 < self.max_steering < 1.5, "max_steering", "must lie in (0, 1.5) rad")
         require(self.max_steering_rate > 0, "max_steering_rate", "must be > 0")
         require(self.max_speed > 0, "max_speed", "must be > 0")
-        require(
-            self.solver in self.SOLVERS,
-            "solver",
-            f"must be one of {', '.join(self.SOLVERS)}, got {self.solver!r}",
-        )
         require(self.max_iter >= 0, "max_iter", f"must be >= 0, got {self.max_iter}")
         require(
             self.accel_limits[0] <= self.fallback_decel < 0,
@@ -157,12 +226,11 @@ class MotionConfig:
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
 
-def load_motion_config(path: Path | None = None, **overrides: Any) -> MotionConfig:
-    """``conf/motion/default.yaml`` (or `path`) as a validated :class:`MotionConfig`;
-    `overrides` are nested mappings, e.g. ``mpc={"max_iter": 0}``. Errors name the key."""
-    source = OmegaConf.load(path or CONF_DIR / "motion" / "default.yaml")
+def load_motion_config(**overrides: Any) -> MotionConfig:
+    """The default :class:`MotionConfig` with `overrides` (nested mappings, e.g.
+    ``mpc={"max_iter": 0}``), validated; errors name the key."""
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(MotionConfig), source, overrides)
+        merged = OmegaConf.merge(OmegaConf.structured(MotionConfig), overrides)
         return OmegaConf.to_object(merged)
     except OmegaConfBaseException as error:
         raise ConfigError(str(error.full_key or "?"), str(error.msg).splitlines()[0]) from None

@@ -1,4 +1,5 @@
-"""Hyper-parameters of the three actor-critic algorithms (``conf/algo/*.yaml``)."""
+"""Hyper-parameters of the three actor-critic algorithms (``algo=sac|ppo|trpo``) and of the
+training run; each default is set here."""
 
 from __future__ import annotations
 
@@ -9,18 +10,20 @@ from bida.errors import require
 
 @dataclass
 class AlgoConfig:
-    """What every algorithm has: networks, optimiser, batch size of collection.
-
-    `random_frames`: environment steps with uniformly random actions before learning starts;
-    only the off-policy SAC uses them (PPO and TRPO learn from their own policy's actions).
-    """
+    """What every algorithm has: networks, optimiser, batch size of collection."""
 
     name: str = "sac"
+    """the algorithm (each schema sets its own)"""
     hidden_sizes: list[int] = field(default_factory=lambda: [256, 256])
+    """hidden layers of the actor and critic networks"""
     lr: float = 3e-4
+    """Adam learning rate"""
     gamma: float = 0.99
+    """discount"""
     frames_per_batch: int = 1024
+    """environment steps collected per update round"""
     random_frames: int = 0
+    """environment steps with uniformly random actions before learning starts (SAC only)"""
 
     def __post_init__(self) -> None:
         require(all(h > 0 for h in self.hidden_sizes), "hidden_sizes", "must be positive")
@@ -32,22 +35,30 @@ class AlgoConfig:
 
 @dataclass
 class SACConfig(AlgoConfig):
-    """Discrete SAC (TorchRL ``DiscreteSACLoss``), after TorchRL's discrete_sac example.
-
-    ``gamma`` 0.95 and ``target_entropy_weight`` 0.5 (instead of 0.99 / 0.2) are what learned
-    the highway here: with the latter the policy's entropy collapsed and its soft value
-    over-estimated (docs/benchmarks.md)."""
+    """Discrete SAC over the meta-actions (TorchRL ``DiscreteSACLoss``), after TorchRL's
+    discrete_sac example; ``gamma`` and ``target_entropy_weight`` are what learned the highway
+    here (docs/benchmarks.md)."""
 
     name: str = "sac"
+    """the algorithm"""
     gamma: float = 0.95
+    """discount; 0.99 let the soft value over-estimate on the highway"""
     batch_size: int = 256
+    """transitions per gradient step, sampled from the replay buffer"""
     buffer_size: int = 100_000
+    """replay buffer capacity [transitions]"""
     tau: float = 0.005
+    """soft update rate of the target critics"""
     target_entropy_weight: float = 0.5
+    """target entropy = 0.5 * log(#actions); 0.2 collapsed the policy"""
     alpha_init: float = 0.2
+    """initial entropy temperature (learned)"""
     random_frames: int = 1000
-    frames_per_batch: int = 8
-    updates_per_frame: float = 1.0
+    """environment steps with uniformly random actions before learning starts"""
+    frames_per_batch: int = 256
+    """collected per update round (32 scenes x 8 steps on the batched world)"""
+    updates_per_frame: float = 0.25
+    """gradient steps per environment step"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -57,37 +68,61 @@ class SACConfig(AlgoConfig):
 
 
 @dataclass
-class PPOConfig(AlgoConfig):
+class OnPolicyConfig(AlgoConfig):
+    """What PPO and TRPO share: GAE advantages on each batch their own policy collected, and
+    minibatch passes over it."""
+
+    gae_lambda: float = 0.95
+    """GAE's lambda: bias (0) against variance (1) of the advantages"""
+    minibatch_size: int = 256
+    """transitions per minibatch of an update pass"""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(0.0 <= self.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]")
+        require(self.minibatch_size > 0, "minibatch_size", "must be > 0")
+
+
+@dataclass
+class PPOConfig(OnPolicyConfig):
     """Clipped PPO with GAE (TorchRL ``ClipPPOLoss``)."""
 
     name: str = "ppo"
+    """the algorithm"""
     epochs: int = 4
-    minibatch_size: int = 256
+    """passes over each collected batch (actor and critic)"""
     clip_epsilon: float = 0.2
-    gae_lambda: float = 0.95
+    """clip range of the probability ratio"""
     entropy_coef: float = 0.01
+    """weight of the entropy bonus in the loss"""
     critic_coef: float = 0.5
+    """weight of the critic's loss"""
     max_grad_norm: float = 0.5
+    """gradients are clipped to this norm"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require(0.0 < self.clip_epsilon < 1.0, "clip_epsilon", "must be in (0, 1)")
-        require(0.0 <= self.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]")
 
 
 @dataclass
-class TRPOConfig(AlgoConfig):
+class TRPOConfig(OnPolicyConfig):
     """TRPO: natural-gradient step by conjugate gradient under a KL limit, line search."""
 
     name: str = "trpo"
+    """the algorithm"""
     max_kl: float = 0.01
+    """KL limit of a policy step"""
     cg_iterations: int = 10
+    """conjugate-gradient iterations for the step direction"""
     cg_damping: float = 0.1
+    """damping added to the Fisher-vector products"""
     line_search_steps: int = 10
+    """backtracking steps tried before the step is rejected"""
     line_search_decay: float = 0.5
-    gae_lambda: float = 0.95
+    """the step shrinks by this at each backtracking step"""
     critic_epochs: int = 5
-    minibatch_size: int = 256
+    """passes over each collected batch for the critic"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -98,7 +133,7 @@ class TRPOConfig(AlgoConfig):
 
 @dataclass
 class TrainConfig:
-    """The training run (``conf/train/*.yaml``).
+    """The training run (``train=default|smoke``).
 
     `steps` counts environment steps (decisions) of experience, the paper's "update steps": SAC
     makes ``updates_per_frame`` gradient steps per environment step, PPO / TRPO one update per
@@ -106,12 +141,19 @@ class TrainConfig:
     """
 
     steps: int = 100_000
+    """the paper's budget: 100 000 update steps (environment steps of experience)"""
     num_envs: int | None = None
+    """environments per collector step; null: world_batch on env.backend=torch, 1 on highway_env"""
     world_batch: int = 32
+    """scenes the batched world steps at once when num_envs is null"""
     checkpoint_every: int = 5_000
+    """steps between atomic checkpoints"""
     resume: bool = False
+    """true: continue from the run dir's last checkpoint"""
     progress: bool = True
+    """progress bar with steps/s and recent episode reward"""
     torch_threads: int = 1
+    """small networks: one thread per run, so seeds can run side by side"""
 
     def __post_init__(self) -> None:
         require(self.steps > 0, "steps", f"must be > 0, got {self.steps}")

@@ -1,38 +1,51 @@
-"""The search's settings (``conf/search/default.yaml`` documents each key), checked on creation."""
+"""The search's settings, each default and its meaning in one place, checked on creation."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from enum import StrEnum, auto
 
 from bida.errors import require
 
 
+class Decision(StrEnum):
+    """How the root's child is chosen after the simulations."""
+
+    visits = auto()
+    """the most visited, ties broken by Q"""
+    q = auto()
+    """the highest Q among the visited"""
+
+
 @dataclass
 class SearchConfig:
-    """Budget, tree shape, selection constants and the decision rule of one search."""
+    """Budget, tree shape, selection constants and the decision rule of one search (paper
+    Sec. II-B, Algorithm 1). Whether it is BIDA's or plain MCTS is the root config's ``method``,
+    which :func:`bida.search.search` takes on its own. A wave deepens each tree by one level at
+    most, so a tree is at most ``simulations / parallel`` deep."""
 
-    method: str = "bida"
     simulations: int = 100
+    """budget: simulations (= new nodes at most) per decision"""
     parallel: int = 16
+    """wave size: simulations per root run at once, spread by virtual visits (1: sequential)"""
     max_depth: int = 8
+    """deepest node, in decisions below the root (0.5 s each at 2 Hz)"""
     c: float = 1.5
+    """eq. 10: weight of the prior-scaled exploration term (bida)"""
     ucb_c: float = 1.414
+    """UCB1's exploration constant (mcts)"""
     gamma: float = 0.95
+    """discount; match the value network's training gamma (SAC's 0.95)"""
     rollout_horizon: int = 4
+    """mcts: random-action decisions simulated after a new leaf (no bootstrap)"""
     normalize_q: bool = True
-    decision: str = "visits"
+    """selection sees Q min-max normalised over the root's tree (MuZero style)"""
+    decision: Decision = Decision.visits
+    """the root's chosen child: visits (most visited, ties by Q) or q (highest Q)"""
     model_dt: float = 0.125
-
-    METHODS: ClassVar[tuple[str, ...]] = ("bida", "mcts")
-    DECISIONS: ClassVar[tuple[str, ...]] = ("visits", "q")
+    """transition model's ego integration step [s]; divides 1 / policy_frequency"""
 
     def __post_init__(self) -> None:
-        require(
-            self.method in self.METHODS,
-            "method",
-            f"must be one of {', '.join(self.METHODS)}, got {self.method!r}",
-        )
         require(self.simulations >= 1, "simulations", f"must be >= 1, got {self.simulations}")
         require(self.parallel >= 1, "parallel", f"must be >= 1, got {self.parallel}")
         require(self.max_depth >= 1, "max_depth", f"must be >= 1, got {self.max_depth}")
@@ -43,10 +56,5 @@ class SearchConfig:
             self.rollout_horizon >= 0,
             "rollout_horizon",
             f"must be >= 0, got {self.rollout_horizon}",
-        )
-        require(
-            self.decision in self.DECISIONS,
-            "decision",
-            f"must be one of {', '.join(self.DECISIONS)}, got {self.decision!r}",
         )
         require(self.model_dt > 0, "model_dt", f"must be > 0, got {self.model_dt}")

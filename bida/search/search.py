@@ -38,9 +38,9 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.search.config import SearchConfig
+from bida.search.config import Decision, SearchConfig
 from bida.search.models import Root, TransitionModel
-from bida.search.selection import select
+from bida.search.selection import SCORES, select
 from bida.search.tree import NONE, Tree
 
 Prior = Callable[[Tensor], Tensor]
@@ -61,21 +61,25 @@ def search(
     prior: Prior | None = None,
     value: Value | None = None,
     seed: int | Tensor = 0,
+    method: str = "bida",
 ) -> SearchResult:
     """Search from the ``[B]`` roots `root` with `config.simulations` simulations.
 
-    ``bida`` needs `prior` and `value`; ``mcts`` uses neither. `seed` (one per root ``[B]``, or
-    an int for root 0 with the next ints for the others) drives the rollouts' random actions
-    per root, so a batched search equals the single-root searches with the same seeds.
+    `method` is ``bida`` (PUCT with `prior`, leaves valued by `value`) or ``mcts`` (UCB1, random
+    rollouts; it uses neither network). `seed` (one per root ``[B]``, or an int for root 0 with
+    the next ints for the others) drives the rollouts' random actions per root, so a batched
+    search equals the single-root searches with the same seeds.
     """
-    if config.method == "bida" and (prior is None or value is None):
+    if method not in SCORES:
+        raise ValueError(f"no search method {method!r} (choose from {', '.join(SCORES)})")
+    if method == "bida" and (prior is None or value is None):
         raise ValueError("method 'bida' needs a prior (policy) and a value function")
     with torch.inference_mode():
         state = root.state
         tree = Tree.empty(state, config.simulations + 1, model.n_actions, _float(state))
         seeds = _seeds(seed, tree.batch_size[0], state)
-        run = _Run(model, config, prior, value, tree, root.context, seeds)
-        if config.method == "bida":
+        run = _Run(model, config, method, prior, value, tree, root.context, seeds)
+        if method == "bida":
             observation = model.observe(root.context, state[:, None])
             tree.prior[:, 0] = prior(observation)[:, 0].to(tree.prior.dtype)
             tree.value[:, 0] = value(observation)[:, 0].to(tree.value.dtype)
@@ -88,11 +92,11 @@ def search(
     return SearchResult(action, tree)
 
 
-def decide(tree: Tree, rule: str) -> Tensor:
+def decide(tree: Tree, rule: Decision) -> Tensor:
     """The root's chosen action ``[B]`` under `rule` (``visits`` or ``q``)."""
     visits, q = tree.child_visits[:, 0], tree.q[:, 0]
     low = torch.full_like(q, float("-inf"))
-    if rule == "visits":
+    if rule == Decision.visits:
         most = visits == visits.amax(-1, keepdim=True)
         return torch.where(most, q, low).argmax(-1)
     return torch.where(visits > 0, q, low).argmax(-1)
@@ -100,12 +104,13 @@ def decide(tree: Tree, rule: str) -> Tensor:
 
 @dataclass
 class _Run:
-    """One search in progress: the model, networks and settings, and the tree's tensors held
-    directly (updated in place; the node states as their leaves) so that the loops skip the
-    tensorclass's and TensorDict's lookups."""
+    """One search in progress: the model, settings, method and networks, and the tree's
+    tensors held directly (updated in place; the node states as their leaves) so that the loops
+    skip the tensorclass's and TensorDict's lookups."""
 
     model: TransitionModel
     config: SearchConfig
+    method: str
     prior: Prior | None
     value: Value | None
     tree: Tree
@@ -118,7 +123,7 @@ class _Run:
         states = self.tree.states
         self.states = {key: states.get(key) for key in states.keys(True, True)}
         self.rows = torch.arange(self.tree.batch_size[0], device=device)[:, None]
-        self.c = self.config.c if self.config.method == "bida" else self.config.ucb_c
+        self.c = self.config.c if self.method == "bida" else self.config.ucb_c
         depth = torch.arange(self.config.max_depth, device=device)
         lag = (depth[None, :] - depth[:, None]).to(self.t["q"].dtype)
         self.discounts = torch.where(lag >= 0, self.config.gamma**lag, torch.zeros_like(lag))
@@ -128,7 +133,7 @@ class _Run:
     def wave(self, done: int, width: int) -> None:
         """`width` simulations on every root, `done` of them run before: select, expand,
         evaluate, back up."""
-        t, rows, config = self.t, self.rows, self.config
+        t, rows = self.t, self.rows
         nodes, actions, length = self._select(done, width)
         last = (length - 1)[..., None]
         node, action = nodes.gather(-1, last)[..., 0], actions.gather(-1, last)[..., 0]
@@ -152,7 +157,7 @@ class _Run:
         t["level"][rows, slot] = length
         t["reward"][rows, slot] = step.reward.to(t["reward"].dtype)
         t["terminal"][rows, slot] = step.terminal
-        if config.method == "bida":
+        if self.method == "bida":
             t["prior"][rows, slot] = self.prior(step.observation).to(t["prior"].dtype)
             leaf_value = self.value(step.observation)
         else:
@@ -192,7 +197,7 @@ class _Run:
                 slots = _most(count, width)
             if scale is not None:
                 edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
-            chosen = select(config.method, edge_q, n, p, self.c, rank, count, slots)
+            chosen = select(self.method, edge_q, n, p, self.c, rank, count, slots)
             action = torch.where(active, chosen.view_as(action), action)
             path_nodes.append(node)
             path_actions.append(action)

@@ -1,5 +1,3 @@
+# algo=ppo: clipped PPO with GAE (bida.rl.configs.PPOConfig).
 defaults:
   - ppo_schema
-  - _self_
-
-name: ppo

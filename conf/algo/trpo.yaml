@@ -1,5 +1,3 @@
+# algo=trpo: TRPO with GAE (bida.rl.configs.TRPOConfig).
 defaults:
   - trpo_schema
-  - _self_
-
-name: trpo

@@ -4,9 +4,7 @@ train:
   steps: 300
   num_envs: 1
   checkpoint_every: 100
-  resume: false
   progress: false
-  torch_threads: 1
 algo:
   hidden_sizes: [32, 32]
   frames_per_batch: 50

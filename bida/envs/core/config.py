@@ -1,10 +1,11 @@
 """The scenario schemas (paper Table I): one typed, validated config per scenario, shared by
-the highway-env scenarios and the batched worlds."""
+the highway-env scenarios and the batched worlds; each default is set and documented here."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from enum import StrEnum, auto
+from typing import Any
 
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
@@ -14,32 +15,57 @@ from bida.envs.core.units import KMH
 from bida.errors import ConfigError, require
 
 
+class SVModel(StrEnum):
+    """How the surrounding vehicles (SVs) drive."""
+
+    idm_mobil = auto()
+    """IDM along the lane, MOBIL lane changes"""
+    idm = auto()
+    """IDM only, no lane changes"""
+
+
 @dataclass
 class ScenarioConfig:
-    """Keys common to both scenarios (see ``conf/env/*.yaml`` for what each one means)."""
+    """Keys common to both scenarios (paper Table I); the defaults are the highway's."""
 
     vehicles_count: int = 20
+    """surrounding vehicles: 10 / 20 / 30"""
     lanes: int = 5
+    """number of lanes"""
     lane_width: float = 3.5
+    """lane width [m]"""
     speed_limit_kmh: float = 120.0
+    """road speed limit"""
     sv_speed_kmh: list[float] = field(default_factory=lambda: [80.0, 120.0])
-    sv_model: str = "idm_mobil"
+    """SV desired speeds, uniform"""
+    sv_model: SVModel = SVModel.idm_mobil
+    """SV behaviour: IDM + MOBIL lane changes (idm: no lane changes)"""
     simulation_frequency: int = 20
+    """simulation steps per second [Hz]"""
     policy_frequency: int = 2
+    """decisions per second"""
     duration: float = 20.0
+    """episode time limit [s]"""
     ego_speed_kmh: float = 100.0
+    """the ego's initial speed"""
     ego_target_speeds_kmh: list[float] = field(
         default_factory=lambda: [60.0, 75.0, 90.0, 105.0, 120.0]
     )
+    """the ego's FASTER / SLOWER steps"""
     ego_accel_limits: list[float] = field(default_factory=lambda: [-6.0, 3.0])
+    """the ego's acceleration bounds [m/s^2]"""
     sensing_range: float = 100.0
+    """the ego observes road users up to this far [m]"""
     observed_objects: int = 10
+    """K nearest road users in the observation"""
     interaction_radius: float = 60.0
+    """SVs farther than this cannot be braking because of the ego [m]"""
     invasive_decel: float = -2.0
+    """an invasive action: an SV braking below this because of the ego [m/s^2]"""
     spawn_gap: float = 15.0
+    """at reset, two vehicles in a lane are at least this far apart [m] (see spawn_headway)"""
     reward: RewardConfig = field(default_factory=RewardConfig)
-
-    SV_MODELS: ClassVar[tuple[str, ...]] = ("idm_mobil", "idm")
+    """the reward's weights and constants"""
 
     def __post_init__(self) -> None:
         require(
@@ -53,11 +79,6 @@ class ScenarioConfig:
             0 <= low <= high <= self.speed_limit_kmh,
             "sv_speed_kmh",
             f"must satisfy 0 <= low <= high <= speed_limit_kmh, got {list(self.sv_speed_kmh)}",
-        )
-        require(
-            self.sv_model in self.SV_MODELS,
-            "sv_model",
-            f"must be one of {', '.join(self.SV_MODELS)}, got {self.sv_model!r}",
         )
         require(self.simulation_frequency > 0, "simulation_frequency", "must be > 0")
         require(
@@ -101,15 +122,23 @@ def build_config(cls: type[ScenarioConfig], mapping: dict[str, Any]) -> Scenario
 
 @dataclass
 class HighwayConfig(ScenarioConfig):
-    """Highway keys; Table I values by default (``conf/env/highway.yaml`` documents each)."""
+    """Multi-lane highway (paper Table I); ``gym.make("bida/highway-v0", config={...})`` takes
+    these keys."""
 
     road_length: float = 2000.0
+    """road length [m]"""
     ego_start: float = 300.0
+    """ego's initial position along the road [m]"""
     spawn_window: list[float] = field(default_factory=lambda: [-80.0, 200.0])
+    """SVs are placed this far behind / ahead of the ego [m]"""
     target_lane_distance: list[int] = field(default_factory=lambda: [1, 2])
+    """the target lane is this many lanes away (drawn uniformly)"""
     settle_lateral: float = 0.3
+    """settled: within this of the target lane's centre [m] (and settle_heading)"""
     settle_heading: float = 0.05
+    """settled: within this of the target lane's heading [rad] (and settle_lateral)"""
     spawn_headway: float = 1.0
+    """at reset, lane neighbours are spawn_gap + this * speed apart [s]; the window may grow"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -129,46 +158,78 @@ class RouteWeights:
     """Relative frequency of each surrounding-vehicle route (see ``TJunction.routes``)."""
 
     eastbound: float = 0.35
+    """straight along the main road, eastwards"""
     westbound: float = 0.35
+    """straight along the main road, westwards"""
     east_right_into_side: float = 0.1
+    """eastbound, turning right into the side road"""
     west_left_into_side: float = 0.1
+    """westbound, turning left into the side road"""
     side_right_out: float = 0.1
+    """out of the side road, turning right (then eastbound)"""
 
 
 @dataclass
 class IntersectionConfig(ScenarioConfig):
-    """T-intersection keys; Table I values by default (``conf/env/intersection.yaml``)."""
+    """Unsignalized T-intersection (paper Table I): the ego turns left from the side road onto
+    the main road, across oncoming traffic and past crossing pedestrians;
+    ``gym.make("bida/t-intersection-v0", config={...})`` takes these keys."""
 
     vehicles_count: int = 8
+    """surrounding vehicles: 6 / 8 / 10"""
     lanes: int = 2
+    """one lane each way on the main road (and on the side road)"""
     speed_limit_kmh: float = 60.0
+    """road speed limit"""
     sv_speed_kmh: list[float] = field(default_factory=lambda: [30.0, 60.0])
-    sv_model: str = "idm"
+    """SV desired speeds, uniform"""
+    sv_model: SVModel = SVModel.idm
+    """SV behaviour: IDM, yielding by lane priority and to pedestrians"""
     duration: float = 30.0
+    """episode time limit [s]"""
     ego_speed_kmh: float = 20.0
+    """the ego's initial speed"""
     ego_target_speeds_kmh: list[float] = field(
         default_factory=lambda: [0.0, 15.0, 30.0, 45.0, 60.0]
     )
+    """the ego's FASTER / SLOWER steps"""
     sensing_range: float = 60.0
+    """the ego observes road users up to this far [m]"""
     corner_radius: float = 6.0
+    """kerb radius; the junction mouths are lane_width + this from its centre [m]"""
     arm_length: float = 200.0
+    """length of each main-road arm [m]"""
     side_length: float = 60.0
+    """length of the side road [m]"""
     ego_start_distance: float = 25.0
+    """the ego starts this far before the junction mouth [m]"""
     exit_distance: float = 20.0
+    """success: this far into the westbound lane past the junction [m]"""
     spawn_range: list[float] = field(default_factory=lambda: [5.0, 120.0])
+    """SVs start this far before the junction at reset [m]"""
     routes: RouteWeights = field(default_factory=RouteWeights)
+    """relative frequency of each SV route"""
     pedestrians_per_crosswalk: int = 1
+    """pedestrians on each crosswalk (across the side road and the main road's west arm)"""
     pedestrian_speed: list[float] = field(default_factory=lambda: [1.0, 1.5])
+    """pedestrians' walking speeds, uniform [m/s]"""
     pedestrian_wait: list[float] = field(default_factory=lambda: [8.0, 25.0])
+    """wait on the kerb before crossing back [s]"""
     crosswalk_width: float = 3.0
+    """crosswalk width [m]"""
     kerb_width: float = 2.0
+    """walkway beyond the carriageway on each side [m]"""
     pedestrian_approach_margin: float = 1.5
-
-    SV_MODELS = ("idm",)
+    """a pedestrian this close to the carriageway, walking to it, occupies the crosswalk [m]"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         require(self.lanes == 2, "lanes", f"the T has one lane each way (2), got {self.lanes}")
+        require(
+            self.sv_model == SVModel.idm,
+            "sv_model",
+            f"the T's vehicles keep their lanes (idm), got {self.sv_model}",
+        )
         near, far = require_pair(self.spawn_range, "spawn_range")
         require(0 <= near < far <= self.arm_length, "spawn_range", "must lie within arm_length")
         slow, fast = require_pair(self.pedestrian_speed, "pedestrian_speed")

@@ -18,19 +18,31 @@ TERMS = ("success", "safety", "comfort", "efficiency", "interaction")
 
 @dataclass
 class RewardConfig:
-    """Weights of eq. 3 and the constants of eq. 4-8 (paper values by default)."""
+    """Weights of eq. 3, R = sum_k w_k R_k, and the constants of eq. 4-8 (the constants are the
+    paper's; the weights are ours, the paper gives none)."""
 
     success: float = 1.0
+    """w_success, the weight of the success term (eq. 4)"""
     safety: float = 0.2
+    """w_safety, the weight of the safety term (eq. 5)"""
     comfort: float = 0.05
+    """w_comfort, the weight of the comfort term (eq. 7)"""
     efficiency: float = 0.1
+    """w_efficiency, the weight of the efficiency term (eq. 6)"""
     interaction: float = 0.05
+    """w_interaction, the weight of the interaction term (eq. 8)"""
     collision_value: float = -10.0
+    """eq. 4, collision"""
     completion_value: float = 10.0
+    """eq. 4, task complete"""
     no_feasible_plan_value: float = -5.0
+    """eq. 4, the planner found no feasible trajectory"""
     safety_distance_scale: float = 0.2
+    """eq. 5: -1 / (1 + 0.2 d_min^2)"""
     comfort_accel_scale: float = 0.5
+    """eq. 7: -0.5 |delta a_x|"""
     comfort_steering_scale: float = 0.2
+    """eq. 7: -0.2 |delta steering|"""
 
     def __post_init__(self) -> None:
         for term in TERMS:

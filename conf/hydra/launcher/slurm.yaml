@@ -6,6 +6,3 @@ defaults:
 timeout_min: 240
 cpus_per_task: 2
 mem_gb: 8
-nodes: 1
-tasks_per_node: 1
-partition: null
