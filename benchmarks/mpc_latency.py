@@ -16,7 +16,7 @@ import time
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
-from bida.motion.__main__ import rule_episodes
+from bida.baselines.rule import rule_episodes
 from bida.motion.closed_loop import LowerLevel
 from bida.motion.config import load_motion_config
 from bida.motion.mpc import MPC

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from enum import Enum
+from typing import TypeVar
+
+E = TypeVar("E", bound=Enum)
+
 
 class ConfigError(ValueError):
     """A configuration value is wrong; `key` is its dotted path (e.g. ``env.vehicles_count``)."""
@@ -20,3 +25,13 @@ def require(condition: bool, key: str, message: str) -> None:
     """Raise a :class:`ConfigError` for `key` unless `condition` holds."""
     if not condition:
         raise ConfigError(key, message)
+
+
+def choice(kind: type[E], value: object, key: str) -> E:
+    """`value` as a member of the enum `kind` (a config built in code is checked as a composed
+    one is); a :class:`ConfigError` for `key` for any other value."""
+    try:
+        return kind(value)
+    except ValueError:
+        allowed = ", ".join(str(member) for member in kind)
+        raise ConfigError(key, f"must be one of {allowed}, got {value!r}") from None

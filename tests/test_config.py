@@ -5,7 +5,10 @@ from __future__ import annotations
 import pytest
 
 from bida.config import compose
+from bida.envs.core.config import HighwayConfig
 from bida.errors import ConfigError
+from bida.motion.config import MPCConfig
+from bida.search.config import Decision, SearchConfig
 from tests.helpers import run_cli
 
 
@@ -71,3 +74,21 @@ def test_slurm_preset_composes_and_hydra_flags_pass_through():
     run = run_cli("bida.train", "hydra/launcher=slurm", "--cfg", "hydra", timeout=120)
     assert run.returncode == 0, run.stderr
     assert "SlurmLauncher" in run.stdout and "cpus_per_task: 2" in run.stdout
+
+
+@pytest.mark.parametrize(
+    ("build", "key"),
+    [
+        (lambda: SearchConfig(decision="best"), "decision"),
+        (lambda: MPCConfig(solver="newton"), "solver"),
+        (lambda: HighwayConfig(sv_model="gipps"), "sv_model"),
+    ],
+)
+def test_choices_are_checked_in_configs_built_in_code(build, key):
+    with pytest.raises(ConfigError) as error:
+        build()
+    assert error.value.key == key
+
+
+def test_a_choice_given_as_a_string_becomes_its_enum():
+    assert SearchConfig(decision="q").decision is Decision.q

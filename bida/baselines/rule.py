@@ -16,9 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from bida.envs.core.registry import scenario_spec
+import gymnasium as gym
+
+from bida.envs.core.registry import register_gym_ids, scenario_spec
 from bida.envs.scenarios.base import Scenario
 from bida.envs.scenarios.traffic import SurroundingVehicle
+from bida.motion.closed_loop import EpisodeTrace, LowerLevel, run_episode
+from bida.motion.config import MotionConfig, load_motion_config
 
 if TYPE_CHECKING:
     from bida.envs.scenarios.highway import HighwayScenario
@@ -196,3 +200,21 @@ def take_over(env: Scenario) -> None:
     ego.target_speed = u.params.speed_limit
     u.road.vehicles[u.road.vehicles.index(old)] = ego
     u.controlled_vehicles = [ego]
+
+
+def rule_episodes(
+    scenario: str,
+    episodes: int,
+    seed: int = 0,
+    config: dict | None = None,
+    motion: MotionConfig | None = None,
+) -> list[EpisodeTrace]:
+    """`episodes` seeded episodes (seed, seed + 1, ...) of the rule-based decision-maker through
+    planner + MPC on scenario ``highway`` or ``intersection`` (scenario `config` overrides)."""
+    register_gym_ids()
+    env = gym.make(scenario_spec(scenario).gym_id, config=config or {})
+    lower = LowerLevel(motion or load_motion_config())
+    driver = RuleDriver()
+    traces = [run_episode(env, driver, lower, seed + i) for i in range(episodes)]
+    env.close()
+    return traces

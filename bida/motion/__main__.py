@@ -3,7 +3,8 @@ planner + MPC.
 
 ``closed-loop --scenario highway --episodes 20`` prints success, collisions, task time and
 tracking error; ``plot [--out docs]`` writes the tracking figures of :mod:`bida.motion.plot`.
-The rule driver lives above the motion layer, so only this entry point imports it.
+The rule driver lives above the motion layer (``bida.baselines.rule.rule_episodes``), so
+only this entry point imports it.
 """
 
 from __future__ import annotations
@@ -11,30 +12,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import gymnasium as gym
-
-from bida.baselines.rule import RuleDriver
-from bida.envs import SCENARIOS
-from bida.motion.closed_loop import EpisodeTrace, LowerLevel, run_episode, summarize
-from bida.motion.config import MotionConfig, load_motion_config
+from bida.baselines.rule import rule_episodes
+from bida.envs.core.registry import SCENARIOS
+from bida.motion.closed_loop import summarize
 from bida.motion.plot import write_tracking_figures
-
-
-def rule_episodes(
-    scenario: str,
-    episodes: int,
-    seed: int = 0,
-    config: dict | None = None,
-    motion: MotionConfig | None = None,
-) -> list[EpisodeTrace]:
-    """`episodes` seeded episodes (seed, seed + 1, ...) of the rule-based decision-maker through
-    planner + MPC on scenario ``highway`` or ``intersection`` (scenario `config` overrides)."""
-    env = gym.make(SCENARIOS[scenario].gym_id, config=config or {})
-    lower = LowerLevel(motion or load_motion_config())
-    driver = RuleDriver()
-    traces = [run_episode(env, driver, lower, seed + i) for i in range(episodes)]
-    env.close()
-    return traces
 
 
 def closed_loop(args: argparse.Namespace) -> None:

@@ -10,7 +10,7 @@ from typing import Any
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from bida.errors import ConfigError, require
+from bida.errors import ConfigError, choice, require
 
 
 def _positive(values: list[float], key: str) -> None:
@@ -197,6 +197,7 @@ class MPCConfig:
     """on solver failure: brake with this along the current lane [m/s^2]"""
 
     def __post_init__(self) -> None:
+        self.solver = choice(Solver, self.solver, "solver")
         require(self.horizon >= 1, "horizon", f"must be >= 1, got {self.horizon}")
         require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         require(self.substeps >= 1, "substeps", "must be >= 1")

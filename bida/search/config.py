@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum, auto
 
-from bida.errors import require
+from bida.errors import choice, require
 
 
 class Decision(StrEnum):
@@ -46,6 +46,7 @@ class SearchConfig:
     """transition model's ego integration step [s]; divides 1 / policy_frequency"""
 
     def __post_init__(self) -> None:
+        self.decision = choice(Decision, self.decision, "decision")
         require(self.simulations >= 1, "simulations", f"must be >= 1, got {self.simulations}")
         require(self.parallel >= 1, "parallel", f"must be >= 1, got {self.parallel}")
         require(self.max_depth >= 1, "max_depth", f"must be >= 1, got {self.max_depth}")

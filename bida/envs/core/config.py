@@ -12,7 +12,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from bida.envs.core.reward import RewardConfig
 from bida.envs.core.units import KMH
-from bida.errors import ConfigError, require
+from bida.errors import ConfigError, choice, require
 
 
 class SVModel(StrEnum):
@@ -68,6 +68,7 @@ class ScenarioConfig:
     """the reward's weights and constants"""
 
     def __post_init__(self) -> None:
+        self.sv_model = choice(SVModel, self.sv_model, "sv_model")
         require(
             self.vehicles_count >= 0, "vehicles_count", f"must be >= 0, got {self.vehicles_count}"
         )
