@@ -94,7 +94,7 @@ def search(
 
 def decide(tree: Tree, rule: Decision) -> Tensor:
     """The root's chosen action ``[B]`` under `rule` (``visits`` or ``q``)."""
-    visits, q = tree.child_visits[:, 0], tree.q[:, 0]
+    visits, q = tree.child_visits[:, 0], tree.child_q[:, 0]
     low = torch.full_like(q, float("-inf"))
     if rule == Decision.visits:
         most = visits == visits.amax(-1, keepdim=True)
@@ -125,7 +125,7 @@ class _Run:
         self.rows = torch.arange(self.tree.batch_size[0], device=device)[:, None]
         self.c = self.config.c if self.method == "bida" else self.config.ucb_c
         depth = torch.arange(self.config.max_depth, device=device)
-        lag = (depth[None, :] - depth[:, None]).to(self.t["q"].dtype)
+        lag = (depth[None, :] - depth[:, None]).to(self.t["child_q"].dtype)
         self.discounts = torch.where(lag >= 0, self.config.gamma**lag, torch.zeros_like(lag))
         self.walkers = torch.arange(self.config.parallel, device=device)
         self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
@@ -139,7 +139,7 @@ class _Run:
         node, action = nodes.gather(-1, last)[..., 0], actions.gather(-1, last)[..., 0]
         child = t["children"][rows, node, action]
         unexpanded = child == NONE
-        edge = node * t["q"].shape[-1] + action
+        edge = node * t["child_q"].shape[-1] + action
         same = (edge[:, :, None] == edge[:, None, :]) & unexpanded[:, None, :]
         expand = unexpanded & ~(same & self.earlier[:width, :width]).any(-1)
         expanded = expand.sum(-1, keepdim=True)
@@ -174,7 +174,7 @@ class _Run:
         """Walk `width` walkers down each tree: the paths' nodes and actions ``[B, W, D]`` and
         their lengths ``[B, W]`` (entries past a length repeat its stop)."""
         t, rows, config = self.t, self.rows, self.config
-        q, visits, prior, children = t["q"], t["child_visits"], t["prior"], t["children"]
+        q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
         value, terminal = t["value"], t["terminal"]
         offset, scale = self._normalisation()
         earlier = self.earlier[:width, :width]
@@ -243,8 +243,8 @@ class _Run:
         bootstrap = self.config.gamma ** (last + 1 - position).clamp(min=0).to(returns.dtype)
         weight = on_path.to(returns.dtype).flatten(1)
         returns = (returns + bootstrap * leaf_value[..., None]).flatten(1) * weight
-        edge = (nodes * t["q"].shape[-1] + actions).flatten(1)
-        q, visits = t["q"].view(b, -1), t["child_visits"].view(b, -1)
+        edge = (nodes * t["child_q"].shape[-1] + actions).flatten(1)
+        q, visits = t["child_q"].view(b, -1), t["child_visits"].view(b, -1)
         count = torch.zeros_like(visits).scatter_add_(1, edge, weight)
         total = torch.zeros_like(q).scatter_add_(1, edge, returns)
         after = visits + count

@@ -24,13 +24,13 @@ class Tree:
     states: TensorDict  # [B, N] model states
     parent: Tensor  # [B, N] long
     action: Tensor  # [B, N] long, the action from the parent
-    level: Tensor  # [B, N] long, depth below the root
+    level: Tensor  # [B, N] long, edges below the root (the depth of the node)
     reward: Tensor  # [B, N] reward of the edge into the node
     terminal: Tensor  # [B, N] bool
     value: Tensor  # [B, N]
     children: Tensor  # [B, N, A] long
     child_visits: Tensor  # [B, N, A]
-    q: Tensor  # [B, N, A]
+    child_q: Tensor  # [B, N, A]
     prior: Tensor  # [B, N, A]
     n_nodes: Tensor  # [B] long, nodes in use
     q_low: Tensor  # [B] smallest Q seen (normalisation)
@@ -55,7 +55,7 @@ class Tree:
             value=full((nodes,), 0.0),
             children=full((nodes, actions), NONE, torch.long),
             child_visits=full((nodes, actions), 0.0),
-            q=full((nodes, actions), 0.0),
+            child_q=full((nodes, actions), 0.0),
             prior=full((nodes, actions), 1.0 / actions),
             n_nodes=full((), 1, torch.long),
             q_low=full((), float("inf")),
@@ -69,27 +69,27 @@ class Tree:
         node visits and Q (those of the edge into the node; the root's: all its visits and the
         visit-weighted mean Q), edge Q / N / prior, and the chosen root action ``[B]``.
         ``valid`` ``[B, N]`` marks the nodes in use (slots past ``n_nodes`` are scratch)."""
-        b, nodes, actions = self.q.shape
+        b, nodes, actions = self.child_q.shape
         valid = torch.arange(nodes, device=self.n_nodes.device) < self.n_nodes[:, None]
         edge = self.parent.clamp(min=0) * actions + self.action.clamp(min=0)
         visits = self.child_visits.reshape(b, -1).gather(1, edge)
-        q = self.q.reshape(b, -1).gather(1, edge)
+        q = self.child_q.reshape(b, -1).gather(1, edge)
         root_visits = self.child_visits[:, 0].sum(-1)
         visits[:, 0] = root_visits
-        q[:, 0] = (self.child_visits[:, 0] * self.q[:, 0]).sum(-1) / root_visits.clamp(min=1)
+        q[:, 0] = (self.child_visits[:, 0] * self.child_q[:, 0]).sum(-1) / root_visits.clamp(min=1)
         return TensorDict(
             {
                 "states": self.states,
                 "valid": valid,
                 "parent": self.parent.masked_fill(~valid, NONE),
                 "action": self.action.masked_fill(~valid, NONE),
-                "depth": self.level,
+                "level": self.level,
                 "reward": self.reward,
                 "terminal": self.terminal,
                 "visits": visits.masked_fill(~valid, 0),
                 "q": q.masked_fill(~valid, 0),
                 "value": self.value,
-                "child_q": self.q,
+                "child_q": self.child_q,
                 "child_visits": self.child_visits,
                 "prior": self.prior,
                 "chosen": chosen,

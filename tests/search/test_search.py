@@ -87,7 +87,7 @@ def test_root_q_converges_to_the_optimal_values(method, parallel):
     for budget in (100, 1000, 2000):
         config = SearchConfig(simulations=budget, parallel=parallel, max_depth=3, gamma=gamma)
         result = search(mdp, mdp.root([0]), config, uniform_prior(3), zero_value, method=method)
-        q, visited = result.tree.q[0, 0], result.tree.child_visits[0, 0] > 0
+        q, visited = result.tree.child_q[0, 0], result.tree.child_visits[0, 0] > 0
         assert (q[visited] <= truth[visited] + 1e-9).all()
         errors.append(float(truth[best] - q[best]))
         assert int(result.action) == best
@@ -107,7 +107,7 @@ def test_perfect_value_depth_one_picks_the_optimal_action(parallel):
     prior_table = torch.tensor([[0.4, 0.2, 0.2, 0.2]] * 5, dtype=torch.float64)
     config = SearchConfig(simulations=20, parallel=parallel, max_depth=1, gamma=gamma)
     result = search(mdp, mdp.root([0]), config, lambda o: o @ prior_table, lambda o: o @ v_star)
-    q, visits = result.tree.q[0, 0], result.tree.child_visits[0, 0]
+    q, visits = result.tree.child_q[0, 0], result.tree.child_visits[0, 0]
     expected = reward[0] + gamma * v_star[1:]
     assert int(result.action) == 1 == int(expected.argmax())
     visited = visits > 0
@@ -128,8 +128,8 @@ def test_terminal_leaves_back_up_zero_not_the_value_function(parallel):
     hundred = lambda o: torch.full(o.shape[:-1], 100.0, dtype=o.dtype)  # noqa: E731
     tree = search(mdp, mdp.root([0]), config, uniform_prior(2), hundred).tree
     assert float(tree.child_visits[0, 0, 0]) > 1  # the terminal edge was backed up repeatedly
-    assert float(tree.q[0, 0, 0]) == -1.0
-    assert float(tree.q[0, 0, 1]) == pytest.approx(0.5 + gamma * 100.0, rel=1e-6)
+    assert float(tree.child_q[0, 0, 0]) == -1.0
+    assert float(tree.child_q[0, 0, 1]) == pytest.approx(0.5 + gamma * 100.0, rel=1e-6)
     size = int(tree.n_nodes[0])
     terminal_nodes = tree.terminal[0, :size]
     assert terminal_nodes.any() and (tree.value[0, :size][terminal_nodes] == 0).all()
@@ -283,7 +283,7 @@ def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(met
     prior, value = nets(model, model.root(world))
     first = search(model, model.root(world), config, prior, value, method=method)
     assert int(first.action) != junction.FASTER
-    assert int(first.tree.q[0, 0].argmin()) == junction.FASTER
+    assert int(first.tree.child_q[0, 0].argmin()) == junction.FASTER
     for decision in range(6):
         action = search(model, model.root(world), config, prior, value, decision, method).action
         out = world.step(action)
@@ -305,7 +305,7 @@ def test_batched_search_equals_single_root_searches(method):
         assert torch.equal(single.action, batched.action[i : i + 1])
         for key in ("parent", "action", "child_visits", "n_nodes"):
             assert torch.equal(getattr(single.tree, key)[0], getattr(batched.tree, key)[i]), key
-        assert torch.allclose(single.tree.q[0], batched.tree.q[i], atol=1e-5)
+        assert torch.allclose(single.tree.child_q[0], batched.tree.child_q[i], atol=1e-5)
         assert torch.allclose(single.tree.states["x"][0], batched.tree.states["x"][i], atol=1e-5)
 
 
