@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -70,4 +71,29 @@ def run_cli(module: str, *args: str, timeout: int = 300) -> subprocess.Completed
     """``python -m <module> <args>`` in a subprocess, output captured as text."""
     return subprocess.run(
         [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+RERUN = Path(sys.executable).with_name("rerun")
+"""The Rerun CLI installed beside this Python."""
+ENTITIES = [
+    "/scene/lanes",
+    "/scene/vehicles",
+    "/scene/pedestrians",
+    "/scene/plan",
+    "/scene/mpc",
+    "/tracking/lateral_error",
+    "/controls/steering",
+    "/reward/total",
+    "/tree/nodes",
+    "/tree/edges",
+    "/tree/chosen",
+]
+"""Entities every recorded closed-loop search episode holds."""
+
+
+def rrd(*args: str) -> subprocess.CompletedProcess:
+    """``rerun rrd <args>``, output captured as text."""
+    return subprocess.run(
+        [str(RERUN), "rrd", *args], capture_output=True, text=True, timeout=120, check=False
     )

@@ -122,7 +122,7 @@ def test_direct_rule_driver_yields_to_priority_traffic(empty_intersection):
 def test_evaluate_records_episodes_for_the_rerun_viewer(tmp_path):
     import re
 
-    from tests.test_recording import ENTITIES, rrd
+    from tests.helpers import ENTITIES, rrd
 
     run = run_cli(
         "bida.evaluate",

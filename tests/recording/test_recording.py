@@ -5,7 +5,6 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,28 +13,9 @@ from bida.config import compose
 from bida.plot.decision import draw_decision
 from bida.recording.episode import record_search_episode
 from bida.view import viewer_command
+from tests.helpers import ENTITIES, rrd
 
-RERUN = Path(sys.executable).with_name("rerun")
-ENTITIES = [
-    "/scene/lanes",
-    "/scene/vehicles",
-    "/scene/pedestrians",
-    "/scene/plan",
-    "/scene/mpc",
-    "/tracking/lateral_error",
-    "/controls/steering",
-    "/reward/total",
-    "/tree/nodes",
-    "/tree/edges",
-    "/tree/chosen",
-]
 CONFIGS = {"highway": 5, "intersection": 3}  # vehicles
-
-
-def rrd(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [str(RERUN), "rrd", *args], capture_output=True, text=True, timeout=120, check=False
-    )
 
 
 @pytest.mark.parametrize("scenario", sorted(CONFIGS))
