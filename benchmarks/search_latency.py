@@ -25,7 +25,7 @@ from bida.envs.core.registry import make_world
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
-from bida.search import HighwayModel, IntersectionModel, SearchConfig, search
+from bida.search import HighwayModel, IntersectionModel, SearchConfig, make_policy, search
 
 SCENARIOS = {
     "highway": ("bida/highway-v0", HighwayConfig, HighwayModel),
@@ -44,6 +44,15 @@ class Timed:
         out = self.net(observation)
         self.seconds += time.perf_counter() - start
         return out
+
+
+def distinct_states(tree) -> int:
+    """Distinct model states among the nodes one search added to root 0 (rounded to 1e-6)."""
+    size = int(tree.n_nodes[0])
+    states = tree.states[0, 1:size]
+    columns = [v.reshape(size - 1, -1).double() for v in states.values(True, True)]
+    rows = torch.round(torch.cat(columns, -1) * 1e6)
+    return int(torch.unique(rows, dim=0).shape[0])
 
 
 def env_step(env_id: str, vehicles: int, steps: int) -> tuple[float, gym.Env]:
@@ -93,25 +102,29 @@ def main() -> None:
         obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
         spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
         policy, value = Timed(PolicyNet(spec).eval()), Timed(StateValueNet(spec).eval())
-        search(model, root, config, policy, value, method=method)  # warm-up
+        rule = make_policy(method, config, policy, value)
+        search(model, root, config, rule)  # warm-up
         policy.seconds = value.seconds = 0.0
-        latencies = []
+        latencies, distinct = [], []
         for decision in range(args.decisions):
             start = time.perf_counter()
-            search(model, root, config, policy, value, seed=decision, method=method)
+            result = search(model, root, config, rule, seed=decision)
             latencies.append(time.perf_counter() - start)
+            distinct.append(distinct_states(result.tree))
         p50, p99 = np.percentile(latencies, [50, 99])
         share = (policy.seconds + value.seconds) / sum(latencies)
         print(
             f"{method}: one root: p50 {p50 * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms "
-            f"= {p50 / peer:.2f} highway-env steps; network share {share:.0%}"
+            f"= {p50 / peer:.2f} highway-env steps; network share {share:.0%}; "
+            f"distinct new node states per decision: mean {np.mean(distinct):.1f}, "
+            f"min {min(distinct)} of {config.simulations}"
         )
         roots = model_class(batched, dt=config.model_dt).root(batched)
         policy.seconds = value.seconds = 0.0
         start = time.perf_counter()
-        search(model, roots, config, policy, value, method=method)
+        tree = search(model, roots, config, rule).tree
         seconds = time.perf_counter() - start
-        rate = args.batch * config.simulations / seconds
+        rate = float((tree.n_nodes - 1).sum()) / seconds
         print(
             f"{method}: B={args.batch}: {rate:,.0f} simulations/s "
             f"({rate * peer:,.0f} simulations per highway-env step); "

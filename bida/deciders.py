@@ -32,7 +32,7 @@ from bida.envs.scenarios.traffic import SurroundingVehicle
 from bida.envs.world.base import World
 from bida.errors import ConfigError
 from bida.rl import load_agent
-from bida.search import SearchConfig, SearchResult, make_model, search
+from bida.search import SearchConfig, SearchResult, make_model, make_policy, search
 
 Decider = Callable[[gym.Env, np.ndarray], int]
 BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
@@ -103,10 +103,8 @@ class _Search:
 
     def __init__(self, cfg: DictConfig) -> None:
         self.config = SearchConfig(**OmegaConf.to_container(cfg.search))
-        self.method = cfg.method
-        self.prior = self.value = None
-        if cfg.method == "bida":
-            self.prior, self.value = load_agent(cfg.checkpoint)
+        networks = load_agent(cfg.checkpoint) if cfg.method == "bida" else (None, None)
+        self.policy = make_policy(cfg.method, self.config, *networks)
         self.seed = int(cfg.eval.seed) * 1000
         self.decisions = 0
         self.last: SearchResult | None = None  # the latest search, for recordings
@@ -116,7 +114,7 @@ class _Search:
         seeds = self.seed + self.decisions * world.batch + torch.arange(world.batch)
         self.decisions += 1
         root = model.root(world)
-        self.last = search(model, root, self.config, self.prior, self.value, seeds, self.method)
+        self.last = search(model, root, self.config, self.policy, seeds)
         return self.last.action
 
 

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
+from torch import Tensor
 from tqdm import tqdm
 
 from bida.config import hydra_main
@@ -33,6 +34,7 @@ from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario, scenario_params
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
+from bida.search import SearchResult
 
 
 @dataclass
@@ -52,6 +54,8 @@ class EpisodeResult:
     decisions: int
     mean_decision_ms: float
     tracking_error_m: float = math.nan  # closed loop: RMS lateral distance to the planned path
+    mean_tree_nodes: float = math.nan  # search methods: nodes per decision's tree (root included)
+    mean_tree_depth: float = math.nan  # search methods: depth of its deepest node
     error: str = ""
 
 
@@ -68,6 +72,7 @@ def run_episode(
     recording at `record` when given); a failure inside it is recorded, not raised."""
     row = _unfinished(method, scenario, int(env.unwrapped.params.vehicles_count), seed)
     decision_time, speed_sum = 0.0, 0.0
+    trees = TreeSizes(1)
     recorder = None
     try:
         obs, _ = env.reset(seed=seed)
@@ -79,8 +84,9 @@ def run_episode(
             start = time.perf_counter()
             action = decide(env, obs)
             decision_time += time.perf_counter() - start
+            last = getattr(decide, "last", None)
+            trees.add(last, torch.ones(1, dtype=torch.bool))
             if recorder is not None:
-                last = getattr(decide, "last", None)
                 recorder.decision(None if last is None else last.tree.export(last.action), action)
             obs, reward, terminated, truncated, info = env.step(action)
             if recorder is not None:
@@ -97,6 +103,7 @@ def run_episode(
         if recorder is not None:
             recorder.close()
     _finish(row, info, speed_sum, decision_time)
+    trees.finish(row, 0)
     if lower is not None and lower.trace.steps:
         row.tracking_error_m = float(np.sqrt(np.mean(lower.trace.column("lateral_error") ** 2)))
     return row
@@ -156,6 +163,7 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     running = torch.ones(n, dtype=torch.bool)
     returns, speed_sum = torch.zeros(n, dtype=torch.float64), torch.zeros(n, dtype=torch.float64)
     decisions, decision_time = torch.zeros(n, dtype=torch.long), 0.0
+    trees = TreeSizes(n)
     bar = tqdm(
         total=n,
         desc=f"{cfg.env.name} {params.vehicles_count} {cfg.method}",
@@ -167,6 +175,7 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
             with torch.no_grad():
                 action = decide(world, world.observe())
             decision_time += time.perf_counter() - start
+            trees.add(getattr(decide, "last", None), running)
             out = world.step(action)
             returns += out["reward"].double() * running
             speed_sum += out["speed"].double() * running
@@ -176,6 +185,7 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
                 rows[i].episode_return, rows[i].decisions = float(returns[i]), int(decisions[i])
                 info = {key: out[key][i].item() for key in BATCHED_INFO}
                 _finish(rows[i], info, float(speed_sum[i]), decision_time / n)  # batch time shared
+                trees.finish(rows[i], i)
             running &= ~ended
             bar.update(int(ended.sum()))
     except Exception as error:  # noqa: BLE001 - recorded: the sweep goes on
@@ -185,6 +195,31 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
             rows[i].error = f"{type(error).__name__}: {error}"
     bar.close()
     return rows
+
+
+class TreeSizes:
+    """Per episode, the search trees' node counts and depths summed over its decisions (for
+    deciders that search: their ``last`` result), so a row gets their means."""
+
+    def __init__(self, episodes: int) -> None:
+        self.nodes = torch.zeros(episodes, dtype=torch.float64)
+        self.depth = torch.zeros(episodes, dtype=torch.float64)
+        self.searches = torch.zeros(episodes, dtype=torch.float64)
+
+    def add(self, result: SearchResult | None, running: Tensor) -> None:
+        """Count the trees of one decision in the episodes still `running` ``[episodes]``."""
+        if result is None:
+            return
+        nodes, depth = result.tree.size()
+        live = running.to(torch.float64)
+        self.nodes += nodes.cpu().double() * live
+        self.depth += depth.cpu().double() * live
+        self.searches += live
+
+    def finish(self, row: EpisodeResult, index: int) -> None:
+        if self.searches[index] > 0:
+            row.mean_tree_nodes = float(self.nodes[index] / self.searches[index])
+            row.mean_tree_depth = float(self.depth[index] / self.searches[index])
 
 
 def summarize(results: list[EpisodeResult]) -> list[dict]:
@@ -210,6 +245,8 @@ def summarize(results: list[EpisodeResult]) -> list[dict]:
                 "mean_return": _mean([r.episode_return for r in rows]),
                 "invasive_actions": sum(r.invasive_actions for r in rows),
                 "mean_decision_ms": _mean([r.mean_decision_ms for r in rows]),
+                "mean_tree_nodes": _mean([r.mean_tree_nodes for r in rows]),
+                "mean_tree_depth": _mean([r.mean_tree_depth for r in rows]),
             }
         )
     return summaries

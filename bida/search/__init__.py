@@ -10,12 +10,14 @@ from bida.search.models import (
     TransitionModel,
     make_model,
 )
+from bida.search.policies import Policy, make_policy
 from bida.search.search import SearchResult, decide, search
 from bida.search.tree import Tree
 
 __all__ = [
     "HighwayModel",
     "IntersectionModel",
+    "Policy",
     "Root",
     "SearchConfig",
     "SearchResult",
@@ -24,5 +26,6 @@ __all__ = [
     "TransitionModel",
     "decide",
     "make_model",
+    "make_policy",
     "search",
 ]

@@ -2,35 +2,39 @@
 
 Simulations run in waves: a wave sends ``parallel`` walkers down each of the ``B`` trees at
 once (a Python loop over depth with an active mask), walkers meeting at a node spread over its
-edges by virtual visits (:mod:`bida.search.selection`), then one batched model call expands every
-walker's selected edge, one evaluation values the new leaves, and one vectorised backup adds
-all the walked paths. ``simulations`` is the total budget (the last wave takes the remainder);
-``parallel = 1`` is the sequential algorithm. ``bida`` scores edges with PUCT and the policy
-network's prior and values leaves with the value network; ``mcts`` scores with UCB1 (uniform
-prior) and values leaves by random-action rollouts.
+edges by virtual visits (:mod:`bida.search.selection`), then one batched model call expands the
+edges the walkers stopped at, the policy values the new leaves, and one vectorised backup adds
+the walked paths. What is BIDA's and what is plain MCTS's (edge score, prior, leaf evaluation) is
+the :class:`~bida.search.policies.Policy`; this module is generic.
+
+Budget: ``simulations`` is the number of new nodes a search adds, and each costs exactly one
+model call (one state stepped): two walkers never expand the same edge, a walker that finds no
+edge left at its node drops out of its wave, and walkers of a root past its budget do nothing.
+A search ends early when its root is solved. ``parallel = 1`` is the sequential algorithm.
 
 Rules beyond the paper, chosen here:
 
 * an unvisited edge's Q, for PUCT, is its node's own evaluation V_psi(s) (first-play value);
   UCB1 tries every unvisited edge first. Ties go to the larger prior, then the lower index.
-* a walk stops at an edge not expanded yet (expand it), or at an expanded child that is
-  terminal or at ``max_depth`` (no new node: that leaf is evaluated and backed up again).
-  Walkers of one wave that stop at the same unexpanded edge share the one node it creates.
-* terminal leaves have R = 0 (the evaluation is computed batched and discarded there).
+* solved nodes (MCTS-solver, deterministic model): a terminal node (value 0), a node at
+  ``max_depth`` (its evaluation), and a node whose every edge leads to a solved child (value
+  ``max_a r + gamma V(child)``) have a known value. The edge into a solved child holds that
+  exact Q; no walker enters a solved node again, so a known value is never charged twice.
 * backup as Algorithm 1 (R <- r + gamma R from R = V(s_{t+1})): the edge at depth tau gets
   sum_{t' >= tau} gamma^(t' - tau) r_t' + gamma^(t + 1 - tau) V(s_{t+1}) (eq. 16 up to the
   exponent of the leaf's discount, which Algorithm 1 fixes); an edge several walkers of a wave
   crossed takes the mean of all their returns at once.
-* the decision is the root's most visited action, ties broken by Q (``decision=visits``): the
-  count is what the search converged on and is robust to one lucky return; ``decision=q`` takes
-  the highest Q among visited root actions (the paper's "highest-value child").
+* the decision (``decision=visits``) is the root's most visited unsolved action, ties broken by
+  Q: the count is what the search converged on and is robust to one lucky return; a solved root
+  action whose exact Q is higher wins over it (and when every root action is solved, the best
+  exact Q). ``decision=q`` takes the highest Q among visited root actions (the paper's
+  "highest-value child").
 * rolling optimisation: a fresh tree per decision (no subtree reuse: the world moves its
   vehicles with IDM / MOBIL, not the model's constant velocity, so the old subtree is stale).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -39,14 +43,10 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.search.config import Decision, SearchConfig
-from bida.search.models import Root, TransitionModel
-from bida.search.selection import SCORES, select
+from bida.search.models import Root, Step, TransitionModel
+from bida.search.policies import Policy
+from bida.search.selection import select
 from bida.search.tree import NONE, Tree
-
-Prior = Callable[[Tensor], Tensor]
-"""observation ``[B, W, ...]`` -> action probabilities ``[B, W, A]`` (the policy network)."""
-Value = Callable[[Tensor], Tensor]
-"""observation ``[B, W, ...]`` -> state value ``[B, W]`` (the value network)."""
 
 
 class SearchResult(NamedTuple):
@@ -58,61 +58,62 @@ def search(
     model: TransitionModel,
     root: Root,
     config: SearchConfig,
-    prior: Prior | None = None,
-    value: Value | None = None,
+    policy: Policy,
     seed: int | Tensor = 0,
-    method: str = "bida",
 ) -> SearchResult:
-    """Search from the ``[B]`` roots `root` with `config.simulations` simulations.
-
-    `method` is ``bida`` (PUCT with `prior`, leaves valued by `value`) or ``mcts`` (UCB1, random
-    rollouts; it uses neither network). `seed` (one per root ``[B]``, or an int for root 0 with
-    the next ints for the others) drives the rollouts' random actions per root, so a batched
-    search equals the single-root searches with the same seeds.
-    """
-    if method not in SCORES:
-        raise ValueError(f"no search method {method!r} (choose from {', '.join(SCORES)})")
-    if method == "bida" and (prior is None or value is None):
-        raise ValueError("method 'bida' needs a prior (policy) and a value function")
+    """Search from the ``[B]`` roots `root`, adding at most `config.simulations` nodes to each
+    tree, with the edge score, prior and leaf evaluation of `policy`. `seed` (one per root
+    ``[B]``, or an int for root 0 with the next ints for the others) drives any random choice
+    of the policy per root, so a batched search equals the single-root searches with the same
+    seeds."""
     with torch.inference_mode():
         state = root.state
         tree = Tree.empty(state, config.simulations + 1, model.n_actions, _float(state))
         seeds = _seeds(seed, tree.batch_size[0], state)
-        run = _Run(model, config, method, prior, value, tree, root.context, seeds)
-        if method == "bida":
+        run = _Run(model, config, policy, tree, root.context, seeds)
+        if policy.prior is not None:
             observation = model.observe(root.context, state[:, None])
-            tree.prior[:, 0] = prior(observation)[:, 0].to(tree.prior.dtype)
-            tree.value[:, 0] = value(observation)[:, 0].to(tree.value.dtype)
-        done = 0
-        while done < config.simulations:
-            width = min(config.parallel, config.simulations - done)
-            run.wave(done, width)
-            done += width
+            tree.prior[:, 0] = policy.prior(observation)[:, 0].to(tree.prior.dtype)
+        if policy.first_play:
+            run.value_root(state)
+        for wave in range(config.simulations):
+            if not run.wave(wave):
+                break
         action = decide(tree, config.decision)
     return SearchResult(action, tree)
 
 
 def decide(tree: Tree, rule: Decision) -> Tensor:
-    """The root's chosen action ``[B]`` under `rule` (``visits`` or ``q``)."""
+    """The root's chosen action ``[B]`` under `rule` (``visits`` or ``q``, see the module)."""
     visits, q = tree.child_visits[:, 0], tree.child_q[:, 0]
     low = torch.full_like(q, float("-inf"))
-    if rule == Decision.visits:
-        most = visits == visits.amax(-1, keepdim=True)
-        return torch.where(most, q, low).argmax(-1)
-    return torch.where(visits > 0, q, low).argmax(-1)
+    if rule == Decision.q:
+        return torch.where(visits > 0, q, low).argmax(-1)
+    solved = root_edges_solved(tree)
+    open_ = (visits > 0) & ~solved
+    most = open_ & (visits == torch.where(open_, visits, -1.0).amax(-1, keepdim=True))
+    best_open = torch.where(most, q, low).amax(-1, keepdim=True)
+    exact = torch.where(solved, q, low)
+    take_solved = exact.amax(-1, keepdim=True) > best_open
+    return torch.where(take_solved, exact, torch.where(most, q, low)).argmax(-1)
+
+
+def root_edges_solved(tree: Tree) -> Tensor:
+    """Root edges ``[B, A]`` that lead to a solved child."""
+    child = tree.children[:, 0]
+    rows = torch.arange(child.shape[0], device=child.device)[:, None]
+    return (child != NONE) & tree.solved[rows, child.clamp(min=0)]
 
 
 @dataclass
 class _Run:
-    """One search in progress: the model, settings, method and networks, and the tree's
-    tensors held directly (updated in place; the node states as their leaves) so that the loops
-    skip the tensorclass's and TensorDict's lookups."""
+    """One search in progress: the model, settings and policy, and the tree's tensors held
+    directly (updated in place; the node states as their leaves) so that the loops skip the
+    tensorclass's and TensorDict's lookups."""
 
     model: TransitionModel
     config: SearchConfig
-    method: str
-    prior: Prior | None
-    value: Value | None
+    policy: Policy
     tree: Tree
     context: TensorDict
     seeds: Tensor
@@ -123,71 +124,97 @@ class _Run:
         states = self.tree.states
         self.states = {key: states.get(key) for key in states.keys(True, True)}
         self.rows = torch.arange(self.tree.batch_size[0], device=device)[:, None]
-        self.c = self.config.c if self.method == "bida" else self.config.ucb_c
         depth = torch.arange(self.config.max_depth, device=device)
         lag = (depth[None, :] - depth[:, None]).to(self.t["child_q"].dtype)
         self.discounts = torch.where(lag >= 0, self.config.gamma**lag, torch.zeros_like(lag))
         self.walkers = torch.arange(self.config.parallel, device=device)
         self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
 
-    def wave(self, done: int, width: int) -> None:
-        """`width` simulations on every root, `done` of them run before: select, expand,
-        evaluate, back up."""
-        t, rows = self.t, self.rows
-        nodes, actions, length = self._select(done, width)
+    def value_root(self, state: TensorDict) -> None:
+        """The roots' own evaluation: the first-play value of their unvisited edges."""
+        observation = self.model.observe(self.context, state[:, None])
+        standing = torch.zeros_like(self.rows, dtype=torch.bool)
+        step = Step(
+            state[:, None], torch.zeros_like(standing, dtype=torch.float), standing, observation
+        )
+        value = self.policy.evaluate(
+            self.model, self.context, step, self.seeds[:, None], 0 * self.rows
+        )
+        self.t["value"][:, 0] = value[:, 0].to(self.t["value"].dtype)
+
+    def wave(self, wave: int) -> bool:
+        """One wave of ``parallel`` walkers on every root: select, expand the edges they stopped
+        at (one model call per new node), evaluate, back up, mark what is solved. False when no
+        root added a node (every budget spent or every root solved)."""
+        t, config = self.t, self.config
+        width = config.parallel
+        nodes, actions, length, stopped = self._select(wave, width)
         last = (length - 1)[..., None]
         node, action = nodes.gather(-1, last)[..., 0], actions.gather(-1, last)[..., 0]
-        child = t["children"][rows, node, action]
-        unexpanded = child == NONE
-        edge = node * t["child_q"].shape[-1] + action
-        same = (edge[:, :, None] == edge[:, None, :]) & unexpanded[:, None, :]
-        expand = unexpanded & ~(same & self.earlier[:width, :width]).any(-1)
-        expanded = expand.sum(-1, keepdim=True)
-        # new nodes first, then scratch slots for the other walkers' results (all free)
-        position = torch.where(expand, expand.cumsum(-1), expanded + (~expand).cumsum(-1)) - 1
-        slot = t["n_nodes"][:, None] + position
-        creator = (same & expand[:, None, :]).long().argmax(-1)
-        leaf = torch.where(unexpanded, slot.gather(1, creator), child)
-        state = {key: value[rows, node] for key, value in self.states.items()}
-        step = self.model.step(self.context, TensorDict(state, node.shape), action)
+        left = config.simulations + 1 - t["n_nodes"][:, None]
+        expand = stopped & ((stopped.cumsum(-1) - 1) < left) & ~t["solved"][:, :1]
+        b, w = expand.nonzero(as_tuple=True)
+        if b.numel() == 0:
+            return False
+        position = expand.cumsum(-1) - 1
+        slot = (t["n_nodes"][:, None] + position)[b, w]
+        parent, edge_action = node[b, w], action[b, w]
+        state = TensorDict(
+            {key: value[b, parent] for key, value in self.states.items()}, [b.numel()]
+        )
+        context = self.context[b]
+        step = self.model.step(context, state[:, None], edge_action[:, None])
         for key, value in step.state.items(True, True):
-            self.states[key][rows, slot] = value
-        t["parent"][rows, slot] = node
-        t["action"][rows, slot] = action
-        t["level"][rows, slot] = length
-        t["reward"][rows, slot] = step.reward.to(t["reward"].dtype)
-        t["terminal"][rows, slot] = step.terminal
-        if self.method == "bida":
-            t["prior"][rows, slot] = self.prior(step.observation).to(t["prior"].dtype)
-            leaf_value = self.value(step.observation)
-        else:
-            simulation = torch.arange(done, done + width, device=rows.device)
-            leaf_value = self._rollout(step.state, step.terminal, simulation)
-        leaf_value = leaf_value.to(t["value"].dtype)
-        leaf_value = torch.where(step.terminal, torch.zeros_like(leaf_value), leaf_value)
-        t["value"][rows, slot] = leaf_value
-        t["children"][rows, node, action] = leaf
-        t["n_nodes"] += expanded[:, 0]
-        self._backup(nodes, actions, length, leaf, leaf_value)
+            self.states[key][b, slot] = value[:, 0]
+        t["parent"][b, slot] = parent
+        t["action"][b, slot] = edge_action
+        t["level"][b, slot] = length[b, w]
+        t["reward"][b, slot] = step.reward[:, 0].to(t["reward"].dtype)
+        terminal = step.terminal[:, 0]
+        t["terminal"][b, slot] = terminal
+        if self.policy.prior is not None:
+            t["prior"][b, slot] = self.policy.prior(step.observation)[:, 0].to(t["prior"].dtype)
+        simulation = (wave * width + w)[:, None]
+        leaf_value = self.policy.evaluate(
+            self.model, context, step, self.seeds[b][:, None], simulation
+        )
+        leaf_value = leaf_value[:, 0].to(t["value"].dtype)
+        leaf_value = torch.where(terminal, torch.zeros_like(leaf_value), leaf_value)
+        t["value"][b, slot] = leaf_value
+        t["solved"][b, slot] = terminal | (length[b, w] >= config.max_depth)
+        t["children"][b, parent, edge_action] = slot
+        t["n_nodes"] += expand.sum(-1)
+        leaf = torch.zeros_like(node)
+        leaf[b, w] = slot
+        values = torch.zeros(node.shape, dtype=t["value"].dtype, device=node.device)
+        values[b, w] = leaf_value
+        self._backup(nodes, actions, length, leaf, values, expand)
+        self._solve()
+        return True
 
-    def _select(self, done: int, width: int) -> tuple[Tensor, Tensor, Tensor]:
-        """Walk `width` walkers down each tree: the paths' nodes and actions ``[B, W, D]`` and
-        their lengths ``[B, W]`` (entries past a length repeat its stop)."""
-        t, rows, config = self.t, self.rows, self.config
+    def _select(self, wave: int, width: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Walk `width` walkers down each tree: the paths' nodes and actions ``[B, W, D]``,
+        their lengths ``[B, W]`` (entries past a length repeat its stop) and whether each
+        stopped at an edge to expand (else it found no open edge and drops out)."""
+        t, rows, config, policy = self.t, self.rows, self.config, self.policy
         q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
-        value, terminal = t["value"], t["terminal"]
+        value, solved = t["value"], t["solved"]
         offset, scale = self._normalisation()
         earlier = self.earlier[:width, :width]
         first = torch.full_like(rows, width)  # walkers at each root at depth 0
         node = torch.zeros(rows.shape[0], width, dtype=torch.long, device=rows.device)
         action = torch.zeros_like(node)
         active = torch.ones_like(node, dtype=torch.bool)
+        stopped = torch.zeros_like(active)
         length = torch.ones_like(node)
         path_nodes, path_actions = [], []
-        # the deepest node after k simulations is at depth <= k: a bound known without a sync
-        for depth in range(min(config.max_depth, done + 1)):
+        # the deepest node after k waves is at depth <= k: a bound known without a sync
+        for depth in range(min(config.max_depth, wave + 1)):
             at = node[:, :1] if depth == 0 else node  # depth 0: all at the root, one row each
             n, edge_q, p = visits[rows, at], q[rows, at], prior[rows, at]
+            child = children[rows, at]
+            unexpanded = child == NONE
+            allowed = unexpanded | ~solved[rows[..., None], child.clamp(min=0)]
             edge_q = torch.where(n > 0, edge_q, value[rows, at][..., None])
             if depth == 0:
                 rank, count, slots = self.walkers[:width].expand(*first.shape, width), first, width
@@ -197,22 +224,21 @@ class _Run:
                 slots = _most(count, width)
             if scale is not None:
                 edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
-            chosen = select(self.method, edge_q, n, p, self.c, rank, count, slots)
-            action = torch.where(active, chosen.view_as(action), action)
+            chosen, found = select(
+                policy.score, edge_q, n, p, policy.c, rank, count, slots, allowed, unexpanded
+            )
+            chosen, found = chosen.view_as(action), found.view_as(active)
+            action = torch.where(active, chosen, action)
             path_nodes.append(node)
             path_actions.append(action)
-            child = children[rows, node, action]
-            active = (
-                active
-                & (child != NONE)
-                & ~terminal[rows, child.clamp(min=0)]
-                & (depth + 1 < config.max_depth)
-            )
-            node = torch.where(active, child, node)
+            nxt = children[rows, node, action]
+            stopped = stopped | (active & found & (nxt == NONE))
+            active = active & found & (nxt != NONE)
+            node = torch.where(active, nxt, node)
             length = length + active
             if _finished(active):
                 break
-        return torch.stack(path_nodes, -1), torch.stack(path_actions, -1), length
+        return torch.stack(path_nodes, -1), torch.stack(path_actions, -1), length, stopped
 
     def _normalisation(self) -> tuple[Tensor | None, Tensor | None]:
         """Offset and scale ``[B, 1, 1]`` mapping each tree's Q range to [0, 1] (scale 0 until
@@ -226,16 +252,22 @@ class _Run:
         return offset[:, None, None], scale[:, None, None]
 
     def _backup(
-        self, nodes: Tensor, actions: Tensor, length: Tensor, leaf: Tensor, leaf_value: Tensor
+        self,
+        nodes: Tensor,
+        actions: Tensor,
+        length: Tensor,
+        leaf: Tensor,
+        leaf_value: Tensor,
+        expand: Tensor,
     ) -> None:
         """Eq. 15-16 on every edge of every path at once: returns R_tau, then each edge's mean
         of Q over its old visits and the new returns, and one more visit per return. Entries
-        past a path's end repeat its last edge and carry weight 0."""
+        past a path's end, and the paths of walkers that expanded nothing, carry weight 0."""
         t = self.t
         b, _, depth = nodes.shape
         last = (length - 1)[..., None]
         position = torch.arange(depth, device=nodes.device).expand_as(nodes)
-        on_path = position <= last
+        on_path = (position <= last) & expand[..., None]
         below = torch.cat([nodes[..., 1:], leaf[..., None]], -1)  # the child each edge leads to
         below = torch.where(position == last, leaf[..., None], below)
         rewards = t["reward"].gather(1, below.flatten(1)).view_as(below) * on_path
@@ -254,28 +286,27 @@ class _Run:
         torch.minimum(t["q_low"], touched.amin(-1), out=t["q_low"])
         torch.maximum(t["q_high"], touched.amax(-1), out=t["q_high"])
 
-    def _rollout(self, state: TensorDict, terminal: Tensor, simulation: Tensor) -> Tensor:
-        """Discounted return of `config.rollout_horizon` uniformly random decisions from the
-        new states ``[B, W]`` (no bootstrap after the horizon; 0 from a terminal state on)."""
-        ret = torch.zeros(terminal.shape, dtype=self.t["value"].dtype, device=terminal.device)
-        alive = ~terminal
-        discount = 1.0
-        for k in range(self.config.rollout_horizon):
-            action = _random_actions(self.seeds[:, None], simulation, k, self.model.n_actions)
-            out = self.model.step(self.context, state, action)
-            ret = ret + discount * out.reward.to(ret.dtype) * alive
-            alive = alive & ~out.terminal
-            state, discount = out.state, discount * self.config.gamma
-        return ret
-
-
-def _random_actions(seeds: Tensor, simulation: Tensor, k: int, n_actions: int) -> Tensor:
-    """Uniform actions from a counter-based hash of (root seed, simulation, step), broadcast
-    over seeds and simulations: the same draws whatever the batch holds."""
-    x = (seeds * 0x2545F491 + simulation * 0x9E3779B1 + k * 0x85EBCA6B) & 0xFFFFFFFF
-    for _ in range(2):
-        x = ((x ^ (x >> 16)) * 0x45D9F3B) & 0xFFFFFFFF
-    return (x ^ (x >> 16)) % n_actions
+    def _solve(self) -> None:
+        """Mark what the new nodes settle (see the module): edges into solved children take
+        their exact Q, and a node whose every edge leads to a solved child is solved with the
+        best of them, up the tree; a tree is at most ``max_depth`` deep, so as many passes."""
+        t, rows, gamma = self.t, self.rows, self.config.gamma
+        children, q = t["children"], t["child_q"]
+        for _ in range(self.config.max_depth):
+            child = children.clamp(min=0)
+            exact = t["reward"][rows[..., None], child] + gamma * t["value"][rows[..., None], child]
+            into = (children != NONE) & t["solved"][rows[..., None], child]
+            q.copy_(torch.where(into, exact, q))
+            settled = into.all(-1) & ~t["solved"]
+            if not _any(settled):
+                break
+            best = torch.where(into, exact, torch.full_like(exact, float("-inf"))).amax(-1)
+            t["value"].copy_(torch.where(settled, best, t["value"]))
+            t["solved"] |= settled
+        known = torch.where(into, q, torch.full_like(q, float("inf"))).flatten(1)
+        torch.minimum(t["q_low"], known.amin(-1), out=t["q_low"])
+        known = torch.where(into, q, torch.full_like(q, float("-inf"))).flatten(1)
+        torch.maximum(t["q_high"], known.amax(-1), out=t["q_high"])
 
 
 def _seeds(seed: int | Tensor, batch: int, root: TensorDict) -> Tensor:
@@ -288,6 +319,11 @@ def _most(count: Tensor, width: int) -> int:
     """On the CPU, the most walkers at one node (fewer virtual-visit slots to score); on an
     accelerator the wave's width (no sync)."""
     return int(count.max()) if count.device.type == "cpu" else width
+
+
+def _any(mask: Tensor) -> bool:
+    """On the CPU, whether any entry is set; on an accelerator assume so (no sync)."""
+    return mask.device.type != "cpu" or bool(mask.any())
 
 
 def _finished(active: Tensor) -> bool:

@@ -12,10 +12,13 @@ best (j, edge) slot of the node. This is the sequential rule computed at once, w
 seeing the node's visit total the last of them would (its visits + k - 1). A virtual *loss*
 (pending visits returning the lowest value) was rejected: it drives the walkers off the best
 edges, whose Q it lowers most, and the visit counts then no longer follow the values. One walker
-per wave is plain PUCT / UCB1.
+per wave is plain PUCT / UCB1. An edge not expanded yet takes one walker at most (the node it
+creates is one simulation), and no walker enters a solved subtree (its value is known).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import torch
 from torch import Tensor
@@ -34,11 +37,12 @@ def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tenso
     return torch.where(visits > 0, q + bonus, torch.full_like(q, float("inf")))
 
 
-SCORES = {"bida": puct_scores, "mcts": ucb1_scores}
+Score = Callable[[Tensor, Tensor, Tensor, float, Tensor], Tensor]
+"""(q, visits, prior, c, total visits) -> edge scores, elementwise."""
 
 
 def select(
-    method: str,
+    score: Score,
     q: Tensor,
     visits: Tensor,
     prior: Tensor,
@@ -46,20 +50,28 @@ def select(
     rank: Tensor,
     count: Tensor,
     slots: int,
-) -> Tensor:
+    allowed: Tensor,
+    unexpanded: Tensor,
+) -> tuple[Tensor, Tensor]:
     """The actions ``[..., R]`` of walkers at nodes with edge rows `q`, `visits`, `prior`
-    ``[..., A]``: the slots of ranks `rank` ``[..., R]`` among the ``slots x A`` (virtual
-    visits, edge) slots (`slots` at least the walkers at the node, `count` ``[...]``). Ties go
-    to the larger prior, then fewer virtual
+    ``[..., A]``, and whether each walker found one: the slots of ranks `rank` ``[..., R]``
+    among the ``slots x A`` (virtual visits, edge) slots (`slots` at least the walkers at the
+    node, `count` ``[...]``). Edges not `allowed` (into solved subtrees) have no slot; an
+    `unexpanded` edge has one (virtual visits 0): two walkers never expand the same edge, and a
+    walker whose rank finds no slot left stops. Ties go to the larger prior, then fewer virtual
     visits, then the lower action (deterministic: a search is reproducible, batched equals
     single-root)."""
     j = torch.arange(slots, dtype=q.dtype, device=q.device)[:, None]
     n = visits[..., None, :] + j
     q_j = q[..., None, :].expand_as(n)
     total = (visits.sum(-1) + count - 1)[..., None, None]
-    scores = SCORES[method](q_j, n, prior[..., None, :], c, total).flatten(-2)
+    scores = score(q_j, n, prior[..., None, :], c, total)
+    open_slot = allowed[..., None, :] & (~unexpanded[..., None, :] | (j == 0))
+    scores = torch.where(open_slot, scores, torch.full_like(scores, float("-inf"))).flatten(-2)
     ties = prior[..., None, :].expand_as(q_j).flatten(-2)
     order = ties.sort(dim=-1, descending=True, stable=True).indices
     ranked = scores.gather(-1, order).sort(dim=-1, descending=True, stable=True).indices
     order = order.gather(-1, ranked)
-    return order.gather(-1, rank) % q.shape[-1]
+    chosen = order.gather(-1, rank)
+    found = scores.gather(-1, chosen) > float("-inf")
+    return chosen % q.shape[-1], found

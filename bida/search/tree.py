@@ -17,9 +17,11 @@ NONE = -1
 
 @tensorclass
 class Tree:
-    """Batch size ``[B]``. Edge statistics (``q``, ``child_visits``) are Q(s, a) and N(s, a)
-    of eq. 10-16; ``value`` is a node's evaluation R when it was created (V_psi(s) or a rollout
-    return; 0 at terminal nodes; the root's V_psi(s_0) for ``bida``)."""
+    """Batch size ``[B]``. Edge statistics (``child_q``, ``child_visits``) are Q(s, a) and
+    N(s, a) of eq. 10-16; ``value`` is a node's evaluation R when it was created (V_psi(s) or a
+    rollout return; 0 at terminal nodes; the root's V_psi(s_0) for ``bida``), replaced by the
+    exact value once the node is ``solved``: terminal, at the depth limit, or every edge leads to
+    a solved child (then the best of ``r + gamma V(child)``, and those edges' Q are exact)."""
 
     states: TensorDict  # [B, N] model states
     parent: Tensor  # [B, N] long
@@ -27,6 +29,7 @@ class Tree:
     level: Tensor  # [B, N] long, edges below the root (the depth of the node)
     reward: Tensor  # [B, N] reward of the edge into the node
     terminal: Tensor  # [B, N] bool
+    solved: Tensor  # [B, N] bool, the node's value is known: no walker enters it again
     value: Tensor  # [B, N]
     children: Tensor  # [B, N, A] long
     child_visits: Tensor  # [B, N, A]
@@ -52,6 +55,7 @@ class Tree:
             level=full((nodes,), 0, torch.long),
             reward=full((nodes,), 0.0),
             terminal=full((nodes,), False, torch.bool),
+            solved=full((nodes,), False, torch.bool),
             value=full((nodes,), 0.0),
             children=full((nodes, actions), NONE, torch.long),
             child_visits=full((nodes, actions), 0.0),
@@ -63,6 +67,10 @@ class Tree:
             batch_size=[b],
             device=dev,
         )
+
+    def size(self) -> tuple[Tensor, Tensor]:
+        """Nodes in use (the root included) and the depth of the deepest, per root ``[B]``."""
+        return self.n_nodes, self.level.amax(-1)
 
     def export(self, chosen: Tensor) -> TensorDict:
         """The tree of one decision for logging and recording: node states, parents, actions,
@@ -86,6 +94,7 @@ class Tree:
                 "level": self.level,
                 "reward": self.reward,
                 "terminal": self.terminal,
+                "solved": self.solved,
                 "visits": visits.masked_fill(~valid, 0),
                 "q": q.masked_fill(~valid, 0),
                 "value": self.value,

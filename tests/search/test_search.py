@@ -19,7 +19,15 @@ from bida.envs.world.intersection import IntersectionWorld
 from bida.errors import ConfigError
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.networks import NetworkSpec
-from bida.search import HighwayModel, IntersectionModel, Root, SearchConfig, Step, search
+from bida.search import (
+    HighwayModel,
+    IntersectionModel,
+    Root,
+    SearchConfig,
+    Step,
+    make_policy,
+    search,
+)
 
 
 class TableMDP:
@@ -66,6 +74,11 @@ def optimal_root_q(mdp: TableMDP, gamma: float) -> torch.Tensor:
     return mdp.reward[0] + gamma * v[mdp.next_state[0]]
 
 
+def run(model, root, config, prior=None, value=None, seed=0, method="bida"):
+    """One search with the policy of `method` (``bida``: PUCT with `prior` and `value`)."""
+    return search(model, root, config, make_policy(method, config, prior, value), seed)
+
+
 def zero_value(observation: torch.Tensor) -> torch.Tensor:
     return torch.zeros(observation.shape[:-1], dtype=observation.dtype)
 
@@ -78,21 +91,23 @@ def uniform_prior(actions: int):
 @pytest.mark.parametrize("method", ["bida", "mcts"])
 def test_root_q_converges_to_the_optimal_values(method, parallel):
     """Q is a mean of returns of real paths (rewards >= 0, leaf value 0): a lower bound of Q*
-    that rises to it as the search settles on the best path, first for the best action."""
-    mdp = tree_mdp(actions=3, depth=3)
+    that rises to it as the tree grows, and is Q* once every node is added (solved)."""
+    mdp = tree_mdp(actions=3, depth=5)
     gamma = 0.9
-    truth = optimal_root_q(mdp, gamma)
+    truth = optimal_root_q(mdp, gamma).float()
     best = int(truth.argmax())
     errors = []
-    for budget in (100, 1000, 2000):
-        config = SearchConfig(simulations=budget, parallel=parallel, max_depth=3, gamma=gamma)
-        result = search(mdp, mdp.root([0]), config, uniform_prior(3), zero_value, method=method)
+    for budget in (40, 150, mdp.n_states - 1):
+        config = SearchConfig(simulations=budget, parallel=parallel, max_depth=5, gamma=gamma)
+        result = run(mdp, mdp.root([0]), config, uniform_prior(3), zero_value, method=method)
         q, visited = result.tree.child_q[0, 0], result.tree.child_visits[0, 0] > 0
-        assert (q[visited] <= truth[visited] + 1e-9).all()
+        assert (q[visited] <= truth[visited] + 1e-5).all()
+        assert int(result.tree.n_nodes[0]) == budget + 1  # every simulation a new node
         errors.append(float(truth[best] - q[best]))
-        assert int(result.action) == best
-    assert errors[2] < errors[1] < errors[0]
-    assert errors[2] < 0.15 * truth[best]
+    assert errors[0] > 1e-3  # a part of the tree: a mean of returns below Q*
+    assert bool(result.tree.solved[0, 0]) and errors[2] < 1e-5
+    torch.testing.assert_close(result.tree.child_q[0, 0], truth)
+    assert int(result.action) == best
 
 
 @pytest.mark.parametrize("parallel", [1, 4])
@@ -106,14 +121,16 @@ def test_perfect_value_depth_one_picks_the_optimal_action(parallel):
     v_star = torch.tensor([0.0, 0.0, 2.0, 0.4, 1.2], dtype=torch.float64)
     prior_table = torch.tensor([[0.4, 0.2, 0.2, 0.2]] * 5, dtype=torch.float64)
     config = SearchConfig(simulations=20, parallel=parallel, max_depth=1, gamma=gamma)
-    result = search(mdp, mdp.root([0]), config, lambda o: o @ prior_table, lambda o: o @ v_star)
+    result = run(mdp, mdp.root([0]), config, lambda o: o @ prior_table, lambda o: o @ v_star)
     q, visits = result.tree.child_q[0, 0], result.tree.child_visits[0, 0]
     expected = reward[0] + gamma * v_star[1:]
     assert int(result.action) == 1 == int(expected.argmax())
     visited = visits > 0
     assert visited[1] and torch.allclose(q[visited], expected[visited].float(), atol=1e-6)
     assert int(result.tree.level.amax()) == 1
-    assert float(visits.sum()) == config.simulations
+    # depth 1: each child is solved (its exact value known) on creation, so the tree is done
+    # after one simulation per action, and the root is solved
+    assert float(visits.sum()) == 4 and bool(result.tree.solved[0, 0])
 
 
 @pytest.mark.parametrize("parallel", [1, 16])
@@ -126,8 +143,8 @@ def test_terminal_leaves_back_up_zero_not_the_value_function(parallel):
     gamma = 0.9
     config = SearchConfig(simulations=30, parallel=parallel, max_depth=4, gamma=gamma, c=50.0)
     hundred = lambda o: torch.full(o.shape[:-1], 100.0, dtype=o.dtype)  # noqa: E731
-    tree = search(mdp, mdp.root([0]), config, uniform_prior(2), hundred).tree
-    assert float(tree.child_visits[0, 0, 0]) > 1  # the terminal edge was backed up repeatedly
+    tree = run(mdp, mdp.root([0]), config, uniform_prior(2), hundred).tree
+    assert float(tree.child_visits[0, 0, 0]) == 1  # a terminal leaf is solved: charged once
     assert float(tree.child_q[0, 0, 0]) == -1.0
     assert float(tree.child_q[0, 0, 1]) == pytest.approx(0.5 + gamma * 100.0, rel=1e-6)
     size = int(tree.n_nodes[0])
@@ -143,14 +160,70 @@ def test_a_wave_spreads_its_walkers_by_virtual_visits_within_the_budget(method):
     budget that is no multiple of the wave is still spent exactly."""
     mdp = tree_mdp(actions=4, depth=3)
     first = SearchConfig(simulations=4, parallel=4, max_depth=3)
-    tree = search(mdp, mdp.root([0]), first, uniform_prior(4), zero_value, method=method).tree
+    tree = run(mdp, mdp.root([0]), first, uniform_prior(4), zero_value, method=method).tree
     assert torch.equal(tree.child_visits[0, 0], torch.ones(4, dtype=tree.child_visits.dtype))
     assert int(tree.n_nodes[0]) == 5
     config = replace(first, simulations=23, parallel=5)
-    tree = search(mdp, mdp.root([0]), config, uniform_prior(4), zero_value, method=method).tree
+    tree = run(mdp, mdp.root([0]), config, uniform_prior(4), zero_value, method=method).tree
     assert float(tree.child_visits[0, 0].sum()) == 23
     size = int(tree.n_nodes[0])
     assert size <= 24 and (tree.parent[0, 1:size] >= 0).all()
+
+
+class CountingMDP(TableMDP):
+    """A TableMDP that counts every state it steps and remembers each (state, action) pair."""
+
+    def __init__(self, mdp: TableMDP):
+        super().__init__(mdp.next_state, mdp.reward, mdp.terminal)
+        self.stepped: list[tuple[int, int]] = []
+
+    def step(self, context, state, action):
+        pairs = zip(state["s"].flatten().tolist(), action.flatten().tolist(), strict=True)
+        self.stepped += list(pairs)
+        return super().step(context, state, action)
+
+
+@pytest.mark.parametrize("parallel", [1, 16])
+@pytest.mark.parametrize("method", ["bida", "mcts"])
+def test_each_simulation_is_one_model_call_for_one_new_node(method, parallel):
+    """Counted by the model, not the tree: one state stepped per new node, never a (state,
+    action) the tree already holds, and the whole budget spent (the tree has room for more)."""
+    model = CountingMDP(tree_mdp(actions=4, depth=4))
+    config = SearchConfig(simulations=100, parallel=parallel, max_depth=4, rollout_horizon=0)
+    logits = torch.randn(model.n_states, 4, generator=torch.Generator().manual_seed(0))
+    prior = lambda o: torch.softmax(o @ logits.double() * 3.0, -1)  # noqa: E731  (peaked)
+    tree = run(model, model.root([0]), config, prior, zero_value, method=method).tree
+    new_nodes = int(tree.n_nodes[0]) - 1
+    assert new_nodes == config.simulations == len(model.stepped)
+    assert len(set(model.stepped)) == len(model.stepped)
+
+
+@pytest.mark.parametrize("parallel", [1, 16])
+def test_solved_leaves_are_charged_once(parallel):
+    """Terminal and depth-limit leaves are backed up once: their edges keep one visit however
+    many simulations pass near them, and a solved node has no children."""
+    mdp = tree_mdp(actions=3, depth=6)
+    config = SearchConfig(simulations=200, parallel=parallel, max_depth=3)
+    tree = run(mdp, mdp.root([0]), config, uniform_prior(3), zero_value).tree
+    size = int(tree.n_nodes[0])
+    leaves = (tree.level[0, :size] == config.max_depth).nonzero().flatten()
+    assert len(leaves) > 0 and bool(tree.solved[0, leaves].all())
+    parents, actions = tree.parent[0, leaves], tree.action[0, leaves]
+    assert (tree.child_visits[0, parents, actions] == 1).all()
+    assert not (tree.parent[0, 1:size, None] == leaves).any()  # nothing below a solved leaf
+
+
+def test_a_root_with_every_action_solved_picks_the_best_exact_q():
+    """Depth 1: every child is a solved leaf after one visit each; the visit counts tie, the
+    exact Q decides (not the first action, not the prior)."""
+    reward = torch.tensor([[0.1, 0.9, 0.5]] + [[0.0] * 3] * 3, dtype=torch.float64)
+    next_state = torch.tensor([[1, 2, 3]] + [[0] * 3] * 3)
+    mdp = TableMDP(next_state, reward, torch.tensor([False, True, True, True]))
+    config = SearchConfig(simulations=50, parallel=1, max_depth=4)
+    leaning = lambda o: torch.tensor([0.9, 0.05, 0.05]).expand(*o.shape[:-1], 3)  # noqa: E731
+    result = run(mdp, mdp.root([0]), config, leaning, zero_value)
+    assert int(result.tree.n_nodes[0]) == 4 and bool(result.tree.solved[0, 0])
+    assert int(result.action) == 1
 
 
 # --- the scenario models -----------------------------------------------------------------------
@@ -281,11 +354,11 @@ def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(met
     config = SearchConfig(rollout_horizon=2)
     model = IntersectionModel(world, dt=config.model_dt)
     prior, value = nets(model, model.root(world))
-    first = search(model, model.root(world), config, prior, value, method=method)
+    first = run(model, model.root(world), config, prior, value, method=method)
     assert int(first.action) != junction.FASTER
     assert int(first.tree.child_q[0, 0].argmin()) == junction.FASTER
     for decision in range(6):
-        action = search(model, model.root(world), config, prior, value, decision, method).action
+        action = run(model, model.root(world), config, prior, value, decision, method).action
         out = world.step(action)
         assert not bool(out["crashed"][0]), f"collision at decision {decision}"
 
@@ -299,9 +372,9 @@ def test_batched_search_equals_single_root_searches(method):
     root = model.root(world)
     prior, value = nets(model, root)
     seeds = torch.tensor([11, 12, 13])
-    batched = search(model, root, config, prior, value, seed=seeds, method=method)
+    batched = run(model, root, config, prior, value, seed=seeds, method=method)
     for i in range(3):
-        single = search(model, model.root(world, i), config, prior, value, seeds[i : i + 1], method)
+        single = run(model, model.root(world, i), config, prior, value, seeds[i : i + 1], method)
         assert torch.equal(single.action, batched.action[i : i + 1])
         for key in ("parent", "action", "child_visits", "n_nodes"):
             assert torch.equal(getattr(single.tree, key)[0], getattr(batched.tree, key)[i]), key
@@ -337,10 +410,10 @@ def test_a_standing_leader_makes_both_searches_change_right_or_brake(method):
     config = SearchConfig(simulations=40, rollout_horizon=2)
     model = HighwayModel(world, dt=config.model_dt)
     prior, value = nets(model, model.root(world))
-    first = search(model, model.root(world), config, prior, value, method=method).action
+    first = run(model, model.root(world), config, prior, value, method=method).action
     assert int(first) in (LANE_RIGHT, SLOWER)
     for decision in range(4):
-        action = search(model, model.root(world), config, prior, value, decision, method).action
+        action = run(model, model.root(world), config, prior, value, decision, method).action
         out = world.step(action)
         assert not bool(out["crashed"][0]), f"collision at decision {decision}"
 
@@ -351,7 +424,7 @@ def test_export_holds_one_decision_tree():
     model = HighwayModel(world, dt=0.125)
     config = SearchConfig(simulations=12)
     root = model.root(world)
-    result = search(model, root, config, *nets(model, root))
+    result = run(model, root, config, *nets(model, root))
     tree = result.tree.export(result.action)
     assert torch.equal(tree["chosen"], result.action)
     assert tree["states"].batch_size == torch.Size([2, config.simulations + 1])

@@ -1,0 +1,102 @@
+"""What makes a search BIDA's or plain MCTS, bound in one object (after mctx's ``policies.py``):
+the edge score, the prior over a new node's edges, how a new leaf is valued, and its constant.
+:func:`bida.search.search.search` is generic over a :class:`Policy`.
+
+* ``bida``: PUCT (eq. 10-11) with the policy network's prior; leaves valued by the value network.
+* ``mcts``: UCB1 with a uniform prior; leaves valued by random-action rollouts of the model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.search.config import SearchConfig
+from bida.search.models import Step, TransitionModel
+from bida.search.selection import Score, puct_scores, ucb1_scores
+
+Prior = Callable[[Tensor], Tensor]
+"""observation ``[B, W, ...]`` -> action probabilities ``[B, W, A]`` (the policy network)."""
+Value = Callable[[Tensor], Tensor]
+"""observation ``[B, W, ...]`` -> state value ``[B, W]`` (the value network)."""
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A search method: `score` ranks a node's edges (exploration constant `c`); `prior` gives a
+    node's edge prior from its observation (None: uniform); `evaluate` values new leaves from
+    their :class:`~bida.search.models.Step` (model, root context, step, root seeds, simulation
+    index)."""
+
+    name: str
+    score: Score
+    c: float
+    prior: Prior | None
+    evaluate: Callable[[TransitionModel, TensorDict, Step, Tensor, Tensor], Tensor]
+    first_play: bool
+    """unvisited edges take their node's evaluation as Q (so the root is evaluated too)"""
+
+
+def network_value(value: Value) -> Callable:
+    """Leaves valued by the value network V_psi(s) of their observation."""
+
+    def evaluate(model, context, step: Step, seeds: Tensor, simulation: Tensor) -> Tensor:
+        return value(step.observation)
+
+    return evaluate
+
+
+def rollout_value(horizon: int, gamma: float) -> Callable:
+    """Leaves valued by the discounted return of `horizon` uniformly random decisions of the
+    model (no bootstrap after the horizon; 0 from a terminal state on). The actions come from a
+    counter-based hash of (root seed, simulation, step): the same whatever the batch holds."""
+
+    def evaluate(model, context, step: Step, seeds: Tensor, simulation: Tensor) -> Tensor:
+        state, alive = step.state, ~step.terminal
+        ret = torch.zeros(alive.shape, dtype=torch.float64, device=alive.device)
+        discount = 1.0
+        for k in range(horizon):
+            action = random_actions(seeds, simulation, k, model.n_actions)
+            out = model.step(context, state, action)
+            ret = ret + discount * out.reward.to(ret.dtype) * alive
+            alive = alive & ~out.terminal
+            state, discount = out.state, discount * gamma
+        return ret
+
+    return evaluate
+
+
+def random_actions(seeds: Tensor, simulation: Tensor, k: int, n_actions: int) -> Tensor:
+    """Uniform actions from a counter-based hash of (root seed, simulation, step)."""
+    x = (seeds * 0x2545F491 + simulation * 0x9E3779B1 + k * 0x85EBCA6B) & 0xFFFFFFFF
+    for _ in range(2):
+        x = ((x ^ (x >> 16)) * 0x45D9F3B) & 0xFFFFFFFF
+    return (x ^ (x >> 16)) % n_actions
+
+
+def bida_policy(config: SearchConfig, prior: Prior, value: Value) -> Policy:
+    """BIDA: PUCT with the policy network's prior, leaves valued by the value network."""
+    return Policy("bida", puct_scores, config.c, prior, network_value(value), first_play=True)
+
+
+def mcts_policy(config: SearchConfig) -> Policy:
+    """Plain MCTS: UCB1, a uniform prior, random rollouts at the leaves."""
+    evaluate = rollout_value(config.rollout_horizon, config.gamma)
+    return Policy("mcts", ucb1_scores, config.ucb_c, None, evaluate, first_play=False)
+
+
+def make_policy(
+    method: str, config: SearchConfig, prior: Prior | None = None, value: Value | None = None
+) -> Policy:
+    """The policy of `method` (``bida`` needs `prior` and `value`; ``mcts`` uses neither)."""
+    if method == "mcts":
+        return mcts_policy(config)
+    if method != "bida":
+        raise ValueError(f"no search method {method!r} (choose from bida, mcts)")
+    if prior is None or value is None:
+        raise ValueError("method 'bida' needs a prior (policy) and a value function")
+    return bida_policy(config, prior, value)
