@@ -17,6 +17,16 @@ class Decision(StrEnum):
     """the highest Q among the visited"""
 
 
+class RootRule(StrEnum):
+    """How the root spends its simulations and picks the decision."""
+
+    puct = auto()
+    """the paper's eq. 10-11 at every node; the decision by ``decision``"""
+    gumbel = auto()
+    """Gumbel MuZero: Gumbel-top-k and sequential halving at the root, deterministic
+    selection below it on completed Q, the decision among the last actions standing"""
+
+
 @dataclass
 class SearchConfig:
     """Budget, tree shape, selection constants and the decision rule of one search (paper
@@ -44,9 +54,23 @@ class SearchConfig:
     """the root's chosen child: visits (most visited, ties by Q) or q (highest Q)"""
     model_dt: float = 0.125
     """transition model's ego integration step [s]; divides 1 / policy_frequency"""
+    root: RootRule = RootRule.puct
+    """puct (the paper's) or gumbel (Danihelka et al. 2022: a root that can overrule the prior)"""
+    considered: int = 16
+    """gumbel: root actions sampled without replacement for sequential halving (at most all)"""
+    gumbel_scale: float = 1.0
+    """gumbel: scale of the Gumbel noise (0: the prior's top-k, deterministic)"""
+    maxvisit_init: float = 50.0
+    """gumbel: sigma(q) = (maxvisit_init + max N) * value_scale * q, q min-max rescaled"""
+    value_scale: float = 0.1
+    """gumbel: see maxvisit_init"""
 
     def __post_init__(self) -> None:
         self.decision = choice(Decision, self.decision, "decision")
+        self.root = choice(RootRule, self.root, "root")
+        require(self.considered >= 1, "considered", f"must be >= 1, got {self.considered}")
+        require(self.gumbel_scale >= 0, "gumbel_scale", "must be >= 0")
+        require(self.maxvisit_init >= 0 and self.value_scale > 0, "value_scale", "must be > 0")
         require(self.simulations >= 1, "simulations", f"must be >= 1, got {self.simulations}")
         require(self.parallel >= 1, "parallel", f"must be >= 1, got {self.parallel}")
         require(self.max_depth >= 1, "max_depth", f"must be >= 1, got {self.max_depth}")

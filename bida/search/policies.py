@@ -4,18 +4,23 @@ the edge score, the prior over a new node's edges, how a new leaf is valued, and
 
 * ``bida``: PUCT (eq. 10-11) with the policy network's prior; leaves valued by the value network.
 * ``mcts``: UCB1 with a uniform prior; leaves valued by random-action rollouts of the model.
+
+``search.root=gumbel`` gives either Gumbel MuZero's root (:mod:`bida.search.gumbel`) with its
+deterministic interior rule on completed Q, keeping the method's prior and leaf evaluation (for
+``mcts`` the root is then valued by a rollout too).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.search.config import SearchConfig
+from bida.search.config import RootRule, SearchConfig
+from bida.search.gumbel import GumbelSettings, interior_scores
 from bida.search.models import Step, TransitionModel
 from bida.search.selection import Score, puct_scores, ucb1_scores
 
@@ -39,6 +44,8 @@ class Policy:
     evaluate: Callable[[TransitionModel, TensorDict, Step, Tensor, Tensor], Tensor]
     first_play: bool
     """unvisited edges take their node's evaluation as Q (so the root is evaluated too)"""
+    gumbel: GumbelSettings | None = None
+    """Gumbel MuZero's root and completed Q (None: the paper's PUCT / plain UCB1 everywhere)"""
 
 
 def network_value(value: Value) -> Callable:
@@ -89,14 +96,25 @@ def mcts_policy(config: SearchConfig) -> Policy:
     return Policy("mcts", ucb1_scores, config.ucb_c, None, evaluate, first_play=False)
 
 
+def with_gumbel_root(policy: Policy, config: SearchConfig) -> Policy:
+    """`policy` with Gumbel MuZero's root (Gumbel-top-k, sequential halving) and its
+    deterministic interior selection on completed Q; the prior and leaf evaluation stay."""
+    settings = GumbelSettings(
+        config.considered, config.gumbel_scale, config.maxvisit_init, config.value_scale
+    )
+    return replace(policy, score=interior_scores, first_play=True, gumbel=settings)
+
+
 def make_policy(
     method: str, config: SearchConfig, prior: Prior | None = None, value: Value | None = None
 ) -> Policy:
     """The policy of `method` (``bida`` needs `prior` and `value`; ``mcts`` uses neither)."""
     if method == "mcts":
-        return mcts_policy(config)
-    if method != "bida":
+        policy = mcts_policy(config)
+    elif method != "bida":
         raise ValueError(f"no search method {method!r} (choose from bida, mcts)")
-    if prior is None or value is None:
+    elif prior is None or value is None:
         raise ValueError("method 'bida' needs a prior (policy) and a value function")
-    return bida_policy(config, prior, value)
+    else:
+        policy = bida_policy(config, prior, value)
+    return with_gumbel_root(policy, config) if config.root == RootRule.gumbel else policy

@@ -43,6 +43,7 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.search.config import Decision, SearchConfig
+from bida.search.gumbel import GumbelRoot, completed_q
 from bida.search.models import Root, Step, TransitionModel
 from bida.search.policies import Policy
 from bida.search.selection import select
@@ -76,10 +77,11 @@ def search(
             tree.prior[:, 0] = policy.prior(observation)[:, 0].to(tree.prior.dtype)
         if policy.first_play:
             run.value_root(state)
-        for wave in range(config.simulations):
+        run.start()
+        for wave in range(2 * config.simulations):
             if not run.wave(wave):
                 break
-        action = decide(tree, config.decision)
+        action = run.decide()
     return SearchResult(action, tree)
 
 
@@ -130,6 +132,26 @@ class _Run:
         self.walkers = torch.arange(self.config.parallel, device=device)
         self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
 
+    def start(self) -> None:
+        """The root rule, once the roots' prior and evaluation are in the tree."""
+        t, settings = self.t, self.policy.gumbel
+        self.gumbel = None
+        if settings is not None:
+            prior = t["prior"][:, 0]
+            self.gumbel = GumbelRoot(settings, self.seeds, prior, self.config.simulations)
+
+    def decide(self) -> Tensor:
+        """The decision ``[B]``: the Gumbel root's, or :func:`decide` under the config's rule."""
+        if self.gumbel is None:
+            return decide(self.tree, self.config.decision)
+        return self.gumbel.decide(self._root_scores(), self.t["child_visits"][:, 0])
+
+    def _root_scores(self) -> Tensor:
+        t = self.t
+        return self.gumbel.scores(
+            t["child_q"][:, 0], t["child_visits"][:, 0], t["prior"][:, 0], t["value"][:, 0]
+        )
+
     def value_root(self, state: TensorDict) -> None:
         """The roots' own evaluation: the first-play value of their unvisited edges."""
         observation = self.model.observe(self.context, state[:, None])
@@ -145,17 +167,23 @@ class _Run:
     def wave(self, wave: int) -> bool:
         """One wave of ``parallel`` walkers on every root: select, expand the edges they stopped
         at (one model call per new node), evaluate, back up, mark what is solved. False when no
-        root added a node (every budget spent or every root solved)."""
+        root added a node or a visit (every budget spent or every root solved)."""
         t, config = self.t, self.config
         width = config.parallel
-        nodes, actions, length, stopped = self._select(wave, width)
+        nodes, actions, length, stopped, revisit = self._select(wave, width)
+        if _any(revisit):  # the Gumbel root's schedule visits a solved root action: no node
+            b, w = revisit.nonzero(as_tuple=True)
+            index = (b, torch.zeros_like(b), actions[b, w, 0])
+            t["child_visits"].index_put_(
+                index, torch.ones_like(b, dtype=t["child_visits"].dtype), accumulate=True
+            )
         last = (length - 1)[..., None]
         node, action = nodes.gather(-1, last)[..., 0], actions.gather(-1, last)[..., 0]
         left = config.simulations + 1 - t["n_nodes"][:, None]
-        expand = stopped & ((stopped.cumsum(-1) - 1) < left) & ~t["solved"][:, :1]
+        expand = stopped & ((stopped.cumsum(-1) - 1) < left)
         b, w = expand.nonzero(as_tuple=True)
         if b.numel() == 0:
-            return False
+            return _any(revisit)
         position = expand.cumsum(-1) - 1
         slot = (t["n_nodes"][:, None] + position)[b, w]
         parent, edge_action = node[b, w], action[b, w]
@@ -192,19 +220,29 @@ class _Run:
         self._solve()
         return True
 
-    def _select(self, wave: int, width: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    def _select(self, wave: int, width: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """Walk `width` walkers down each tree: the paths' nodes and actions ``[B, W, D]``,
-        their lengths ``[B, W]`` (entries past a length repeat its stop) and whether each
-        stopped at an edge to expand (else it found no open edge and drops out)."""
+        their lengths ``[B, W]`` (entries past a length repeat its stop), whether each stopped
+        at an edge to expand (else it found no open edge and drops out), and whether the root
+        rule sent it to a solved root action (a visit, no node)."""
         t, rows, config, policy = self.t, self.rows, self.config, self.policy
         q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
         value, solved = t["value"], t["solved"]
         offset, scale = self._normalisation()
+        root_scores = None if self.gumbel is None else self._root_scores()
+        revisit = torch.zeros(rows.shape[0], width, dtype=torch.bool, device=rows.device)
+        # roots that are done sit the wave out: solved, budget spent, or (Gumbel) every
+        # standing action solved
+        done = solved[:, 0] | (t["n_nodes"] > config.simulations)
+        if root_scores is not None:
+            done = done | self.gumbel.exhausted(
+                root_scores, visits[:, 0], root_edges_solved(self.tree)
+            )
         earlier = self.earlier[:width, :width]
         first = torch.full_like(rows, width)  # walkers at each root at depth 0
         node = torch.zeros(rows.shape[0], width, dtype=torch.long, device=rows.device)
         action = torch.zeros_like(node)
-        active = torch.ones_like(node, dtype=torch.bool)
+        active = ~done[:, None].expand_as(node)
         stopped = torch.zeros_like(active)
         length = torch.ones_like(node)
         path_nodes, path_actions = [], []
@@ -215,30 +253,39 @@ class _Run:
             child = children[rows, at]
             unexpanded = child == NONE
             allowed = unexpanded | ~solved[rows[..., None], child.clamp(min=0)]
-            edge_q = torch.where(n > 0, edge_q, value[rows, at][..., None])
+            if policy.gumbel is not None:
+                edge_q = completed_q(edge_q, n, p, value[rows, at], policy.gumbel)
+            else:
+                edge_q = torch.where(n > 0, edge_q, value[rows, at][..., None])
+                if scale is not None:
+                    edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
             if depth == 0:
                 rank, count, slots = self.walkers[:width].expand(*first.shape, width), first, width
             else:
                 together = (node[:, :, None] == node[:, None, :]) & active[:, None, :]
                 rank, count = (together & earlier).sum(-1)[..., None], together.sum(-1)
                 slots = _most(count, width)
-            if scale is not None:
-                edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
-            chosen, found = select(
-                policy.score, edge_q, n, p, policy.c, rank, count, slots, allowed, unexpanded
-            )
+            if depth == 0 and root_scores is not None:
+                chosen, found = self.gumbel.select(root_scores, n[:, 0], unexpanded[:, 0], width)
+            else:
+                chosen, found = select(
+                    policy.score, edge_q, n, p, policy.c, rank, count, slots, allowed, unexpanded
+                )
             chosen, found = chosen.view_as(action), found.view_as(active)
             action = torch.where(active, chosen, action)
             path_nodes.append(node)
             path_actions.append(action)
             nxt = children[rows, node, action]
+            into_solved = (nxt != NONE) & solved[rows, nxt.clamp(min=0)]
+            revisit = revisit | (active & found & into_solved)
             stopped = stopped | (active & found & (nxt == NONE))
-            active = active & found & (nxt != NONE)
+            active = active & found & (nxt != NONE) & ~into_solved
             node = torch.where(active, nxt, node)
             length = length + active
             if _finished(active):
                 break
-        return torch.stack(path_nodes, -1), torch.stack(path_actions, -1), length, stopped
+        paths = torch.stack(path_nodes, -1), torch.stack(path_actions, -1)
+        return *paths, length, stopped, revisit
 
     def _normalisation(self) -> tuple[Tensor | None, Tensor | None]:
         """Offset and scale ``[B, 1, 1]`` mapping each tree's Q range to [0, 1] (scale 0 until

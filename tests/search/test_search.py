@@ -28,6 +28,7 @@ from bida.search import (
     make_policy,
     search,
 )
+from bida.search.gumbel import halving_plan
 
 
 class TableMDP:
@@ -183,17 +184,21 @@ class CountingMDP(TableMDP):
         return super().step(context, state, action)
 
 
+@pytest.mark.parametrize("root_rule", ["puct", "gumbel"])
 @pytest.mark.parametrize("parallel", [1, 16])
 @pytest.mark.parametrize("method", ["bida", "mcts"])
-def test_each_simulation_is_one_model_call_for_one_new_node(method, parallel):
+def test_each_simulation_is_one_model_call_for_one_new_node(method, parallel, root_rule):
     """Counted by the model, not the tree: one state stepped per new node, never a (state,
     action) the tree already holds, and the whole budget spent (the tree has room for more)."""
     model = CountingMDP(tree_mdp(actions=4, depth=4))
-    config = SearchConfig(simulations=100, parallel=parallel, max_depth=4, rollout_horizon=0)
+    config = SearchConfig(
+        simulations=100, parallel=parallel, max_depth=4, rollout_horizon=0, root=root_rule
+    )
     logits = torch.randn(model.n_states, 4, generator=torch.Generator().manual_seed(0))
     prior = lambda o: torch.softmax(o @ logits.double() * 3.0, -1)  # noqa: E731  (peaked)
     tree = run(model, model.root([0]), config, prior, zero_value, method=method).tree
     new_nodes = int(tree.n_nodes[0]) - 1
+    # the Gumbel root of mcts is valued by a rollout (rollout_horizon = 0: no step)
     assert new_nodes == config.simulations == len(model.stepped)
     assert len(set(model.stepped)) == len(model.stepped)
 
@@ -224,6 +229,52 @@ def test_a_root_with_every_action_solved_picks_the_best_exact_q():
     result = run(mdp, mdp.root([0]), config, leaning, zero_value)
     assert int(result.tree.n_nodes[0]) == 4 and bool(result.tree.solved[0, 0])
     assert int(result.action) == 1
+
+
+def trap_mdp(depth: int = 7) -> TableMDP:
+    """Three actions at every node; action 0 pays 0.1 now, then -0.1 at every step below it
+    (a trap whose first step looks good); actions 1 and 2 pay nothing. Q*: -0.40, 0, 0."""
+    mdp = tree_mdp(actions=3, depth=depth)
+    reward = torch.zeros_like(mdp.reward)
+    branch = torch.full((mdp.n_states,), -1)
+    for s in range(1, mdp.n_states):
+        parent = (s - 1) // 3
+        branch[s] = (s - 1) % 3 if parent == 0 else branch[parent]
+    reward[0, 0] = 0.1
+    reward[~mdp.terminal & (branch == 0)] = -0.1
+    return TableMDP(mdp.next_state, reward, mdp.terminal)
+
+
+def peaked_on_the_trap(observation: torch.Tensor) -> torch.Tensor:
+    """0.97 on action 0 at the root (state 0), uniform elsewhere."""
+    prior = torch.full((*observation.shape[:-1], 3), 1 / 3, dtype=observation.dtype)
+    at_root = observation[..., 0] == 1
+    prior[at_root] = torch.tensor([0.97, 0.015, 0.015], dtype=observation.dtype)
+    return prior
+
+
+@pytest.mark.parametrize("parallel", [1, 16])
+def test_the_gumbel_root_overrules_a_wrong_prior_where_puct_follows_it(parallel):
+    """The prior puts 0.97 on the trap and the value function knows nothing: within 100
+    simulations the Gumbel root never takes the trap (20 seeds); PUCT takes it every time (its
+    first step's Q stays near the first-play value, and the prior scales the exploration)."""
+    mdp = trap_mdp()
+    truth = optimal_root_q(mdp, 0.95)
+    assert int(truth.argmin()) == 0 and float(truth[0]) < -0.3 and float(truth[1:].min()) == 0
+    for rule, trap_taken in (("gumbel", 0), ("puct", 20)):
+        config = SearchConfig(simulations=100, parallel=parallel, max_depth=7, root=rule)
+        actions = [
+            int(run(mdp, mdp.root([0]), config, peaked_on_the_trap, zero_value, seed).action)
+            for seed in range(20)
+        ]
+        assert actions.count(0) == trap_taken, rule
+
+
+def test_the_halving_plan_narrows_to_two_within_the_budget():
+    plan = halving_plan(4, 100)
+    assert len(plan) == 100 and plan[0] == 4 and plan[-1] == 2
+    assert plan == sorted(plan, reverse=True)
+    assert halving_plan(1, 5) == [1] * 5
 
 
 # --- the scenario models -----------------------------------------------------------------------
@@ -363,12 +414,15 @@ def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(met
         assert not bool(out["crashed"][0]), f"collision at decision {decision}"
 
 
+@pytest.mark.parametrize("root_rule", ["puct", "gumbel"])
 @pytest.mark.parametrize("method", ["bida", "mcts"])
-def test_batched_search_equals_single_root_searches(method):
+def test_batched_search_equals_single_root_searches(method, root_rule):
     params = HighwayConfig(vehicles_count=6)
     world = HighwayWorld(params, batch=3, seed=1)
     model = HighwayModel(world, dt=0.125)
-    config = SearchConfig(simulations=25, parallel=4, max_depth=4, rollout_horizon=2)
+    config = SearchConfig(
+        simulations=25, parallel=4, max_depth=4, rollout_horizon=2, root=root_rule
+    )
     root = model.root(world)
     prior, value = nets(model, root)
     seeds = torch.tensor([11, 12, 13])

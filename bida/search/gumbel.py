@@ -1,0 +1,158 @@
+"""Gumbel MuZero's root and interior rules (Danihelka et al., ICLR 2022; mctx's
+``gumbel_muzero_policy``), batched over roots and over the walkers of a wave.
+
+* Root: sample ``m`` actions without replacement by Gumbel-top-k on the prior's logits, then
+  spend the simulations by sequential halving: in each phase every action still standing gets
+  the same number of visits, and the better half by ``g + logits + sigma(completed Q)`` goes
+  on. The walkers of a wave take their root actions one after another (a virtual visit each).
+  The decision is the best by the same score among the actions that lasted, so a prior that is
+  wrong about an action whose simulations say otherwise is overruled.
+* Interior: deterministic, ``argmax softmax(logits + sigma(completed Q)) - N / (1 + sum N)``.
+* Completed Q: visited edges keep their Q, unvisited ones take the node's mixed value
+  (its evaluation and the prior-weighted Q of the visited edges); min-max rescaled per node and
+  scaled by ``(maxvisit_init + max N) * value_scale``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+LOW_LOGIT = -1e9
+
+
+@dataclass(frozen=True)
+class GumbelSettings:
+    """The root's constants (see :class:`~bida.search.config.SearchConfig`)."""
+
+    considered: int
+    scale: float
+    maxvisit_init: float
+    value_scale: float
+
+
+def halving_plan(considered: int, simulations: int) -> list[int]:
+    """How many root actions still stand at each simulation: sequential halving of
+    `considered` actions within `simulations`, each phase giving every standing action
+    ``simulations / (log2(considered) * standing)`` visits (mctx's schedule), down to 2."""
+    if considered <= 1:
+        return [1] * simulations
+    log2 = math.ceil(math.log2(considered))
+    plan: list[int] = []
+    standing = considered
+    while len(plan) < simulations:
+        plan += [standing] * (max(1, simulations // (log2 * standing)) * standing)
+        standing = max(2, standing // 2)
+    return plan[:simulations]
+
+
+def logits_of(prior: Tensor) -> Tensor:
+    """Log-probabilities of a prior, shifted so the largest is 0 (floored at LOW_LOGIT)."""
+    logits = torch.log(prior.clamp(min=1e-30))
+    return (logits - logits.amax(-1, keepdim=True)).clamp(min=LOW_LOGIT)
+
+
+def completed_q(
+    q: Tensor, visits: Tensor, prior: Tensor, raw_value: Tensor, settings: GumbelSettings
+) -> Tensor:
+    """sigma(completed Q) of edge rows ``[..., A]`` (`raw_value` ``[...]``: the node's own
+    evaluation)."""
+    visited = visits > 0
+    total = visits.sum(-1)
+    probs = prior.clamp(min=torch.finfo(prior.dtype).tiny)
+    mass = torch.where(visited, probs, torch.zeros_like(probs)).sum(-1, keepdim=True)
+    weighted = torch.where(visited, probs * q / mass.clamp(min=1e-30), torch.zeros_like(q))
+    mixed = (raw_value + total * weighted.sum(-1)) / (total + 1.0)
+    completed = torch.where(visited, q, mixed[..., None])
+    low = completed.amin(-1, keepdim=True)
+    high = completed.amax(-1, keepdim=True)
+    rescaled = (completed - low) / (high - low).clamp(min=1e-8)
+    scale = (settings.maxvisit_init + visits.amax(-1, keepdim=True)) * settings.value_scale
+    return scale * rescaled
+
+
+def interior_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tensor) -> Tensor:
+    """Gumbel MuZero's deterministic interior score; `q` is sigma(completed Q) (`c` unused)."""
+    probs = torch.softmax(logits_of(prior) + q, -1)
+    return probs - visits / (1.0 + total)
+
+
+def gumbel_noise(seeds: Tensor, actions: int, scale: float, dtype: torch.dtype) -> Tensor:
+    """Gumbel(0, scale) draws ``[B, A]`` from a counter-based hash of (root seed, action): the
+    same whatever the batch holds."""
+    a = torch.arange(actions, device=seeds.device)
+    x = (seeds[:, None] * 0x27D4EB2F + a * 0x165667B1 + 0x3C6EF372) & 0xFFFFFFFF
+    for _ in range(3):
+        x = ((x ^ (x >> 15)) * 0x2C1B3C6D) & 0xFFFFFFFF
+    uniform = ((x ^ (x >> 16)).to(torch.float64) + 0.5) / 2.0**32
+    return (-torch.log(-torch.log(uniform)) * scale).to(dtype)
+
+
+class GumbelRoot:
+    """The root rule of one search over ``[B]`` roots with root prior ``[B, A]``."""
+
+    def __init__(
+        self, settings: GumbelSettings, seeds: Tensor, prior: Tensor, simulations: int
+    ) -> None:
+        b, actions = prior.shape
+        self.settings = settings
+        self.noise = gumbel_noise(seeds, actions, settings.scale, prior.dtype)
+        self.logits = logits_of(prior)
+        m = min(settings.considered, actions)
+        top = (self.noise + self.logits).topk(m, dim=-1).indices
+        self.considered = torch.zeros_like(prior, dtype=torch.bool).scatter_(1, top, True)
+        self.plan = torch.tensor(halving_plan(m, simulations), device=prior.device)
+
+    def scores(self, q: Tensor, visits: Tensor, prior: Tensor, raw_value: Tensor) -> Tensor:
+        """``g + logits + sigma(completed Q)`` of the root actions ``[B, A]``."""
+        sigma = completed_q(q, visits, prior, raw_value, self.settings)
+        return self.noise + self.logits + sigma
+
+    def select(
+        self, score: Tensor, visits: Tensor, unexpanded: Tensor, width: int
+    ) -> tuple[Tensor, Tensor]:
+        """Root actions ``[B, width]`` for the walkers of a wave, one after another (a virtual
+        visit each): of the actions standing at this point of the plan (the best by `score` of
+        the considered), the least visited, ties by score; never an `unexpanded` ``[B, A]`` one
+        an earlier walker of the wave took (when none is left, the wave ends early there).
+        Counting visits instead of following mctx's exact visit sequence keeps the halving on
+        course when a walker drops out below the root."""
+        visits, taken = visits.clone(), torch.zeros_like(unexpanded)
+        rows = torch.arange(visits.shape[0], device=visits.device)
+        low = torch.full_like(score, float("-inf"))
+        ranked = torch.where(self.considered, score, low).argsort(-1, descending=True)
+        place = ranked.argsort(-1)  # each action's rank by score
+        chosen, found = [], []
+        for _ in range(width):
+            step = visits.sum(-1).long().clamp(max=self.plan.numel() - 1)
+            standing = self.considered & (place < self.plan[step][:, None])
+            eligible = standing & ~(unexpanded & taken)
+            fewest = torch.where(eligible, visits, torch.full_like(visits, float("inf")))
+            least = eligible & (fewest == fewest.amin(-1, keepdim=True))
+            action = torch.where(least, score, low).argmax(-1)
+            ok = eligible.any(-1)
+            visits[rows, action] += ok.to(visits.dtype)
+            taken[rows, action] |= ok
+            chosen.append(action)
+            found.append(ok)
+        return torch.stack(chosen, -1), torch.stack(found, -1)
+
+    def exhausted(self, score: Tensor, visits: Tensor, solved: Tensor) -> Tensor:
+        """Roots ``[B]`` whose every action standing now is `solved` ``[B, A]``: more visits
+        could not add a node there (the standing set only shrinks)."""
+        step = visits.sum(-1).long().clamp(max=self.plan.numel() - 1)
+        low = torch.full_like(score, float("-inf"))
+        place = torch.where(self.considered, score, low).argsort(-1, descending=True).argsort(-1)
+        standing = self.considered & (place < self.plan[step][:, None])
+        return (~standing | solved).all(-1)
+
+    def decide(self, score: Tensor, visits: Tensor) -> Tensor:
+        """The best by `score` ``[B]`` of the considered actions that lasted into the last
+        phases: visited at least half as often as the most visited (mctx: the most visited,
+        which waves of walkers blur by a visit or two)."""
+        most = torch.where(self.considered, visits, -1.0).amax(-1, keepdim=True)
+        lasted = self.considered & (visits >= most / 2)
+        return torch.where(lasted, score, torch.full_like(score, float("-inf"))).argmax(-1)
