@@ -54,8 +54,10 @@ class SearchConfig:
     """the root's chosen child: visits (most visited, ties by Q) or q (highest Q)"""
     model_dt: float = 0.125
     """transition model's ego integration step [s]; divides 1 / policy_frequency"""
-    root: RootRule = RootRule.puct
-    """puct (the paper's) or gumbel (Danihelka et al. 2022: a root that can overrule the prior)"""
+    root: RootRule = RootRule.gumbel
+    """gumbel (Danihelka et al. 2022: a root that can overrule the prior) or puct (the paper's);
+    gumbel by default: on development seeds 1000-1059 BIDA succeeded in 45 / 60 highway and 11 / 60
+    T episodes with it, 12 / 60 and 8 / 60 with puct (docs/benchmarks.md)"""
     considered: int = 16
     """gumbel: root actions sampled without replacement for sequential halving (at most all)"""
     gumbel_scale: float = 1.0

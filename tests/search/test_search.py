@@ -92,14 +92,17 @@ def uniform_prior(actions: int):
 @pytest.mark.parametrize("method", ["bida", "mcts"])
 def test_root_q_converges_to_the_optimal_values(method, parallel):
     """Q is a mean of returns of real paths (rewards >= 0, leaf value 0): a lower bound of Q*
-    that rises to it as the tree grows, and is Q* once every node is added (solved)."""
+    that rises to it as the tree grows, and is Q* once every node is added (solved); PUCT / UCB1
+    at the root, so the budget is spent whole."""
     mdp = tree_mdp(actions=3, depth=5)
     gamma = 0.9
     truth = optimal_root_q(mdp, gamma).float()
     best = int(truth.argmax())
     errors = []
     for budget in (40, 150, mdp.n_states - 1):
-        config = SearchConfig(simulations=budget, parallel=parallel, max_depth=5, gamma=gamma)
+        config = SearchConfig(
+            simulations=budget, parallel=parallel, max_depth=5, gamma=gamma, root="puct"
+        )
         result = run(mdp, mdp.root([0]), config, uniform_prior(3), zero_value, method=method)
         q, visited = result.tree.child_q[0, 0], result.tree.child_visits[0, 0] > 0
         assert (q[visited] <= truth[visited] + 1e-5).all()
@@ -142,7 +145,9 @@ def test_terminal_leaves_back_up_zero_not_the_value_function(parallel):
     next_state = torch.tensor([[1, 2], [1, 1], [2, 2]])
     mdp = TableMDP(next_state, reward, torch.tensor([False, True, False]))
     gamma = 0.9
-    config = SearchConfig(simulations=30, parallel=parallel, max_depth=4, gamma=gamma, c=50.0)
+    config = SearchConfig(
+        simulations=30, parallel=parallel, max_depth=4, gamma=gamma, c=50.0, root="puct"
+    )
     hundred = lambda o: torch.full(o.shape[:-1], 100.0, dtype=o.dtype)  # noqa: E731
     tree = run(mdp, mdp.root([0]), config, uniform_prior(2), hundred).tree
     assert float(tree.child_visits[0, 0, 0]) == 1  # a terminal leaf is solved: charged once
