@@ -62,6 +62,7 @@ class TreeLayout:
 
     positions: np.ndarray  # [m, 2]
     parents: np.ndarray  # [m] index of the parent, -1 at the root
+    actions: np.ndarray  # [m] the action from the parent, -1 at the root
     labels: list[str]
     chosen: np.ndarray  # [m] bool: the chosen root action's node
     q: np.ndarray  # [m]
@@ -107,6 +108,7 @@ def tree_layout(export: TensorDict, action_names: dict[int, str] | None = None) 
     return TreeLayout(
         positions=np.stack([depth.astype(float), y], axis=1),
         parents=parent.astype(int),
+        actions=action.astype(int),
         labels=labels,
         chosen=(parent == 0) & (action == chosen_action),
         q=q,

@@ -37,8 +37,9 @@ def test_recorded_episode_verifies_and_holds_scene_tree_and_mpc(scenario, tmp_pa
     assert snapshot.plan is not None and snapshot.users.kinds[0] == "ego"
     tree = snapshot.tree
     assert tree.parents[0] == -1 and tree.positions[0, 0] == 0 and tree.chosen.sum() == 1
-    depth_one = tree.parents == 0
-    assert np.all(np.diff(tree.positions[depth_one, 1]) > 0)  # siblings ordered by action
+    depth_one = np.flatnonzero(tree.parents == 0)  # in creation order, not action order
+    by_action = depth_one[np.argsort(tree.actions[depth_one])]
+    assert np.all(np.diff(tree.positions[by_action, 1]) > 0)  # siblings ordered by action
     png = tmp_path / "decision.png"
     draw_decision(snapshot, png)
     assert png.stat().st_size > 10_000
