@@ -349,6 +349,7 @@ def test_the_others_keep_their_velocity_in_the_models_observation(scenario):
     moved_by_constant_velocity(world, 1.5)
     for key in ("x", "y", "heading", "speed"):
         world.state[key][:, 0] = state[key][:, 0]
+    world.positions_changed()
     assert observation.shape == (2, 1, params.observed_objects + 1, len(FEATURES))
     assert torch.allclose(observation[:, 0], world.observe(), atol=1e-5)
 

@@ -135,7 +135,6 @@ class World:
         p, s = self.p, self.state
         frames = p.simulation_frequency // p.policy_frequency
         dt = 1.0 / p.simulation_frequency
-        self.positions_changed()  # the state may have been edited since the last step
         self._apply_meta_action(action.to(self.device))
         acc = _Accumulator(self.batch, self.dtype, self.device)
         running = torch.ones(self.batch, dtype=torch.bool, device=self.device)

@@ -61,6 +61,7 @@ def test_world_batches_are_independent(scenario, keys):
     world = make_world(params, 4, dtype=torch.float64, seed=1)
     single = make_world(params, 1, dtype=torch.float64)
     single.state[0] = world.state[2].clone()
+    single.positions_changed()
     for action in ACTIONS[scenario]:
         world.step(torch.full((4,), action))
         single.step(torch.tensor([action]))
