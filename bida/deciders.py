@@ -123,7 +123,7 @@ class WorldSearch(_Search):
 
     def __init__(self, cfg: DictConfig, world: World) -> None:
         super().__init__(cfg)
-        self.model = make_model(world, self.config.model_dt)
+        self.model = make_model(world, self.config.model_dt, self.config.model)
 
     def __call__(self, world: World, obs: torch.Tensor) -> torch.Tensor:
         return self._decide(self.model, world)
@@ -140,6 +140,6 @@ class SceneSearch(_Search):
     def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
         if self.world is None:
             self.world = make_world(env.unwrapped.params, 1)
-            self.model = make_model(self.world, self.config.model_dt)
+            self.model = make_model(self.world, self.config.model_dt, self.config.model)
         load_scene(self.world, env)
         return int(self._decide(self.model, self.world)[0])

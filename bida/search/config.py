@@ -27,6 +27,15 @@ class RootRule(StrEnum):
     selection below it on completed Q, the decision among the last actions standing"""
 
 
+class Prediction(StrEnum):
+    """How the transition model predicts the road users other than the ego."""
+
+    cv = auto()
+    """the paper's eq. 13: they keep their velocity"""
+    interactive = auto()
+    """they react to the ego (IDM, the T's priority rule, crosswalks), from what it observes"""
+
+
 @dataclass
 class SearchConfig:
     """Budget, tree shape, selection constants and the decision rule of one search (paper
@@ -52,6 +61,8 @@ class SearchConfig:
     """selection sees Q min-max normalised over the root's tree (MuZero style)"""
     decision: Decision = Decision.visits
     """the root's chosen child: visits (most visited, ties by Q) or q (highest Q)"""
+    model: Prediction = Prediction.cv
+    """transition model: cv (the paper's constant velocity) or interactive (others react)"""
     model_dt: float = 0.125
     """transition model's ego integration step [s]; divides 1 / policy_frequency"""
     root: RootRule = RootRule.gumbel
@@ -70,6 +81,7 @@ class SearchConfig:
     def __post_init__(self) -> None:
         self.decision = choice(Decision, self.decision, "decision")
         self.root = choice(RootRule, self.root, "root")
+        self.model = choice(Prediction, self.model, "model")
         require(self.considered >= 1, "considered", f"must be >= 1, got {self.considered}")
         require(self.gumbel_scale >= 0, "gumbel_scale", "must be >= 0")
         require(self.maxvisit_init >= 0 and self.value_scale > 0, "value_scale", "must be > 0")

@@ -33,6 +33,7 @@ class ModelConstants:
     lane_change_min_gain: float = IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN
     lane_change_max_braking: float = IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED
     lane_change_delay: float = IDMVehicle.LANE_CHANGE_DELAY
+    delta: float = IDMVehicle.DELTA
     delta_range: tuple[float, float] = tuple(IDMVehicle.DELTA_RANGE)
 
 

@@ -42,6 +42,8 @@ from bida.envs.world.regulation import PREDICTION_TIMES, PriorityRegulation
 
 SLOWER, IDLE, FASTER = range(3)
 PARKED = 1.0e4  # where departed vehicles wait [m]
+
+
 class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
     """``B`` T-intersection scenes; `step` takes one longitudinal meta-action per scene."""
 

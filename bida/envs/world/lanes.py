@@ -21,6 +21,7 @@ LANE_LENGTH_MARGIN = AbstractLane.VEHICLE_LENGTH  # highway-env's on-lane / afte
 ROUTE = 3
 """Lanes per route of the T (a route is a row of lane ids; ``route_pos == ROUTE``: used up)."""
 
+
 class LaneTable:
     """Parameters of every lane of `network` as ``[L]`` tensors; ``index[(from, to, id)]`` is a
     lane's id."""

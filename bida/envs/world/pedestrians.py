@@ -93,6 +93,7 @@ class CrosswalkPedestrians:
         busy = on_road | coming
         onehot = torch.nn.functional.one_hot(cw, len(self.crosswalks)).bool()
         return (onehot & busy[..., None]).any(1)
+
     def _walk(self, dt: float) -> None:
         """:class:`bida.envs.pedestrians.Pedestrian` ``step`` for every pedestrian."""
         s = self.state

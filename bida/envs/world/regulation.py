@@ -22,14 +22,12 @@ CONFLICT_SCALE = (1.5, 0.9)
 
 class PriorityRegulation:
     """The regulation step of :class:`~bida.envs.world.intersection.IntersectionWorld` (a mixin
-    over its ``state``, ``lanes``, ``times`` and pair masks)."""
+    over its ``state``, ``lanes``, ``times`` and SV mask)."""
 
     state: TensorDict
     lanes: LaneTable
     times: Tensor
-    n: int
     device: torch.device
-    _upper: Tensor
     _sv: Tensor
 
     def _regulate(self) -> None:
@@ -38,40 +36,15 @@ class PriorityRegulation:
         s, lanes = self.state, self.lanes
         release = s["yielding"]
         s["target_speed"] = torch.where(release, lanes.speed_limit[s["lane"]], s["target_speed"])
-        s["yielding"] = torch.zeros_like(release)
-        x, y, h = self._predict()
-        length, width = MODEL.length * CONFLICT_SCALE[0], MODEL.width * CONFLICT_SCALE[1]
-        xi, yi, hi = x[:, :, None], y[:, :, None], h[:, :, None]
-        xj, yj, hj = x[:, None], y[:, None], h[:, None]
-        both = s["present"][:, :, None] & s["present"][:, None] & self._upper
-        near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
-        if self.device.type == "cpu":  # only the close pairs (highway-env's pre-check)
-            b, i, j, t = near.nonzero(as_tuple=True)
-            hit = corners_inside(
-                x[b, i, t],
-                y[b, i, t],
-                h[b, i, t],
-                x[b, j, t],
-                y[b, j, t],
-                h[b, j, t],
-                length,
-                width,
-            )
-            conflict = torch.zeros_like(both)
-            conflict[b[hit], i[hit], j[hit]] = True
-        else:
-            conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
-        conflict = conflict | conflict.transpose(1, 2)
-        priority = lanes.priority[s["lane"]]
-        dx = s["x"][:, None] - s["x"][:, :, None]
-        dy = s["y"][:, None] - s["y"][:, :, None]
-        ahead = torch.cos(s["heading"])[..., None] * dx + torch.sin(s["heading"])[..., None] * dy
-        pi, pj = priority[:, :, None], priority[:, None]
-        first_yields = (pi < pj) | ((pi == pj) & (ahead > ahead.transpose(1, 2)))  # pair (i, j)
-        yields = conflict & torch.where(self._upper, first_yields, ~first_yields.transpose(1, 2))
-        yields = yields & self._sv[None, :, None]
-        new = yields.any(-1)
-        last = torch.where(yields, torch.arange(self.n, device=self.device), -1).amax(-1)
+        new, last = priority_yields(
+            *self._predict(),
+            s["x"],
+            s["y"],
+            s["heading"],
+            lanes.priority[s["lane"]],
+            s["present"],
+            self._sv,
+        )
         s["target_speed"] = torch.where(new, torch.zeros_like(s["target_speed"]), s["target_speed"])
         s["yielding"] = new
         s["yield_to"] = torch.where(new, last, s["yield_to"])
@@ -98,3 +71,59 @@ class PriorityRegulation:
             current = lanes_ahead.gather(-1, k)
         x, y = lanes.position(current, lon)
         return x, y, lanes.heading_at(current, lon)
+
+
+def priority_yields(
+    x: Tensor,
+    y: Tensor,
+    h: Tensor,
+    x_now: Tensor,
+    y_now: Tensor,
+    h_now: Tensor,
+    priority: Tensor,
+    present: Tensor,
+    regulated: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """The rule's verdict for road users ``[..., N]`` predicted at poses `x, y, h`
+    ``[..., N, T]`` (their current poses and lane priorities ``[..., N]``): which of the
+    `regulated` ones must stop, and for whom (the highest column it yields to, else -1).
+    Shared by the world and the search's interactive model."""
+    n = x.shape[-2]
+    upper = torch.ones(n, n, dtype=torch.bool, device=x.device).triu(1)
+    length, width = MODEL.length * CONFLICT_SCALE[0], MODEL.width * CONFLICT_SCALE[1]
+    both = present[..., :, None] & present[..., None, :] & upper
+    if x.device.type == "cpu":  # only the pairs that can come close (highway-env's pre-check)
+        # pairs whose swept boxes (over all times) come within a length of each other
+        low_x, high_x = x.amin(-1), x.amax(-1)
+        low_y, high_y = y.amin(-1), y.amax(-1)
+        apart = (low_x[..., None, :] - high_x[..., :, None] > MODEL.length) | (
+            low_x[..., :, None] - high_x[..., None, :] > MODEL.length
+        )
+        apart |= (low_y[..., None, :] - high_y[..., :, None] > MODEL.length) | (
+            low_y[..., :, None] - high_y[..., None, :] > MODEL.length
+        )
+        *index, i, j = (both & ~apart).nonzero(as_tuple=True)
+        pick = lambda v, k: v[(*index, k)]  # noqa: E731  [K, T]
+        xi, yi, hi, xj, yj, hj = (pick(v, k) for k in (i, j) for v in (x, y, h))
+        near = torch.hypot(xj - xi, yj - yi) <= MODEL.length
+        k, t = near.nonzero(as_tuple=True)
+        hit = corners_inside(
+            xi[k, t], yi[k, t], hi[k, t], xj[k, t], yj[k, t], hj[k, t], length, width
+        )
+        conflict = torch.zeros_like(both)
+        conflict[(*(a[k[hit]] for a in index), i[k[hit]], j[k[hit]])] = True
+    else:
+        xi, yi, hi = x[..., :, None, :], y[..., :, None, :], h[..., :, None, :]
+        xj, yj, hj = x[..., None, :, :], y[..., None, :, :], h[..., None, :, :]
+        near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
+        conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
+    conflict = conflict | conflict.transpose(-1, -2)
+    dx = x_now[..., None, :] - x_now[..., :, None]
+    dy = y_now[..., None, :] - y_now[..., :, None]
+    ahead = torch.cos(h_now)[..., None] * dx + torch.sin(h_now)[..., None] * dy
+    pi, pj = priority[..., :, None], priority[..., None, :]
+    first_yields = (pi < pj) | ((pi == pj) & (ahead > ahead.transpose(-1, -2)))  # pair (i, j)
+    yields = conflict & torch.where(upper, first_yields, ~first_yields.transpose(-1, -2))
+    yields = yields & regulated[..., :, None]
+    columns = torch.arange(n, device=x.device)
+    return yields.any(-1), torch.where(yields, columns, -1).amax(-1)

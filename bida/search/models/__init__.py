@@ -4,23 +4,33 @@ from __future__ import annotations
 
 from bida.envs.core.registry import scenario_spec
 from bida.envs.world.base import World
+from bida.search.config import Prediction
 from bida.search.models.highway import HighwayModel
+from bida.search.models.interactive import InteractiveHighwayModel, InteractiveIntersectionModel
 from bida.search.models.intersection import IntersectionModel
 from bida.search.models.protocol import Root, Step, TransitionModel
 
-MODELS: dict[str, type] = {"highway": HighwayModel, "intersection": IntersectionModel}
-"""Scenario name (the registry's) -> its transition model."""
+MODELS: dict[tuple[str, Prediction], type] = {
+    ("highway", Prediction.cv): HighwayModel,
+    ("intersection", Prediction.cv): IntersectionModel,
+    ("highway", Prediction.interactive): InteractiveHighwayModel,
+    ("intersection", Prediction.interactive): InteractiveIntersectionModel,
+}
+"""(scenario name (the registry's), prediction of the others) -> the transition model."""
 
 
-def make_model(world: World, dt: float) -> TransitionModel:
-    """The transition model of the scenario `world` simulates, at substep `dt` [s]."""
-    return MODELS[scenario_spec(world.p).name](world, dt=dt)
+def make_model(world: World, dt: float, prediction: Prediction = Prediction.cv) -> TransitionModel:
+    """The transition model of the scenario `world` simulates, at substep `dt` [s], with the
+    others predicted by `prediction`."""
+    return MODELS[scenario_spec(world.p).name, prediction](world, dt=dt)
 
 
 __all__ = [
     "MODELS",
     "HighwayModel",
     "IntersectionModel",
+    "InteractiveHighwayModel",
+    "InteractiveIntersectionModel",
     "Root",
     "Step",
     "TransitionModel",

@@ -65,9 +65,7 @@ class ConstantVelocityModel:
     def root(self, source: World | TensorDict, index: Tensor | int | None = None) -> Root:
         """Roots from the scenes of a world (or a world's state ``[B]``): all, or those
         `index` selects."""
-        state = source.state if isinstance(source, World) else source
-        if index is not None:
-            state = state[torch.as_tensor(index, device=state.device).reshape(-1)]
+        state = self._root_state(source, index)
         b = state.batch_size[0]
         others = self._others(state)
         others["vx"], others["vy"] = velocity(others["heading"], others["speed"])
@@ -84,6 +82,13 @@ class ConstantVelocityModel:
             **self._ego(state),
         }
         return Root(context, TensorDict(ego, batch_size=[b]).clone())
+
+    @staticmethod
+    def _root_state(source: World | TensorDict, index: Tensor | int | None) -> TensorDict:
+        state = source.state if isinstance(source, World) else source
+        if index is None:
+            return state
+        return state[torch.as_tensor(index, device=state.device).reshape(-1)]
 
     def _vehicle_columns(self, state: TensorDict) -> Fields:
         """The others' fields of the world's vehicle columns 1.. (boxes of the vehicle size)."""
@@ -111,15 +116,9 @@ class ConstantVelocityModel:
 
     def _observe(self, context: Fields, ego: Fields, task: EgoTask | None = None) -> Tensor:
         """The observation of ego states ``[B, W]`` (`task`: their task, when already known)."""
-        x, y = self._others_at(context, ego["time"])
-        others = torch.stack(
-            [
-                x,
-                y,
-                *(context[key][:, None].expand_as(x) for key in ("heading", "speed", "pedestrian")),
-            ],
-            -1,
-        )
+        x, y, heading, speed = self._others_now(context, ego)
+        pedestrian = context["pedestrian"][:, None].expand_as(x)
+        others = torch.stack([x, y, heading, speed, pedestrian], -1)
         present = context["present"][:, None].expand_as(x)
         task = self._task(context, ego) if task is None else task
         own = torch.stack([ego["x"], ego["y"], ego["heading"], ego["speed"]], -1)
@@ -133,7 +132,8 @@ class ConstantVelocityModel:
         self._speed_action(ego, action)
         self._meta_action(ego, action)
         low, high = p.ego_accel_limits
-        path = []
+        self._others_decide(context, ego)
+        path, reactions = [], []
         for _ in range(self.substeps):
             steering, accel = self._controls(context, ego)
             accel = accel.clamp(low, high)
@@ -143,12 +143,14 @@ class ConstantVelocityModel:
             path.append(
                 torch.stack([ego["x"], ego["y"], ego["heading"], ego["speed"], accel, steering])
             )
+            reactions.append(self._others_react(context, ego))
         # the watch of every substep at once, on the path [B, W * S]
         b, w, substeps = *action.shape, self.substeps
         x, y, heading, speed, accel, steering = torch.stack(path, -1).flatten(2).unbind(0)
         times = (state["time"][..., None] + self.times).flatten(1)
         pose = {"x": x, "y": y, "heading": heading}
-        hit, clearance = self._contacts(context, pose, times)
+        others, interaction = self._others_on_path(context, times, reactions)
+        hit, clearance = self._contacts(context, pose, others)
         task = self._task(context, pose)  # every substep at once; the last one is the new state's
         out, complete = task.offroad, task.complete
         crash = (hit | out).view(b, w, substeps)
@@ -176,7 +178,7 @@ class ConstantVelocityModel:
             target_speed=p.speed_limit,
             delta_accel=delta[..., 0],
             delta_steering=delta[..., 1],
-            interaction_accel=torch.zeros_like(n),
+            interaction_accel=mean(interaction),
         )
         new = TensorDict(ego, batch_size=state.batch_size)
         reward = total_reward(p.reward, terms)
@@ -188,11 +190,14 @@ class ConstantVelocityModel:
         )
         return Step(new, reward, crashed | success, self._observe(context, ego, last))
 
-    def _contacts(self, context: Fields, pose: Fields, time: Tensor) -> tuple[Tensor, Tensor]:
-        """Whether the ego's box at poses ``[B, X]`` overlaps another road user's at the times
-        ``[B, X]``, and its clearance to the nearest (the worlds' rectangle and gap tests)."""
-        x, y = self._others_at(context, time)
-        heading, present = context["heading"][:, None], context["present"][:, None]
+    def _contacts(
+        self, context: Fields, pose: Fields, others: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, Tensor]:
+        """Whether the ego's box at poses ``[B, X]`` overlaps another road user's at its poses
+        (x, y, heading) ``[B, X, M]``, and its clearance to the nearest (the worlds' rectangle
+        and gap tests)."""
+        x, y, heading = others
+        present = context["present"][:, None]
         hit = rectangles_overlap(
             pose["x"][..., None],
             pose["y"][..., None],
@@ -205,11 +210,32 @@ class ConstantVelocityModel:
             (context["length"][:, None], context["width"][:, None]),
         )
         box = torch.stack([pose["x"], pose["y"], pose["heading"]], -1)
-        others = torch.stack([x, y, heading.expand_as(x)], -1)
+        others = torch.stack([x, y, heading], -1)
         sizes = torch.stack([context["length"], context["width"]], -1)[:, None]
         gaps = box_clearance(box, self.size, others, sizes)
         gaps = torch.where(present, gaps, torch.full_like(gaps, float("inf")))
         return (hit & present).any(-1), gaps.amin(-1)
+
+    # --- the others: constant velocity (eq. 13); a reactive model overrides these ----------
+    def _others_now(self, context: Fields, ego: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """The others' (x, y, heading, speed) ``[B, W, M]`` beside ego states ``[B, W]``."""
+        x, y = self._others_at(context, ego["time"])
+        return x, y, *(context[key][:, None].expand_as(x) for key in ("heading", "speed"))
+
+    def _others_decide(self, context: Fields, ego: Fields) -> None:
+        """What the others decide at the start of a decision (nothing: they keep going)."""
+
+    def _others_react(self, context: Fields, ego: Fields) -> Tensor | None:
+        """One substep of the others beside the ego's new pose (nothing to integrate)."""
+        return None
+
+    def _others_on_path(
+        self, context: Fields, times: Tensor, reactions: list
+    ) -> tuple[tuple[Tensor, Tensor, Tensor], Tensor]:
+        """The others' poses ``[B, X, M]`` along the ego's substeps at `times` ``[B, X]``, and
+        the braking the ego causes ``[B, X]`` (none: nobody reacts)."""
+        x, y = self._others_at(context, times)
+        return (x, y, context["heading"][:, None].expand_as(x)), torch.zeros_like(times)
 
     def _others_at(self, context: Fields, time: Tensor) -> tuple[Tensor, Tensor]:
         """The others' positions ``[B, X, M]`` at times ``[B, X]`` below the root."""

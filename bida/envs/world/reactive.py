@@ -1,0 +1,327 @@
+"""Reactive prediction of the road users other than the ego: they react to it (IDM behind it,
+the T's priority rule against it), predicted from what the ego observes only.
+
+Observed: positions, speeds, headings, the lane each vehicle is on (highway-env's closest lane
+by position and heading), which crosswalk a pedestrian is on and where. Never read: the
+simulator's hidden draws (desired speeds, IDM / MOBIL parameters, routes, MOBIL timers, the
+pedestrians' walking speeds while they stand and their kerb waits). Estimated instead:
+
+* desired speed: on the highway a vehicle's speed when the prediction starts (it cruises); at
+  the T its lane's speed limit (what the regulation releases a yielder to);
+* IDM with highway-env's nominal exponent ``IDMVehicle.DELTA`` (the world draws one per
+  vehicle), at most ``ACC_MAX`` either way;
+* no lane change is decided (MOBIL's parameters and timers are hidden): a highway vehicle ends
+  on the lane its heading reaches within ``LANE_CHANGE_LOOKAHEAD`` and converges to its centre
+  at the lane-keeping rate; each vehicle's leader among the others is the one ahead on its lane
+  (its route at the T) when the prediction starts, for the whole prediction (IDM does not
+  overtake), while the ego is found anew at every step;
+* at the T a vehicle keeps the first route through its lane in ``TJunction.routes``' order
+  (straight on before turning: no indicator is observed), and the priority rule
+  (:func:`~bida.envs.world.regulation.priority_yields`, the world's) runs once per decision over
+  the ego and the vehicles, the ego a road user that never yields;
+* a pedestrian walks its crosswalk at its speed in the direction it faces; a standing one may
+  step out at any time, so it is predicted to step out at once at the slowest walking speed
+  (``pedestrian_speed[0]``); at the far kerb it stands.
+
+Not modelled: pedestrians waiting for standing vehicles, vehicles stopping at crosswalks,
+departing vehicles leaving the scene (they drive on past their route's end).
+
+Fields are dicts of tensors: *fixed* ones (``[..., M]``, constant over a prediction) broadcast
+against *moving* ones (``[..., M]``, what a step advances); the ego's are ``[...]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDict
+from torch import Tensor
+
+from bida.envs.core.config import HighwayConfig
+from bida.envs.world.intersection import IntersectionWorld
+from bida.envs.world.lanes import ROUTE, LaneTable
+from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
+from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
+
+Fields = dict[str, Tensor]
+
+LANE_CHANGE_LOOKAHEAD = 1.0
+"""[s]: a highway vehicle's lane is the one its heading reaches this far ahead"""
+
+
+def _ahead_of(along: Tensor, same: Tensor) -> Tensor:
+    """Each road user's leader ``[..., i]`` (-1 when none): the nearest j with ``same[..., i, j]``
+    and ``along[..., i, j]`` (j's coordinate on i's path minus i's) >= 0, j != i."""
+    n = along.shape[-1]
+    eye = torch.eye(n, dtype=torch.bool, device=along.device)
+    gap = torch.where(same & ~eye & (along >= 0), along, torch.full_like(along, math.inf))
+    nearest, leader = gap.min(-1)
+    return torch.where(nearest.isfinite(), leader, -1)
+
+
+def _follow(
+    fixed: Fields, s: Tensor, v: Tensor, ego_gap: Tensor, ego: Fields, heading: Tensor
+) -> tuple[Tensor, Tensor]:
+    """IDM accelerations ``[..., M]`` of road users at path coordinates `s` with speeds `v`
+    behind their fixed leaders or the ego (`ego_gap`: its distance ahead on their path, inf
+    where it is not on it), and whether the ego is the one they follow."""
+    leader = fixed["leader"].expand_as(s)
+    has = leader >= 0
+    gap = gather(s, leader) + fixed["offset"] - s
+    behind_ego = ego_gap.isfinite() & (~has | (ego_gap < gap))
+    accel = idm_acceleration(
+        MODEL.delta,
+        v,
+        fixed["desired"],
+        torch.where(behind_ego, ego_gap, gap),
+        torch.where(behind_ego, ego["speed"][..., None], gather(v, leader)),
+        torch.where(behind_ego, ego["heading"][..., None], gather(heading, leader)) - heading,
+        has | behind_ego,
+    )
+    return accel.clamp(-MODEL.acc_max, MODEL.acc_max), behind_ego
+
+
+def braking_caused(
+    accel: Tensor, caused: Tensor, x: Tensor, y: Tensor, ego: Fields, present: Tensor, radius: float
+) -> Tensor:
+    """Eq. 8's sum ``[...]`` of the decelerations the ego causes (the worlds' rule: road users
+    within `radius` that brake behind the ego or yield to it)."""
+    near = torch.hypot(x - ego["x"][..., None], y - ego["y"][..., None]) <= radius
+    braking = caused & near & present & (accel < 0)
+    return torch.where(braking, accel, torch.zeros_like(accel)).sum(-1)
+
+
+class HighwayReaction:
+    """The highway's vehicles along their lanes, IDM behind each other and behind the ego."""
+
+    def __init__(self, p: HighwayConfig) -> None:
+        self.p = p
+
+    def observe(self, state: TensorDict) -> tuple[Fields, Fields]:
+        """Fixed and moving fields ``[B, M]`` of the vehicles in columns 1.. of world states."""
+        p, w = self.p, self.p.lane_width
+        x, y, heading, speed = (state[key][:, 1:] for key in ("x", "y", "heading", "speed"))
+        present = state["present"][:, 1:]
+        reach = y + speed * torch.sin(heading) * LANE_CHANGE_LOOKAHEAD
+        lane = torch.round(reach / w).clamp(0, p.lanes - 1)
+        same = (lane[..., :, None] == lane[..., None, :]) & present[..., None, :]
+        leader = _ahead_of(x[..., None, :] - x[..., :, None], same)
+        fixed = {
+            "lane_y": lane * w,
+            "desired": speed.clone(),
+            "leader": leader,
+            "offset": torch.zeros_like(x),
+            "present": present,
+        }
+        return fixed, {"x": x.clone(), "y": y.clone(), "speed": speed.clone()}
+
+    def decide(self, fixed: Fields, moving: Fields, ego: Fields) -> None:
+        """Nothing is decided once per decision on the highway."""
+
+    def step(self, fixed: Fields, moving: Fields, ego: Fields, dt: float) -> Tensor:
+        """Advance `moving` by `dt` (in place) beside the ego at its new pose; the braking it
+        causes (eq. 8's sum)."""
+        x, y, v = moving["x"], moving["y"], moving["speed"]
+        heading = self._heading(fixed, y, v)
+        ego_gap = ego["x"][..., None] - x
+        on_lane = (ego["y"][..., None] - fixed["lane_y"]).abs() <= (
+            self.p.lane_width / 2 + NEIGHBOUR_MARGIN
+        )
+        ego_gap = torch.where(on_lane & (ego_gap >= 0), ego_gap, torch.full_like(x, math.inf))
+        accel, behind_ego = _follow(fixed, x, v, ego_gap, ego, heading)
+        moving["x"] = x + v * torch.cos(heading) * dt
+        moving["y"] = y + (fixed["lane_y"] - y) * min(1.0, MODEL.kp_lateral * dt)
+        moving["speed"] = (v + accel * dt).clamp(min=0)
+        radius = self.p.interaction_radius
+        return braking_caused(accel, behind_ego, x, y, ego, fixed["present"], radius)
+
+    def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """(x, y, heading, speed) ``[..., M]`` of the vehicles."""
+        y, v = moving["y"], moving["speed"]
+        return moving["x"], y, self._heading(fixed, y, v).expand_as(y), v
+
+    @staticmethod
+    def _heading(fixed: Fields, y: Tensor, v: Tensor) -> Tensor:
+        lateral = MODEL.kp_lateral * (fixed["lane_y"] - y)
+        return torch.atan2(lateral, v.clamp(min=1.0)).clamp(-math.pi / 4, math.pi / 4)
+
+
+class IntersectionReaction:
+    """The T's vehicles along their inferred routes (IDM, the priority rule) and its pedestrians
+    along their crosswalks, built on the world's road tables."""
+
+    def __init__(self, world: IntersectionWorld) -> None:
+        self.p, self.lanes = world.p, world.lanes
+        self.cw_start, self.cw_dir, self.cw_length = world.cw_start, world.cw_dir, world.cw_length
+        self.times = world.times
+        self.rest = self._rest_of_route(world)
+        self.ego_route = world.ego_route
+        self.ego_starts = _starts(self.lanes, world.ego_route)
+
+    def _rest_of_route(self, world: IntersectionWorld) -> Tensor:
+        """``[L, ROUTE]``: from each lane, the rest of the first SV route through it (the lane
+        repeated past the route's end, or alone where no route passes)."""
+        rows = []
+        routes = world.routes.tolist()
+        for lane in range(self.lanes.count):
+            route = next((r for r in routes if lane in r), [lane])
+            rest = route[route.index(lane) :]
+            rows.append(rest + [rest[-1]] * (ROUTE - len(rest)))
+        return torch.tensor(rows, dtype=torch.long, device=world.device)
+
+    def observe(self, state: TensorDict) -> tuple[Fields, Fields]:
+        """Fixed and moving fields ``[B, M]`` of the vehicles (columns 1..) and the pedestrians
+        of world states."""
+        lanes = self.lanes
+        x, y, speed = (state[key][:, 1:] for key in ("x", "y", "speed"))
+        present, lane = state["present"][:, 1:], state["lane"][:, 1:]
+        rest = self.rest[lane]  # [B, M, ROUTE]
+        starts = _starts(lanes, rest)
+        along, _ = lanes.local_coordinates(lane, x, y)
+        # j's coordinate on i's route: where j's lane appears in it
+        match = rest[:, :, None, :] == lane[:, None, :, None]  # [B, i, j, k]
+        k = match.long().argmax(-1)
+        on_path = starts[:, :, None, :].expand_as(match).gather(-1, k[..., None])[..., 0]
+        j_on_i = on_path + along[:, None, :]
+        same = match.any(-1) & present[:, None, :]
+        leader = _ahead_of(j_on_i - along[:, :, None], same)
+        offset = gather(j_on_i - along[:, None, :], leader[..., None])[..., 0]
+        walking = state["walk_v"] > 0
+        fixed = {
+            "rest": rest,
+            "starts": starts,
+            "desired": lanes.speed_limit[lane],
+            "leader": leader,
+            "offset": offset,
+            "present": present,
+            "cw": state["walk_crosswalk"],
+            "walk_sign": torch.where(state["walk_forward"], 1.0, -1.0).to(x.dtype),
+            "walk_speed": torch.where(
+                walking,
+                state["walk_v"],
+                torch.full_like(state["walk_v"], self.p.pedestrian_speed[0]),
+            ),
+        }
+        moving = {
+            "s": along.clone(),
+            "speed": speed.clone(),
+            **dict(zip(("x", "y", "heading"), self._vehicle_pose(fixed, along), strict=True)),
+            "yielding": torch.zeros_like(present),
+            "yield_to": torch.full_like(lane, -1),
+            "walk_along": state["walk_along"].clone(),
+        }
+        return fixed, moving
+
+    def decide(self, fixed: Fields, moving: Fields, ego: Fields) -> None:
+        """The priority rule over the ego (column 0) and the vehicles: who yields this decision
+        (``yield_to`` 0: to the ego)."""
+        lanes, times = self.lanes, self.times
+        s, v = moving["s"], moving["speed"]
+        x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times)
+        ego_s, ego_lane = self._ego_on_route(ego)
+        ego_pose = _route_pose(
+            lanes,
+            self.ego_route,
+            self.ego_starts,
+            ego_s[..., None] + ego["speed"][..., None] * times,
+        )
+        cat = lambda e, o: torch.cat([e[..., None, :], o], -2)  # noqa: E731
+        rest = fixed["rest"].expand(*s.shape, ROUTE)
+        lane = rest.gather(-1, _segment(fixed["starts"], s)[..., None])[..., 0]
+        present = fixed["present"].expand_as(s)
+        ego_present = torch.ones_like(present[..., :1])
+        yielding, to = priority_yields(
+            cat(ego_pose[0], x),
+            cat(ego_pose[1], y),
+            cat(ego_pose[2], heading),
+            *(torch.cat([ego[key][..., None], moving[key]], -1) for key in ("x", "y", "heading")),
+            torch.cat([lanes.priority[ego_lane][..., None], lanes.priority[lane]], -1),
+            torch.cat([ego_present, present], -1),
+            torch.cat([~ego_present, torch.ones_like(present)], -1),
+        )
+        moving["yielding"], moving["yield_to"] = yielding[..., 1:], to[..., 1:]
+
+    def step(self, fixed: Fields, moving: Fields, ego: Fields, dt: float) -> Tensor:
+        """Advance `moving` by `dt` (in place) beside the ego at its new pose; the braking it
+        causes (eq. 8's sum)."""
+        lanes, s, v = self.lanes, moving["s"], moving["speed"]
+        x, y, heading = moving["x"], moving["y"], moving["heading"]
+        rest = fixed["rest"].expand(*s.shape, ROUTE)
+        along, lateral = lanes.local_coordinates(
+            rest, ego["x"][..., None, None], ego["y"][..., None, None]
+        )
+        ego_s = fixed["starts"] + along
+        on = lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
+        ego_gap = torch.where(on, ego_s - s[..., None], torch.full_like(ego_s, math.inf)).amin(-1)
+        stop = torch.where(moving["yielding"], 0.0, 1.0).to(v.dtype)
+        accel, behind_ego = _follow(
+            {**fixed, "desired": fixed["desired"] * stop}, s, v, ego_gap, ego, heading
+        )
+        moving["s"] = s + v * dt
+        moving["speed"] = (v + accel * dt).clamp(min=0)
+        moving["x"], moving["y"], moving["heading"] = self._vehicle_pose(fixed, moving["s"])
+        walk = moving["walk_along"] + fixed["walk_sign"] * fixed["walk_speed"] * dt
+        moving["walk_along"] = torch.minimum(walk.clamp(min=0), self.cw_length[fixed["cw"]])
+        caused = behind_ego | (moving["yielding"] & (moving["yield_to"] == 0))
+        radius = self.p.interaction_radius
+        return braking_caused(accel, caused, x, y, ego, fixed["present"], radius)
+
+    def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """(x, y, heading, speed) ``[..., M + P]`` of the vehicles, then the pedestrians."""
+        x, y, heading = moving["x"], moving["y"], moving["heading"]
+        cw, along, sign = fixed["cw"], moving["walk_along"], fixed["walk_sign"]
+        ux, uy = self.cw_dir[cw, 0], self.cw_dir[cw, 1]
+        wx, wy = self.cw_start[cw, 0] + along * ux, self.cw_start[cw, 1] + along * uy
+        end = torch.where(sign > 0, self.cw_length[cw], torch.zeros_like(along))
+        walk_v = torch.where(along == end, 0.0, fixed["walk_speed"]).to(along.dtype)
+        walkers = (wx, wy, torch.atan2(sign * uy, sign * ux), walk_v)
+        vehicles = (x, y, heading, moving["speed"])
+        return tuple(  # type: ignore[return-value]
+            torch.cat([v, w.expand(*v.shape[:-1], w.shape[-1])], -1)
+            for v, w in zip(vehicles, walkers, strict=True)
+        )
+
+    def _vehicle_pose(self, fixed: Fields, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Poses of the vehicles at route coordinates `s` ``[..., M]`` or ``[..., M, T]``."""
+        extra = s.dim() - fixed["rest"].dim() + 1
+        shape = lambda t: t.reshape(*t.shape[:-1], *([1] * extra), t.shape[-1])  # noqa: E731
+        return _route_pose(self.lanes, shape(fixed["rest"]), shape(fixed["starts"]), s)
+
+    def _ego_on_route(self, ego: Fields) -> tuple[Tensor, Tensor]:
+        """The ego's coordinate along its route and its lane there."""
+        lane = ego["lane"]
+        k = (self.ego_route == lane[..., None]).long().argmax(-1)
+        along, _ = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
+        return self.ego_starts[k] + along, lane
+
+
+def _starts(lanes: LaneTable, rest: Tensor) -> Tensor:
+    """Where each lane of routes `rest` ``[..., ROUTE]`` starts along the route (inf for the
+    repeats past its end)."""
+    length = lanes.length[rest]
+    starts = torch.cat([torch.zeros_like(length[..., :1]), length[..., :-1].cumsum(-1)], -1)
+    repeat = torch.cat(
+        [torch.zeros_like(rest[..., :1], dtype=torch.bool), rest[..., 1:] == rest[..., :-1]], -1
+    )
+    return torch.where(repeat, math.inf, starts)
+
+
+def _segment(starts: Tensor, s: Tensor) -> Tensor:
+    """Which lane of a route each coordinate `s` is on."""
+    return (s[..., None] >= starts[..., 1:]).sum(-1)
+
+
+def _route_pose(
+    lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor
+) -> tuple[Tensor, Tensor, Tensor]:
+    """(x, y, heading) at coordinates `s` along routes `rest` (lane centres)."""
+    k = _segment(starts, s)
+    rest, starts = (t.expand(*s.shape, ROUTE) for t in (rest, starts))
+    lane = rest.gather(-1, k[..., None])[..., 0]
+    local = s - starts.gather(-1, k[..., None])[..., 0]
+    x, y = lanes.position(lane, local)
+    return x, y, lanes.heading_at(lane, local)
+
+
+__all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_caused"]
