@@ -92,19 +92,28 @@ def gumbel_noise(seeds: Tensor, actions: int, scale: float, dtype: torch.dtype) 
 
 
 class GumbelRoot:
-    """The root rule of one search over ``[B]`` roots with root prior ``[B, A]``."""
+    """The root rule of one search over ``[B]`` roots with root prior and legal actions
+    ``[B, A]`` (only legal actions are considered; each root halves its own number)."""
 
     def __init__(
-        self, settings: GumbelSettings, seeds: Tensor, prior: Tensor, simulations: int
+        self,
+        settings: GumbelSettings,
+        seeds: Tensor,
+        prior: Tensor,
+        legal: Tensor,
+        simulations: int,
     ) -> None:
         b, actions = prior.shape
         self.settings = settings
         self.noise = gumbel_noise(seeds, actions, settings.scale, prior.dtype)
         self.logits = logits_of(prior)
         m = min(settings.considered, actions)
-        top = (self.noise + self.logits).topk(m, dim=-1).indices
-        self.considered = torch.zeros_like(prior, dtype=torch.bool).scatter_(1, top, True)
-        self.plan = torch.tensor(halving_plan(m, simulations), device=prior.device)
+        low = torch.full_like(self.logits, float("-inf"))
+        top = torch.where(legal, self.noise + self.logits, low).topk(m, dim=-1).indices
+        self.considered = torch.zeros_like(legal).scatter_(1, top, True) & legal
+        count = self.considered.sum(-1)
+        plans = {int(k): halving_plan(int(k), simulations) for k in count.unique().tolist()}
+        self.plan = torch.tensor([plans[int(k)] for k in count.tolist()], device=prior.device)
 
     def scores(self, q: Tensor, visits: Tensor, prior: Tensor, raw_value: Tensor) -> Tensor:
         """``g + logits + sigma(completed Q)`` of the root actions ``[B, A]``."""
@@ -127,8 +136,7 @@ class GumbelRoot:
         place = ranked.argsort(-1)  # each action's rank by score
         chosen, found = [], []
         for _ in range(width):
-            step = visits.sum(-1).long().clamp(max=self.plan.numel() - 1)
-            standing = self.considered & (place < self.plan[step][:, None])
+            standing = self.considered & (place < self._standing(visits))
             eligible = standing & ~(unexpanded & taken)
             fewest = torch.where(eligible, visits, torch.full_like(visits, float("inf")))
             least = eligible & (fewest == fewest.amin(-1, keepdim=True))
@@ -143,11 +151,15 @@ class GumbelRoot:
     def exhausted(self, score: Tensor, visits: Tensor, solved: Tensor) -> Tensor:
         """Roots ``[B]`` whose every action standing now is `solved` ``[B, A]``: more visits
         could not add a node there (the standing set only shrinks)."""
-        step = visits.sum(-1).long().clamp(max=self.plan.numel() - 1)
         low = torch.full_like(score, float("-inf"))
         place = torch.where(self.considered, score, low).argsort(-1, descending=True).argsort(-1)
-        standing = self.considered & (place < self.plan[step][:, None])
+        standing = self.considered & (place < self._standing(visits))
         return (~standing | solved).all(-1)
+
+    def _standing(self, visits: Tensor) -> Tensor:
+        """How many root actions ``[B, 1]`` stand after the root's visits so far."""
+        step = visits.sum(-1).long().clamp(max=self.plan.shape[1] - 1)
+        return self.plan.gather(1, step[:, None])
 
     def decide(self, score: Tensor, visits: Tensor) -> Tensor:
         """The best by `score` ``[B]`` of the considered actions that lasted into the last

@@ -72,9 +72,7 @@ def search(
         tree = Tree.empty(state, config.simulations + 1, model.n_actions, _float(state))
         seeds = _seeds(seed, tree.batch_size[0], state)
         run = _Run(model, config, policy, tree, root.context, seeds)
-        if policy.prior is not None:
-            observation = model.observe(root.context, state[:, None])
-            tree.prior[:, 0] = policy.prior(observation)[:, 0].to(tree.prior.dtype)
+        run.set_prior(torch.zeros_like(tree.n_nodes), model.legal(state[:, None])[:, 0], state)
         if policy.first_play:
             run.value_root(state)
         run.start()
@@ -132,13 +130,31 @@ class _Run:
         self.walkers = torch.arange(self.config.parallel, device=device)
         self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
 
+    def set_prior(self, slot: Tensor, legal: Tensor, state: TensorDict) -> None:
+        """The roots' legal actions and prior (node `slot` ``[B]`` of every tree)."""
+        observation = None
+        if self.policy.prior is not None:
+            observation = self.model.observe(self.context, state[:, None])
+        self._set_prior(self.rows[:, 0], slot, legal, observation)
+
+    def _set_prior(self, b: Tensor, slot: Tensor, legal: Tensor, observation: Tensor | None):
+        """Nodes ``(b, slot)``: their legal actions ``[K, A]`` and prior over them (the policy
+        network's on `observation` ``[K, 1, ...]``, renormalised; uniform without a network)."""
+        t = self.t
+        t["legal"][b, slot] = legal
+        mass = legal.to(t["prior"].dtype)
+        if self.policy.prior is not None:
+            mass = mass * self.policy.prior(observation)[:, 0].to(mass.dtype)
+        t["prior"][b, slot] = mass / mass.sum(-1, keepdim=True).clamp(min=1e-30)
+
     def start(self) -> None:
         """The root rule, once the roots' prior and evaluation are in the tree."""
         t, settings = self.t, self.policy.gumbel
         self.gumbel = None
         if settings is not None:
             prior = t["prior"][:, 0]
-            self.gumbel = GumbelRoot(settings, self.seeds, prior, self.config.simulations)
+            legal = t["legal"][:, 0]
+            self.gumbel = GumbelRoot(settings, self.seeds, prior, legal, self.config.simulations)
 
     def decide(self) -> Tensor:
         """The decision ``[B]``: the Gumbel root's, or :func:`decide` under the config's rule."""
@@ -200,8 +216,7 @@ class _Run:
         t["reward"][b, slot] = step.reward[:, 0].to(t["reward"].dtype)
         terminal = step.terminal[:, 0]
         t["terminal"][b, slot] = terminal
-        if self.policy.prior is not None:
-            t["prior"][b, slot] = self.policy.prior(step.observation)[:, 0].to(t["prior"].dtype)
+        self._set_prior(b, slot, self.model.legal(step.state)[:, 0], step.observation)
         simulation = (wave * width + w)[:, None]
         leaf_value = self.policy.evaluate(
             self.model, context, step, self.seeds[b][:, None], simulation
@@ -227,7 +242,7 @@ class _Run:
         rule sent it to a solved root action (a visit, no node)."""
         t, rows, config, policy = self.t, self.rows, self.config, self.policy
         q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
-        value, solved = t["value"], t["solved"]
+        value, solved, legal = t["value"], t["solved"], t["legal"]
         offset, scale = self._normalisation()
         root_scores = None if self.gumbel is None else self._root_scores()
         revisit = torch.zeros(rows.shape[0], width, dtype=torch.bool, device=rows.device)
@@ -252,7 +267,7 @@ class _Run:
             n, edge_q, p = visits[rows, at], q[rows, at], prior[rows, at]
             child = children[rows, at]
             unexpanded = child == NONE
-            allowed = unexpanded | ~solved[rows[..., None], child.clamp(min=0)]
+            allowed = legal[rows, at] & (unexpanded | ~solved[rows[..., None], child.clamp(min=0)])
             if policy.gumbel is not None:
                 edge_q = completed_q(edge_q, n, p, value[rows, at], policy.gumbel)
             else:

@@ -34,7 +34,8 @@ class Tree:
     children: Tensor  # [B, N, A] long
     child_visits: Tensor  # [B, N, A]
     child_q: Tensor  # [B, N, A]
-    prior: Tensor  # [B, N, A]
+    prior: Tensor  # [B, N, A], 0 on actions that are not legal
+    legal: Tensor  # [B, N, A] bool, the model's distinct actions (see TransitionModel.legal)
     n_nodes: Tensor  # [B] long, nodes in use
     q_low: Tensor  # [B] smallest Q seen (normalisation)
     q_high: Tensor  # [B] largest Q seen
@@ -61,6 +62,7 @@ class Tree:
             child_visits=full((nodes, actions), 0.0),
             child_q=full((nodes, actions), 0.0),
             prior=full((nodes, actions), 1.0 / actions),
+            legal=full((nodes, actions), True, torch.bool),
             n_nodes=full((), 1, torch.long),
             q_low=full((), float("inf")),
             q_high=full((), float("-inf")),
@@ -101,6 +103,7 @@ class Tree:
                 "child_q": self.child_q,
                 "child_visits": self.child_visits,
                 "prior": self.prior,
+                "legal": self.legal,
                 "chosen": chosen,
             },
             batch_size=self.batch_size,

@@ -33,12 +33,20 @@ from bida.search.gumbel import halving_plan
 
 class TableMDP:
     """A deterministic MDP given as tables: ``next_state[s, a]``, ``reward[s, a]``,
-    ``terminal[s]``; the observation is the one-hot state, so a value / prior function is a
-    table lookup ``observation @ table``. No context."""
+    ``terminal[s]``, legal actions ``allowed[s, a]`` (all by default); the observation is the
+    one-hot state, so a value / prior function is a table lookup ``observation @ table``. No
+    context."""
 
-    def __init__(self, next_state: torch.Tensor, reward: torch.Tensor, terminal: torch.Tensor):
+    def __init__(
+        self,
+        next_state: torch.Tensor,
+        reward: torch.Tensor,
+        terminal: torch.Tensor,
+        allowed: torch.Tensor | None = None,
+    ):
         self.next_state, self.reward, self.terminal = next_state, reward, terminal
         self.n_states, self.n_actions = next_state.shape
+        self.allowed = torch.ones_like(next_state, dtype=torch.bool) if allowed is None else allowed
 
     def root(self, states: list[int]) -> Root:
         b = [len(states)]
@@ -46,6 +54,9 @@ class TableMDP:
 
     def observe(self, context: TensorDict, state: TensorDict) -> torch.Tensor:
         return torch.nn.functional.one_hot(state["s"], self.n_states).double()
+
+    def legal(self, state: TensorDict) -> torch.Tensor:
+        return self.allowed[state["s"]]
 
     def step(self, context: TensorDict, state: TensorDict, action: torch.Tensor) -> Step:
         s, nxt = state["s"], self.next_state[state["s"], action]
@@ -273,6 +284,64 @@ def test_the_gumbel_root_overrules_a_wrong_prior_where_puct_follows_it(parallel)
             for seed in range(20)
         ]
         assert actions.count(0) == trap_taken, rule
+
+
+@pytest.mark.parametrize("root_rule", ["puct", "gumbel"])
+@pytest.mark.parametrize("method", ["bida", "mcts"])
+def test_actions_that_are_not_legal_get_no_node_and_are_never_chosen(method, root_rule):
+    """Action 1 is not legal anywhere and the prior puts 0.97 on it: no edge 1 is expanded, no
+    prior mass stays on it, and the decision is another action; with it legal, it is taken."""
+    mdp = tree_mdp(actions=3, depth=4)
+    allowed = torch.ones_like(mdp.allowed)
+    allowed[:, 1] = False
+    masked = TableMDP(mdp.next_state, mdp.reward, mdp.terminal, allowed)
+
+    def peaked(observation: torch.Tensor) -> torch.Tensor:
+        prior = torch.tensor([0.015, 0.97, 0.015], dtype=observation.dtype)
+        return prior.expand(*observation.shape[:-1], 3)
+
+    best = torch.zeros(mdp.n_states, dtype=torch.float64)
+    best[mdp.next_state[0, 1]] = 10.0  # what lies behind action 1 is worth a lot
+
+    def value(observation: torch.Tensor) -> torch.Tensor:
+        return observation @ best
+
+    config = SearchConfig(simulations=30, parallel=4, max_depth=4, root=root_rule)
+    for model, takes_it in ((masked, False), (mdp, True)):
+        result = run(model, model.root([0]), config, peaked, value, method=method)
+        tree = result.tree
+        size = int(tree.n_nodes[0])
+        expanded_one = (tree.action[0, 1:size] == 1).any()
+        assert bool(expanded_one) == takes_it
+        if method == "bida":  # the value behind action 1 makes BIDA take it when it may
+            assert (int(result.action) == 1) == takes_it
+        if not takes_it:
+            assert int(result.action) != 1
+            assert float(tree.prior[0, :size, 1].abs().max()) == 0.0
+
+
+def test_the_models_legal_actions_drop_what_would_repeat_idle():
+    """Highway: at the left edge LANE_LEFT is IDLE again, at the top target speed FASTER is;
+    the T: at the lowest target speed SLOWER is."""
+    world = HighwayWorld(HighwayConfig(vehicles_count=2), batch=2, seed=0)
+    world.reset()
+    s = world.state
+    s["target_lane"][:, 0] = torch.tensor([0, 2])
+    top = world.target_speeds.numel() - 1
+    s["speed"][:, 0] = world.target_speeds[torch.tensor([top, 2])]
+    s["speed_index"] = torch.tensor([top, 2])
+    s["target_speed"][:, 0] = world.target_speeds[s["speed_index"]]
+    model = HighwayModel(world, dt=0.125)
+    legal = model.legal(model.root(world).state[:, None])[:, 0]
+    assert legal.tolist() == [[False, True, True, False, True], [True, True, True, True, True]]
+    junction_world = junction_scene(sv_x=-150.0)
+    js = junction_world.state
+    js["speed"][:, 0] = junction_world.target_speeds[0]
+    js["speed_index"] = torch.zeros_like(js["speed_index"])
+    js["target_speed"][:, 0] = junction_world.target_speeds[0]
+    t_model = IntersectionModel(junction_world, dt=0.125)
+    legal = t_model.legal(t_model.root(junction_world).state[:, None])[0, 0]
+    assert legal.tolist() == [False, True, True]
 
 
 def test_the_halving_plan_narrows_to_two_within_the_budget():

@@ -54,6 +54,8 @@ def _ahead_of(along: Tensor, same: Tensor) -> Tensor:
     """Each road user's leader ``[..., i]`` (-1 when none): the nearest j with ``same[..., i, j]``
     and ``along[..., i, j]`` (j's coordinate on i's path minus i's) >= 0, j != i."""
     n = along.shape[-1]
+    if n == 0:
+        return torch.zeros(along.shape[:-1], dtype=torch.long, device=along.device)
     eye = torch.eye(n, dtype=torch.bool, device=along.device)
     gap = torch.where(same & ~eye & (along >= 0), along, torch.full_like(along, math.inf))
     nearest, leader = gap.min(-1)
@@ -230,7 +232,7 @@ class IntersectionReaction:
         rest = fixed["rest"].expand(*s.shape, ROUTE)
         lane = rest.gather(-1, _segment(fixed["starts"], s)[..., None])[..., 0]
         present = fixed["present"].expand_as(s)
-        ego_present = torch.ones_like(present[..., :1])
+        ego_present = torch.ones(*s.shape[:-1], 1, dtype=torch.bool, device=s.device)
         yielding, to = priority_yields(
             cat(ego_pose[0], x),
             cat(ego_pose[1], y),

@@ -33,6 +33,9 @@ from bida.envs.world.prediction import constant_velocity_positions, velocity
 from bida.errors import require
 from bida.search.models.protocol import Root, Step
 
+ACTION_TARGETS = ("target_speed", "speed_index", "target_lane")
+"""The ego's fields a meta-action sets."""
+
 Fields = dict[str, Tensor]
 """A context or state as a plain dict of its tensors (cheaper to read than a TensorDict)."""
 
@@ -45,6 +48,7 @@ class ConstantVelocityModel:
     n_actions: int
     faster: int
     slower: int
+    idle: int
 
     def __init__(self, world: World, dt: float) -> None:
         p = world.p
@@ -125,6 +129,25 @@ class ConstantVelocityModel:
         return scenario_observation(
             self.p, own, others, present, task.features, task.heading
         ).float()
+
+    def legal(self, state: TensorDict) -> Tensor:
+        """Actions ``[B, W, A]`` whose meta-action sets the ego's targets otherwise than IDLE
+        does (a lane change off the road, FASTER at the top target speed: IDLE again), and
+        IDLE."""
+        ego = dict(state.items())
+        targets = []
+        for a in range(self.n_actions):
+            after = dict(ego)
+            action = torch.full_like(ego["speed_index"], a)
+            self._speed_action(after, action)
+            self._meta_action(after, action)
+            targets.append(
+                torch.stack([after[k].to(self.dtype) for k in ACTION_TARGETS if k in after], -1)
+            )
+        idle = targets[self.idle]
+        legal = [(t != idle).any(-1) for t in targets]
+        legal[self.idle] = torch.ones_like(legal[self.idle])
+        return torch.stack(legal, -1)
 
     def step(self, context: TensorDict, state: TensorDict, action: Tensor) -> Step:
         p = self.p

@@ -9,6 +9,7 @@ from torch import Tensor
 from bida.envs.world.base import EgoTask
 from bida.envs.world.highway import (
     FASTER,
+    IDLE,
     LANE_LEFT,
     LANE_RIGHT,
     SLOWER,
@@ -24,7 +25,7 @@ class HighwayModel(ConstantVelocityModel):
     the vehicles and the task lane; ego state: the common fields and the target lane."""
 
     n_actions = 5
-    faster, slower = FASTER, SLOWER
+    faster, slower, idle = FASTER, SLOWER, IDLE
 
     def _context(self, state: TensorDict) -> Fields:
         return {"task_lane": state["task_lane"]}

@@ -10,6 +10,7 @@ from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.world.base import EgoTask
 from bida.envs.world.intersection import (
     FASTER,
+    IDLE,
     SLOWER,
     IntersectionWorld,
     route_task,
@@ -28,7 +29,7 @@ class IntersectionModel(ConstantVelocityModel):
     common fields and the target lane."""
 
     n_actions = 3
-    faster, slower = FASTER, SLOWER
+    faster, slower, idle = FASTER, SLOWER, IDLE
 
     def __init__(self, world: IntersectionWorld, dt: float) -> None:
         super().__init__(world, dt)

@@ -1,0 +1,168 @@
+"""search.model=interactive: the others react to the ego, predicted from observables only."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from bida.envs.core.config import HighwayConfig, IntersectionConfig
+from bida.envs.core.reward import RewardConfig
+from bida.envs.world.highway import IDLE, LANE_RIGHT, HighwayWorld
+from bida.envs.world.intersection import IntersectionWorld
+from bida.search import make_model
+from bida.search.config import Prediction
+
+
+def cut_in_scene(**config) -> HighwayWorld:
+    """The ego on lane 1 at x = 0, one vehicle on lane 2 12 m behind it, both at the ego's
+    target speed."""
+    world = HighwayWorld(HighwayConfig(vehicles_count=1, **config), batch=1, seed=0)
+    world.reset()
+    s, w = world.state, world.p.lane_width
+    v = float(s["target_speed"][0, 0])
+    for key, values in (
+        ("x", [0.0, -12.0]),
+        ("y", [w, 2 * w]),
+        ("heading", [0.0, 0.0]),
+        ("speed", [v, v]),
+        ("target_speed", [v, v]),
+    ):
+        s[key][0] = torch.tensor(values, dtype=s[key].dtype)
+    s["lane"][0] = s["target_lane"][0] = torch.tensor([1, 2])
+    world.positions_changed()
+    return world
+
+
+def roll(model, root, actions: list[int]):
+    state, steps = root.state[:, None], []
+    for action in actions:
+        steps.append(model.step(root.context, state, torch.tensor([[action]])))
+        state = steps[-1].state
+    return steps
+
+
+def test_a_follower_brakes_when_the_ego_cuts_in_and_the_reward_sees_it():
+    world = cut_in_scene()
+    model = make_model(world, 0.125, Prediction.interactive)
+    root = model.root(world)
+    v = float(root.state["speed"][0])
+    cut_in = roll(model, root, [LANE_RIGHT, IDLE, IDLE])
+    stay = roll(model, root, [IDLE, IDLE, IDLE])
+    assert float(cut_in[-1].state["o_speed"][0, 0, 0]) < v - 1.0  # it brakes behind the ego
+    assert float(stay[-1].state["o_speed"][0, 0, 0]) == pytest.approx(v, abs=0.05)
+    # eq. 8: the same cut-in with the interaction term weighted 0 scores higher
+    quiet = cut_in_scene(reward=RewardConfig(interaction=0.0))
+    quiet_model = make_model(quiet, 0.125, Prediction.interactive)
+    unweighted = roll(quiet_model, quiet_model.root(quiet), [LANE_RIGHT, IDLE, IDLE])
+    assert float(cut_in[1].reward) < float(unweighted[1].reward) - 1e-4
+    assert float(stay[1].reward) == pytest.approx(
+        float(roll(quiet_model, quiet_model.root(quiet), [IDLE, IDLE])[1].reward)
+    )
+
+
+def junction(**config) -> IntersectionWorld:
+    world = IntersectionWorld(IntersectionConfig(**config), batch=1, seed=0)
+    world.reset()
+    return world
+
+
+def place(world: IntersectionWorld, column: int, lane: tuple, s: float, speed: float) -> None:
+    lanes, state = world.lanes, world.state
+    index = torch.tensor([lanes.index[lane]])
+    x, y = lanes.position(index, torch.tensor([s], dtype=world.dtype))
+    state["x"][0, column], state["y"][0, column] = x[0], y[0]
+    state["heading"][0, column] = lanes.heading_at(index, torch.tensor([s], dtype=world.dtype))[0]
+    state["speed"][0, column] = speed
+    state["lane"][0, column] = state["target_lane"][0, column] = index[0]
+    state["present"][0, column] = True
+
+
+def test_a_priority_vehicle_is_predicted_along_its_turn():
+    world = junction(vehicles_count=1)
+    arc = ("Wj", "Sj", 0)  # eastbound turning right into the side road: main-road priority
+    place(world, 1, arc, s=1.0, speed=8.0)
+    world.positions_changed()
+    lanes, lane = world.lanes, torch.tensor(world.lanes.index[arc])
+    model = make_model(world, 0.125, Prediction.interactive)
+    out = roll(model, model.root(world), [IDLE, IDLE])[-1]  # one second
+    x, y = out.state["o_x"][0, 0, 0], out.state["o_y"][0, 0, 0]
+    along, lateral = lanes.local_coordinates(lane, x, y)
+    assert abs(float(lateral)) < 0.05 and float(along) > 1.0 + 8.0 * 0.9
+    assert float(lanes.priority[lane]) == 3.0
+    # under constant velocity it leaves the arc: the turn bends within the second
+    cv = world.state
+    cx = cv["x"][0, 1] + 8.0 * math.cos(float(cv["heading"][0, 1]))
+    cy = cv["y"][0, 1] + 8.0 * math.sin(float(cv["heading"][0, 1]))
+    assert abs(float(lanes.local_coordinates(lane, cx, cy)[1])) > 1.0
+
+
+def test_a_pedestrian_on_the_crosswalk_is_predicted_to_cross_and_a_standing_one_to_step_out():
+    world = junction(vehicles_count=0)
+    s = world.state
+    s["walk_along"][0] = torch.tensor([4.0, 0.0], dtype=world.dtype)
+    s["walk_v"][0] = torch.tensor([1.2, 0.0], dtype=world.dtype)
+    s["walk_forward"][0] = torch.tensor([True, True])
+    world._place_walkers(s)
+    model = make_model(world, 0.125, Prediction.interactive)
+    out = roll(model, model.root(world), [IDLE, IDLE])[-1]  # one second
+    walked = out.state["o_walk_along"][0, 0]
+    assert float(walked[0]) == pytest.approx(4.0 + 1.2, abs=1e-5)
+    assert float(walked[1]) == pytest.approx(world.p.pedestrian_speed[0], abs=1e-5)
+
+
+def hidden_draws_changed(world, generator: torch.Generator) -> None:
+    """Redraw what the ego cannot observe: desired speeds, IDM exponents, MOBIL timers, routes,
+    the pedestrians' walking speeds and kerb waits."""
+    s = world.state
+    for key in ("target_speed", "delta", "timer", "walk_speed", "walk_wait", "walk_waits"):
+        if key in s.keys():
+            value = s[key]
+            noise = torch.rand(value.shape, generator=generator, dtype=value.dtype)
+            if key == "target_speed":
+                value[:, 1:] = 5.0 + 20.0 * noise[:, 1:]
+            else:
+                s[key] = value * (0.5 + noise)
+    if "route" in s.keys():
+        s["route"][:, 1:] = s["route"][:, 1:].flip(0)
+        s["route_pos"][:, 1:] = torch.randint(
+            0, 3, s["route_pos"][:, 1:].shape, generator=generator
+        )
+    if "lane_changes" in s.keys():
+        s["lane_changes"] = ~s["lane_changes"]
+
+
+@pytest.mark.parametrize(
+    "world",
+    [
+        lambda: HighwayWorld(HighwayConfig(vehicles_count=20), batch=8, seed=5),
+        lambda: IntersectionWorld(IntersectionConfig(vehicles_count=8), batch=8, seed=5),
+    ],
+    ids=["highway", "intersection"],
+)
+def test_no_hidden_draw_is_read(world):
+    def predict(w):
+        model = make_model(w, 0.125, Prediction.interactive)
+        root = model.root(w)
+        b = root.state.batch_size[0]
+        state = root.state[:, None].expand(b, model.n_actions).clone()
+        actions = torch.arange(model.n_actions).expand(b, -1)
+        out = []
+        for _ in range(3):
+            step = model.step(root.context, state, actions)
+            out += [step.observation, step.reward, step.state["o_speed"]]
+            state = step.state
+        return out
+
+    reference, changed, control = world(), world(), world()
+    for w in (reference, changed, control):
+        w.reset()
+    hidden_draws_changed(changed, torch.Generator().manual_seed(0))
+    for a, b in zip(predict(reference), predict(changed), strict=True):
+        assert torch.equal(a, b)
+    # an observable change does change the prediction (the comparison can fail)
+    control.state["speed"][:, 1:] *= 0.7
+    assert any(
+        not torch.equal(a, b) for a, b in zip(predict(reference), predict(control), strict=True)
+    )
