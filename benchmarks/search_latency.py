@@ -6,7 +6,8 @@ every figure is also given as a ratio to it. The one-root search starts from tha
 Networks: an untrained PolicyNet / StateValueNet of the default hidden sizes (timing only); the
 network share is the time spent in their forward passes (``bida``).
 
-    python benchmarks/search_latency.py [--env highway|intersection] [--decisions 20]
+    python benchmarks/search_latency.py [--env highway|intersection] [--model cv|interactive]
+        [--decisions 20]
 """
 
 from __future__ import annotations
@@ -25,11 +26,12 @@ from bida.envs.core.registry import make_world
 from bida.rl.agent import PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
-from bida.search import HighwayModel, IntersectionModel, SearchConfig, make_policy, search
+from bida.search import SearchConfig, make_model, make_policy, search
+from bida.search.config import Prediction
 
 SCENARIOS = {
-    "highway": ("bida/highway-v0", HighwayConfig, HighwayModel),
-    "intersection": ("bida/t-intersection-v0", IntersectionConfig, IntersectionModel),
+    "highway": ("bida/highway-v0", HighwayConfig),
+    "intersection": ("bida/t-intersection-v0", IntersectionConfig),
 }
 
 
@@ -81,9 +83,10 @@ def main() -> None:
     parser.add_argument("--parallel", type=int)
     parser.add_argument("--hidden", type=int, nargs="+", default=AlgoConfig().hidden_sizes)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--model", choices=[p.value for p in Prediction], default="cv")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    env_id, config_class, model_class = SCENARIOS[args.env]
+    env_id, config_class = SCENARIOS[args.env]
     vehicles = args.vehicles or config_class().vehicles_count
     params = config_class(vehicles_count=vehicles)
     peer, env = env_step(env_id, vehicles, args.reference_steps)
@@ -91,13 +94,15 @@ def main() -> None:
     single = scene_world(env)
     batched = make_world(params, args.batch, seed=1)
     overrides = {"simulations": args.simulations, "parallel": args.parallel}
-    config = SearchConfig(**{key: value for key, value in overrides.items() if value})
+    config = SearchConfig(
+        model=args.model, **{key: value for key, value in overrides.items() if value}
+    )
     print(
         f"search: {config.simulations} simulations, waves of {config.parallel}, "
-        f"dt {config.model_dt} s"
+        f"dt {config.model_dt} s, model {config.model}, root {config.root}"
     )
     for method in ("bida", "mcts"):
-        model = model_class(single, dt=config.model_dt)
+        model = make_model(single, config.model_dt, config.model)
         root = model.root(single)
         obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
         spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
@@ -119,7 +124,7 @@ def main() -> None:
             f"distinct new node states per decision: mean {np.mean(distinct):.1f}, "
             f"min {min(distinct)} of {config.simulations}"
         )
-        roots = model_class(batched, dt=config.model_dt).root(batched)
+        roots = make_model(batched, config.model_dt, config.model).root(batched)
         policy.seconds = value.seconds = 0.0
         start = time.perf_counter()
         tree = search(model, roots, config, rule).tree

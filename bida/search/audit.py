@@ -1,0 +1,131 @@
+"""Does the search overrule a policy that is about to collide?
+
+The batched world is driven by the policy network's greedy action from scenes of a
+development seed range. A decision point qualifies when, under the search's own transition
+model, the policy's top action followed by the policy's top action at every later state ends in
+a collision within ``--horizon`` seconds (a terminal step with a negative reward: eq. 4's
+collision value outweighs every other term). On the first qualifying decision of each episode
+the search decides from the same scene; reported: how often it picks another action, how often
+another first action (the policy after it) is collision-free, and how many of the scenes are
+*doomed* (after the top action, holding any one action collides as well) and how many of those
+the search overrules.
+
+    python -m bida.search.audit --env highway --checkpoint <run dir> [--scenes 50] [--seed 5000]
+        [--model cv|interactive] [--root gumbel|puct] [--method bida|mcts]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from bida.envs.core.config import build_config
+from bida.envs.core.registry import SCENARIOS, make_world, scenario_spec
+from bida.rl import load_agent
+from bida.search.config import Prediction, RootRule, SearchConfig
+from bida.search.models import make_model
+from bida.search.models.protocol import Root, Step, TransitionModel
+from bida.search.policies import make_policy
+from bida.search.search import search
+
+
+def rollout_crashes(
+    model: TransitionModel,
+    root: Root,
+    first: Tensor,
+    then: Callable[[Step, Tensor], Tensor],
+    decisions: int,
+) -> Tensor:
+    """Whether `first` ``[B, K]`` (K first actions per root), then ``then(step, first)`` at
+    every later state, collides within `decisions` decisions under `model` ``[B, K]``."""
+    b, k = first.shape
+    state = root.state[:, None].expand(b, k).clone()
+    crashed = torch.zeros(b, k, dtype=torch.bool)
+    alive = torch.ones_like(crashed)
+    action = first
+    for _ in range(decisions):
+        out = model.step(root.context, state, action)
+        crashed |= alive & out.terminal & (out.reward < 0)
+        alive &= ~out.terminal
+        state = out.state
+        action = then(out, first)
+    return crashed
+
+
+def audit(args: argparse.Namespace) -> dict[str, float]:
+    torch.manual_seed(args.seed)
+    overrides = {"vehicles_count": args.vehicles} if args.vehicles else {}
+    params = build_config(scenario_spec(args.env).config, overrides)
+    world = make_world(params, args.batch, seed=args.seed)
+    world.reset()
+    prior, value = load_agent(args.checkpoint)
+    config = SearchConfig(model=args.model, root=args.root)
+    model = make_model(world, config.model_dt, config.model)
+    rule = make_policy(args.method, config, prior, value)
+    decisions = round(args.horizon * params.policy_frequency)
+    every = torch.arange(model.n_actions).expand(world.batch, -1)
+    follow_policy = lambda out, first: prior(out.observation).argmax(-1)  # noqa: E731
+    hold_the_second = lambda out, first: every  # noqa: E731
+    audited = torch.zeros(world.batch, dtype=torch.bool)
+    counts = dict.fromkeys(("scenes", "overruled", "escapable", "doomed", "doomed_overruled"), 0)
+    seconds = 0.0
+    while counts["scenes"] < args.scenes:
+        top = prior(world.observe()).argmax(-1)
+        root = model.root(world)
+        crashes = rollout_crashes(model, root, every, follow_policy, decisions)
+        qualifies = crashes[torch.arange(world.batch), top] & ~audited
+        if qualifies.any():
+            # doomed: after the top action, holding any one action collides as well
+            first = top[:, None].expand_as(every)
+            doomed = rollout_crashes(model, root, first, hold_the_second, decisions).all(-1)
+        for index in qualifies.nonzero()[:, 0].tolist()[: args.scenes - counts["scenes"]]:
+            audited[index] = True
+            start = time.perf_counter()
+            one = model.root(world, index)
+            seed = args.seed + counts["scenes"]
+            action = int(search(model, one, config, rule, seed=seed).action)
+            seconds += time.perf_counter() - start
+            other = action != int(top[index])
+            counts["scenes"] += 1
+            counts["overruled"] += other
+            counts["escapable"] += bool((~crashes[index]).any())
+            counts["doomed"] += bool(doomed[index])
+            counts["doomed_overruled"] += bool(doomed[index]) and other
+        step = world.step(top)
+        done = step["terminated"] | step["truncated"]
+        audited &= ~done
+        world.reset(done)
+    return {**counts, "mean_search_ms": 1e3 * seconds / counts["scenes"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", choices=sorted(SCENARIOS), default="highway")
+    parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--vehicles", type=int, help="default: the scenario's")
+    parser.add_argument("--scenes", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=5000, help="development seeds: keep apart")
+    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--horizon", type=float, default=3.0, help="[s]")
+    parser.add_argument("--model", choices=[p.value for p in Prediction], default="cv")
+    parser.add_argument("--root", choices=[r.value for r in RootRule], default="gumbel")
+    parser.add_argument("--method", choices=["bida", "mcts"], default="bida")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    r = audit(args)
+    print(
+        f"{args.env} model={args.model} root={args.root} {args.method}: {r['scenes']} scenes "
+        f"where the policy's top action, the policy after it, collides within {args.horizon} s; "
+        f"the search picks another action in {r['overruled']} of them; "
+        f"another first action avoids it (policy after) in {r['escapable']}; doomed (the top "
+        f"action collides whatever action is held after it) {r['doomed']}, of which the search "
+        f"overrules {r['doomed_overruled']}; {r['mean_search_ms']:.0f} ms per search"
+    )
+
+
+if __name__ == "__main__":
+    main()
