@@ -52,6 +52,20 @@ class LaneTable:
         self.is_arc = self.is_arc.bool()
         self.heading0 = torch.atan2(self.dir_y, self.dir_x)
         self.count = len(rows)
+        self._pose_table = torch.stack(
+            [
+                self.start_x,
+                self.start_y,
+                self.dir_x,
+                self.dir_y,
+                self.radius.clamp(min=1e-9),
+                self.phase,
+                self.sense,
+                self.is_arc.to(dtype),
+                self.heading0,
+            ],
+            -1,
+        )
 
     def local_coordinates(self, lane: Tensor, x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
         """(longitudinal, lateral) of points (x, y) in lanes `lane` (broadcast)."""
@@ -67,20 +81,28 @@ class LaneTable:
 
     def position(self, lane: Tensor, s: Tensor, lateral: Tensor | float = 0.0):
         """World (x, y) of lane coordinates."""
-        ux, uy = self.dir_x[lane], self.dir_y[lane]
-        sx = self.start_x[lane] + s * ux - lateral * uy
-        sy = self.start_y[lane] + s * uy + lateral * ux
-        phi = self.sense[lane] * s / self.radius[lane].clamp(min=1e-9) + self.phase[lane]
-        reach = self.radius[lane] - lateral * self.sense[lane]
-        ax = self.start_x[lane] + reach * torch.cos(phi)
-        ay = self.start_y[lane] + reach * torch.sin(phi)
-        arc = self.is_arc[lane]
-        return torch.where(arc, ax, sx), torch.where(arc, ay, sy)
+        x, y, _ = self.pose(lane, s, lateral)
+        return x, y
 
     def heading_at(self, lane: Tensor, s: Tensor) -> Tensor:
-        phi = self.sense[lane] * s / self.radius[lane].clamp(min=1e-9) + self.phase[lane]
-        arc_heading = phi + torch.pi / 2 * self.sense[lane]
-        return torch.where(self.is_arc[lane], arc_heading, self.heading0[lane].expand_as(s))
+        return self.pose(lane, s)[2]
+
+    def pose(self, lane: Tensor, s: Tensor, lateral: Tensor | float = 0.0):
+        """World (x, y) and the lane's heading at lane coordinates, the lanes' parameters
+        gathered at once (broadcast `lane` against `s`)."""
+        lane = lane.expand_as(s) if lane.dim() < s.dim() else lane
+        start_x, start_y, ux, uy, radius, phase, sense, arc, heading0 = self._pose_table[
+            lane
+        ].unbind(-1)
+        sx = start_x + s * ux - lateral * uy
+        sy = start_y + s * uy + lateral * ux
+        phi = sense * s / radius + phase
+        reach = radius - lateral * sense
+        arc = arc > 0
+        x = torch.where(arc, start_x + reach * torch.cos(phi), sx)
+        y = torch.where(arc, start_y + reach * torch.sin(phi), sy)
+        heading = torch.where(arc, phi + torch.pi / 2 * sense, heading0)
+        return x, y, heading
 
     def on_lane(self, lane: Tensor, s: Tensor, r: Tensor, margin: float = 0.0) -> Tensor:
         return (

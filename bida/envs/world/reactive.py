@@ -250,9 +250,11 @@ class IntersectionReaction:
         lanes, s, v = self.lanes, moving["s"], moving["speed"]
         x, y, heading = moving["x"], moving["y"], moving["heading"]
         rest = fixed["rest"].expand(*s.shape, ROUTE)
-        along, lateral = lanes.local_coordinates(
-            rest, ego["x"][..., None, None], ego["y"][..., None, None]
-        )
+        # the ego on every lane once, then on each vehicle's route lanes
+        every = torch.arange(lanes.count, device=s.device)
+        coordinates = lanes.local_coordinates(every, ego["x"][..., None], ego["y"][..., None])
+        flat = rest.flatten(-2)
+        along, lateral = (c.gather(-1, flat).view_as(rest) for c in coordinates)
         ego_s = fixed["starts"] + along
         on = lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
         ego_gap = torch.where(on, ego_s - s[..., None], torch.full_like(ego_s, math.inf)).amin(-1)
