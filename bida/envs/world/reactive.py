@@ -12,9 +12,10 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   vehicle), at most ``ACC_MAX`` either way;
 * no lane change is decided (MOBIL's parameters and timers are hidden): a highway vehicle ends
   on the lane its heading reaches within ``LANE_CHANGE_LOOKAHEAD`` and converges to its centre
-  at the lane-keeping rate; each vehicle's leader among the others is the one ahead on its lane
-  (its route at the T) when the prediction starts, for the whole prediction (IDM does not
-  overtake), while the ego is found anew at every step;
+  at the lane-keeping rate; a vehicle sees the ego where the world's do (on its lane; at the T
+  on its current lane, and on its route's next one once past the current one's end), found
+  anew at every step; its leader among the others is the one ahead on its lane (its route at
+  the T) when the prediction starts, for the whole prediction (IDM does not overtake);
 * at the T a vehicle keeps the first route through its lane in ``TJunction.routes``' order
   (straight on before turning: no indicator is observed), and the priority rule
   (:func:`~bida.envs.world.regulation.priority_yields`, the world's) runs once per decision over
@@ -40,7 +41,7 @@ from torch import Tensor
 
 from bida.envs.core.config import HighwayConfig
 from bida.envs.world.intersection import IntersectionWorld
-from bida.envs.world.lanes import ROUTE, LaneTable
+from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
 from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
 
@@ -256,7 +257,20 @@ class IntersectionReaction:
         flat = rest.flatten(-2)
         along, lateral = (c.gather(-1, flat).view_as(rest) for c in coordinates)
         ego_s = fixed["starts"] + along
-        on = lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
+        # the world's vehicles see the ego on their current lane, and on the next one of
+        # their route once they are past the current one's end (their target lane then)
+        segment = _segment(fixed["starts"], s)
+        slots = torch.arange(ROUTE, device=s.device)
+        next_starts = (
+            fixed["starts"]
+            .expand_as(rest)
+            .gather(-1, (segment + 1).clamp(max=ROUTE - 1)[..., None])[..., 0]
+        )
+        switched = s > next_starts - LANE_LENGTH_MARGIN / 2
+        seen = (slots == segment[..., None]) | (
+            (slots == segment[..., None] + 1) & switched[..., None]
+        )
+        on = seen & lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
         ego_gap = torch.where(on, ego_s - s[..., None], torch.full_like(ego_s, math.inf)).amin(-1)
         stop = torch.where(moving["yielding"], 0.0, 1.0).to(v.dtype)
         accel, behind_ego = _follow(
