@@ -1,0 +1,118 @@
+"""``python -m bida.compare <run dir>...``: runs of ``bida.evaluate`` side by side, and paired.
+
+Where :mod:`bida.report` pools runs into the paper's tables by (scenario, SVs, method), this
+keeps every run apart (e.g. one per search variant) and labels it by its directory relative to
+``--root`` (default: the runs' common parent). Each row: successes, collisions and timeouts out
+of its episodes with 95 % Wilson intervals, mean invasive actions per episode and mean task time
+with bootstrap intervals, and the mean tree size for the searches. ``--paired A B`` (labels)
+compares two runs on the seeds both ran: the seeds where only one collided (an exact two-sided
+sign test on them, McNemar's) and the paired mean difference of invasive actions.
+
+    python -m bida.compare multirun/issue12/highway_20/* [--paired bida_cv_gumbel sac]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from bida.report import read_episodes
+from bida.stats import bootstrap_mean, wilson_count
+
+
+def load_runs(dirs: list[Path], root: Path | None) -> dict[str, dict[int, dict]]:
+    """Each run's episodes by seed, labelled by its directory relative to `root`."""
+    base = root or Path(os.path.commonpath([d.resolve() for d in dirs]))
+    if len(dirs) == 1 and root is None:
+        base = dirs[0].resolve().parent
+    runs = {}
+    for d in dirs:
+        path = d / "episodes.csv"
+        if path.exists():
+            label = str(d.resolve().relative_to(base))
+            runs[label] = {int(row["seed"]): row for row in read_episodes(path)}
+    return runs
+
+
+def _count(rows: list[dict], outcome: str) -> str:
+    k, n = sum(row["outcome"] == outcome for row in rows), len(rows)
+    low, high = wilson_count(k, n)
+    return f"{k} [{low:.0f}, {high:.0f}]"
+
+
+def _mean(values: list[float], digits: int) -> str:
+    values = [v for v in values if not math.isnan(v)]
+    if not values:
+        return "-"
+    low, high = bootstrap_mean(np.array(values))
+    return f"{np.mean(values):.{digits}f} [{float(low):.{digits}f}, {float(high):.{digits}f}]"
+
+
+def table(runs: dict[str, dict[int, dict]]) -> list[str]:
+    lines = [
+        "| run | episodes | successes | collisions | timeouts | invasive / episode "
+        "| task time [s] | tree nodes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, by_seed in runs.items():
+        rows = list(by_seed.values())
+        times = [float(r["task_time"]) for r in rows if r["outcome"] == "success"]
+        nodes = [float(r["mean_tree_nodes"] or "nan") for r in rows]
+        invasive = [float(r["invasive_actions"]) for r in rows]
+        lines.append(
+            f"| {label} | {len(rows)} | {_count(rows, 'success')} | {_count(rows, 'collision')} "
+            f"| {_count(rows, 'timeout')} | {_mean(invasive, 2)} "
+            f"| {_mean(times, 1)} | {_mean(nodes, 1)} |"
+        )
+    return lines
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """Exact two-sided p-value of `wins` against `losses` under a fair coin."""
+    n = wins + losses
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(min(wins, losses) + 1)) / 2**n
+    return min(1.0, 2 * tail)
+
+
+def paired(runs: dict[str, dict[int, dict]], a: str, b: str) -> list[str]:
+    seeds = sorted(set(runs[a]) & set(runs[b]))
+    crash = {k: np.array([runs[k][s]["outcome"] == "collision" for s in seeds]) for k in (a, b)}
+    only_a, only_b = int((crash[a] & ~crash[b]).sum()), int((crash[b] & ~crash[a]).sum())
+    invasive = {k: np.array([float(runs[k][s]["invasive_actions"]) for s in seeds]) for k in (a, b)}
+    difference = invasive[a] - invasive[b]
+    low, high = bootstrap_mean(difference)
+    return [
+        f"paired on {len(seeds)} seeds, {a} vs {b}: collisions {int(crash[a].sum())} vs "
+        f"{int(crash[b].sum())}; only {a} collided on {only_a} seeds, only {b} on {only_b} "
+        f"(sign test p = {sign_test(only_a, only_b):.3g}); invasive actions per episode "
+        f"{invasive[a].mean():.2f} vs {invasive[b].mean():.2f}, paired difference "
+        f"{difference.mean():+.2f} [{float(low):+.2f}, {float(high):+.2f}]"
+    ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", type=Path, nargs="+")
+    parser.add_argument("--root", type=Path, help="labels are run dirs relative to this")
+    parser.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"))
+    args = parser.parse_args(argv)
+    runs = load_runs(args.runs, args.root)
+    if not runs:
+        parser.error("no episodes.csv in the given run dirs")
+    lines = table(runs)
+    for a, b in args.paired:
+        for label in (a, b):
+            if label not in runs:
+                parser.error(f"--paired: no run {label!r} (runs: {', '.join(runs)})")
+        lines += [""] + paired(runs, a, b)
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
