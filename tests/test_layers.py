@@ -23,7 +23,8 @@ LAYERS: list[tuple[str, ...]] = [
     ("bida.motion",),
     ("bida.search", "bida.rl", "bida.baselines"),
     ("bida.config", "bida.deciders", "bida.plot", "bida.recording"),
-    ("bida.evaluate", "bida.train", "bida.report", "bida.view", "bida"),
+    ("bida.evaluate", "bida.train", "bida.report", "bida.compare", "bida.audit", "bida.view"),
+    ("bida",),
 ]
 """Bottom to top; a module belongs to the layer of its longest matching prefix."""
 

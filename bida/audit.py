@@ -10,7 +10,7 @@ another first action (the policy after it) is collision-free, and how many of th
 *doomed* (after the top action, holding any one action collides as well) and how many of those
 the search overrules.
 
-    python -m bida.search.audit --env highway --checkpoint <run dir> [--scenes 50] [--seed 5000]
+    python -m bida.audit --env highway --checkpoint <run dir> [--scenes 50] [--seed 5000]
         [--model cv|interactive] [--root gumbel|puct] [--method bida|mcts]
 """
 
@@ -26,11 +26,8 @@ from torch import Tensor
 from bida.envs.core.config import build_config
 from bida.envs.core.registry import SCENARIOS, make_world, scenario_spec
 from bida.rl import load_agent
-from bida.search.config import Prediction, RootRule, SearchConfig
-from bida.search.models import make_model
-from bida.search.models.protocol import Root, Step, TransitionModel
-from bida.search.policies import make_policy
-from bida.search.search import search
+from bida.search import Root, SearchConfig, Step, TransitionModel, make_model, make_policy, search
+from bida.search.config import Prediction, RootRule
 
 
 def rollout_crashes(

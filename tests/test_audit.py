@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import torch
 
+from bida.audit import rollout_crashes
 from bida.envs.core.config import IntersectionConfig
 from bida.envs.world.intersection import FASTER, SLOWER, IntersectionWorld
 from bida.search import make_model
-from bida.search.audit import rollout_crashes
 
 
 def test_a_rollout_into_the_oncoming_vehicle_crashes_and_braking_does_not():
