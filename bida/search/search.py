@@ -16,8 +16,10 @@ Rules beyond the paper, chosen here:
 
 * an unvisited edge's Q, for PUCT, is its node's own evaluation V_psi(s) (first-play value);
   UCB1 tries every unvisited edge first. Ties go to the larger prior, then the lower index.
+* legal actions only (the model's ``legal``: a meta-action that would repeat IDLE, such as a
+  lane change off the road, gets no edge): masked in selection, the prior and the Gumbel root.
 * solved nodes (MCTS-solver, deterministic model): a terminal node (value 0), a node at
-  ``max_depth`` (its evaluation), and a node whose every edge leads to a solved child (value
+  ``max_depth`` (its evaluation), and a node whose every legal edge leads to a solved child (value
   ``max_a r + gamma V(child)``) have a known value. The edge into a solved child holds that
   exact Q; no walker enters a solved node again, so a known value is never charged twice.
 * backup as Algorithm 1 (R <- r + gamma R from R = V(s_{t+1})): the edge at depth tau gets
@@ -359,7 +361,7 @@ class _Run:
             exact = t["reward"][rows[..., None], child] + gamma * t["value"][rows[..., None], child]
             into = (children != NONE) & t["solved"][rows[..., None], child]
             q.copy_(torch.where(into, exact, q))
-            settled = into.all(-1) & ~t["solved"]
+            settled = (into | ~t["legal"]).all(-1) & into.any(-1) & ~t["solved"]
             if not _any(settled):
                 break
             best = torch.where(into, exact, torch.full_like(exact, float("-inf"))).amax(-1)

@@ -320,6 +320,21 @@ def test_actions_that_are_not_legal_get_no_node_and_are_never_chosen(method, roo
             assert float(tree.prior[0, :size, 1].abs().max()) == 0.0
 
 
+def test_a_node_whose_legal_edges_are_solved_is_solved():
+    """Action 1 is not legal: the 7 legal nodes of a depth-2 tree solve the root, and the search
+    stops there with most of its budget left."""
+    mdp = tree_mdp(actions=3, depth=2)
+    allowed = torch.ones_like(mdp.allowed)
+    allowed[:, 1] = False
+    masked = TableMDP(mdp.next_state, mdp.reward, mdp.terminal, allowed)
+    for method in ("bida", "mcts"):
+        config = SearchConfig(simulations=50, parallel=4, max_depth=4, rollout_horizon=0)
+        tree = run(
+            masked, masked.root([0]), config, uniform_prior(3), zero_value, method=method
+        ).tree
+        assert bool(tree.solved[0, 0]) and int(tree.n_nodes[0]) == 7, method
+
+
 def test_the_models_legal_actions_drop_what_would_repeat_idle():
     """Highway: at the left edge LANE_LEFT is IDLE again, at the top target speed FASTER is;
     the T: at the lowest target speed SLOWER is."""
