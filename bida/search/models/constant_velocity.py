@@ -11,7 +11,8 @@ ego below MAX_SPEED that has not crashed, so it is left out) at a coarse
 the ego's box is tested against the others' (the worlds' rectangle test), off-road and the task;
 the clearance feeds the reward; a collision or completion stops the decision's averages, as in
 the world. The reward is the worlds' (eq. 3-8 on per-decision averages) with interaction 0: no
-one reacts to the ego under constant velocity. Terminal: collision, off-road, task complete.
+one reacts to the ego under constant velocity (the models of :mod:`.interactive` override the
+``_others_*`` hooks to let them react). Terminal: collision, off-road, task complete.
 
 Substep size: two boxes' Minkowski sum spans at least 7 m across; at ``dt`` = 0.125 s a 2 x 60
 km/h closing speed moves them 4.2 m per substep, so only grazing contacts can fall between
