@@ -98,7 +98,7 @@ def test_a_priority_vehicle_is_predicted_along_its_turn():
     assert abs(float(lanes.local_coordinates(lane, cx, cy)[1])) > 1.0
 
 
-def test_a_pedestrian_on_the_crosswalk_is_predicted_to_cross_and_a_standing_one_to_step_out():
+def test_a_pedestrian_on_the_crosswalk_is_predicted_to_cross_and_a_standing_one_to_stand():
     world = junction(vehicles_count=0)
     s = world.state
     s["walk_along"][0] = torch.tensor([4.0, 0.0], dtype=world.dtype)
@@ -109,7 +109,7 @@ def test_a_pedestrian_on_the_crosswalk_is_predicted_to_cross_and_a_standing_one_
     out = roll(model, model.root(world), [IDLE, IDLE])[-1]  # one second
     walked = out.state["o_walk_along"][0, 0]
     assert float(walked[0]) == pytest.approx(4.0 + 1.2, abs=1e-5)
-    assert float(walked[1]) == pytest.approx(world.p.pedestrian_speed[0], abs=1e-5)
+    assert float(walked[1]) == 0.0
 
 
 def hidden_draws_changed(world, generator: torch.Generator) -> None:

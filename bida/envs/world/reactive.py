@@ -20,9 +20,11 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   (straight on before turning: no indicator is observed), and the priority rule
   (:func:`~bida.envs.world.regulation.priority_yields`, the world's) runs once per decision over
   the ego and the vehicles, the ego a road user that never yields;
-* a pedestrian walks its crosswalk at its speed in the direction it faces; a standing one may
-  step out at any time, so it is predicted to step out at once at the slowest walking speed
-  (``pedestrian_speed[0]``); at the far kerb it stands.
+* a pedestrian walks its crosswalk at its speed in the direction it faces and stands at the far
+  kerb; a standing one (its kerb wait is hidden) is predicted to stand. Predicting it to step
+  out at once froze the ego: on development seeds 1000-1029 at the T (8 SVs) BIDA timed out in
+  27 of 30 episodes, 26 of them without leaving its start, against 13 of 30 with standing
+  pedestrians (docs/benchmarks.md).
 
 Not modelled: pedestrians waiting for standing vehicles, vehicles stopping at crosswalks,
 departing vehicles leaving the scene (they drive on past their route's end).
@@ -200,11 +202,7 @@ class IntersectionReaction:
             "present": present,
             "cw": state["walk_crosswalk"],
             "walk_sign": torch.where(state["walk_forward"], 1.0, -1.0).to(x.dtype),
-            "walk_speed": torch.where(
-                walking,
-                state["walk_v"],
-                torch.full_like(state["walk_v"], self.p.pedestrian_speed[0]),
-            ),
+            "walk_speed": torch.where(walking, state["walk_v"], torch.zeros_like(state["walk_v"])),
         }
         moving = {
             "s": along.clone(),
