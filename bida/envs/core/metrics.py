@@ -35,3 +35,9 @@ def box_clearance(ego: Tensor, ego_size: Tensor, others: Tensor, other_size: Ten
 def count_onsets(previous: Tensor, current: Tensor) -> Tensor:
     """How many flags turned on between two boolean ``[..., N]`` masks."""
     return (current & ~previous).sum(-1)
+
+
+def braking_caused(accel: Tensor, caused: Tensor, dx: Tensor, dy: Tensor, radius: float) -> Tensor:
+    """Road users whose braking eq. 8 and the invasive-action count charge to the ego: braking
+    (`accel` < 0), `caused` by it, within `radius` of it (offsets `dx`, `dy` from the ego)."""
+    return caused & (torch.hypot(dx, dy) <= radius) & (accel < 0)

@@ -16,7 +16,7 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.envs.core.config import ScenarioConfig
-from bida.envs.core.metrics import box_clearance, count_onsets
+from bida.envs.core.metrics import box_clearance, braking_caused, count_onsets
 from bida.envs.core.reward import reward_terms, total_reward
 from bida.envs.core.units import KMH
 from bida.envs.world.models import MODEL, next_target_speed, polygon_collision, speed_index
@@ -252,8 +252,9 @@ class World:
         s["episode_min_distance"] = torch.where(
             running, torch.minimum(s["episode_min_distance"], clearance), s["episode_min_distance"]
         )
-        near = torch.hypot(s["x"] - s["x"][:, :1], s["y"] - s["y"][:, :1]) <= p.interaction_radius
-        braking = (s["accel"] < 0) & near & s["present"] & ~s["crashed"] & self._caused_by_ego()
+        caused = s["present"] & ~s["crashed"] & self._caused_by_ego()
+        dx, dy = s["x"] - s["x"][:, :1], s["y"] - s["y"][:, :1]
+        braking = braking_caused(s["accel"], caused, dx, dy, p.interaction_radius)
         braking[:, 0] = False
         hard = braking & (s["accel"] < p.invasive_decel)
         s["invasive_actions"] = (

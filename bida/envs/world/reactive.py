@@ -42,6 +42,7 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.envs.core.config import HighwayConfig
+from bida.envs.core.metrics import braking_caused
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
 from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
@@ -87,13 +88,13 @@ def _follow(
     return accel.clamp(-MODEL.acc_max, MODEL.acc_max), behind_ego
 
 
-def braking_caused(
+def braking_sum(
     accel: Tensor, caused: Tensor, x: Tensor, y: Tensor, ego: Fields, present: Tensor, radius: float
 ) -> Tensor:
-    """Eq. 8's sum ``[...]`` of the decelerations the ego causes (the worlds' rule: road users
-    within `radius` that brake behind the ego or yield to it)."""
-    near = torch.hypot(x - ego["x"][..., None], y - ego["y"][..., None]) <= radius
-    braking = caused & near & present & (accel < 0)
+    """Eq. 8's sum ``[...]`` of the decelerations the ego causes (the worlds' rule,
+    :func:`~bida.envs.core.metrics.braking_caused`)."""
+    dx, dy = x - ego["x"][..., None], y - ego["y"][..., None]
+    braking = braking_caused(accel, caused & present, dx, dy, radius)
     return torch.where(braking, accel, torch.zeros_like(accel)).sum(-1)
 
 
@@ -139,7 +140,7 @@ class HighwayReaction:
         moving["y"] = y + (fixed["lane_y"] - y) * min(1.0, MODEL.kp_lateral * dt)
         moving["speed"] = (v + accel * dt).clamp(min=0)
         radius = self.p.interaction_radius
-        return braking_caused(accel, behind_ego, x, y, ego, fixed["present"], radius)
+        return braking_sum(accel, behind_ego, x, y, ego, fixed["present"], radius)
 
     def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[..., M]`` of the vehicles."""
@@ -281,7 +282,7 @@ class IntersectionReaction:
         moving["walk_along"] = torch.minimum(walk.clamp(min=0), self.cw_length[fixed["cw"]])
         caused = behind_ego | (moving["yielding"] & (moving["yield_to"] == 0))
         radius = self.p.interaction_radius
-        return braking_caused(accel, caused, x, y, ego, fixed["present"], radius)
+        return braking_sum(accel, caused, x, y, ego, fixed["present"], radius)
 
     def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[..., M + P]`` of the vehicles, then the pedestrians."""
@@ -340,4 +341,4 @@ def _route_pose(
     return x, y, lanes.heading_at(lane, local)
 
 
-__all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_caused"]
+__all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_sum"]
