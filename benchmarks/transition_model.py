@@ -3,7 +3,7 @@ peer ``cv`` (constant velocity), measured in the same run on the same states.
 
 ``--roots`` scenes of the batched world, each root expanded into every action ``--repeat``
 times over (``roots x repeat x actions`` states per call, 1024 by default), timed over
-``--calls`` calls after a warm-up.
+``--calls`` calls after a warm-up, the two models alternating call by call.
 
     python benchmarks/transition_model.py [--env highway|intersection] [--roots 64]
 """
@@ -24,19 +24,13 @@ from bida.search.config import Prediction
 CONFIGS = {"highway": HighwayConfig, "intersection": IntersectionConfig}
 
 
-def per_state(model, world, repeat: int, calls: int) -> float:
-    """Median seconds per state of ``model.step`` on every action of every root."""
+def calls_of(model, world, repeat: int):
+    """A call of ``model.step`` on every action of every root, and its number of states."""
     root = model.root(world)
     b, a = world.batch, model.n_actions
     state = root.state[:, None].expand(b, a * repeat).clone()
     action = torch.arange(a).repeat(repeat).expand(b, -1)
-    model.step(root.context, state, action)
-    times = []
-    for _ in range(calls):
-        start = time.perf_counter()
-        model.step(root.context, state, action)
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)) / (b * a * repeat)
+    return (lambda: model.step(root.context, state, action)), b * a * repeat
 
 
 def main() -> None:
@@ -50,12 +44,21 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     world = make_world(CONFIGS[args.env](), args.roots, seed=0)
     world.reset()
-    cost = {}
+    calls, times = {}, {}
     for prediction in Prediction:
         model = make_model(world, 0.125, prediction)
         repeat = args.repeat or max(1, round(1024 / (args.roots * model.n_actions)))
-        cost[prediction] = per_state(model, world, repeat, args.calls)
-        states = args.roots * model.n_actions * repeat
+        calls[prediction] = calls_of(model, world, repeat)
+        times[prediction] = []
+    with torch.inference_mode():
+        for _ in range(args.calls + 1):  # the models alternate: load on the machine hits both
+            for prediction, (call, _) in calls.items():
+                start = time.perf_counter()
+                call()
+                times[prediction].append(time.perf_counter() - start)
+    cost = {}
+    for prediction, (_, states) in calls.items():
+        cost[prediction] = float(np.median(times[prediction][1:])) / states  # after a warm-up
         print(f"{args.env} {prediction}: {cost[prediction] * 1e6:.1f} us per state ({states})")
     ratio = cost[Prediction.interactive] / cost[Prediction.cv]
     print(f"{args.env}: interactive / cv = {ratio:.2f}x (target <= 3x)")

@@ -38,7 +38,8 @@ def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tenso
 
 
 Score = Callable[[Tensor, Tensor, Tensor, float, Tensor], Tensor]
-"""(q, visits, prior, c, total visits) -> edge scores, elementwise."""
+"""(q, visits, prior, c, total visits) -> edge scores; `q` and `prior` ``[..., 1, A]`` broadcast
+over the virtual-visit slots of `visits` ``[..., S, A]``."""
 
 
 def select(
@@ -63,12 +64,11 @@ def select(
     single-root)."""
     j = torch.arange(slots, dtype=q.dtype, device=q.device)[:, None]
     n = visits[..., None, :] + j
-    q_j = q[..., None, :].expand_as(n)
     total = (visits.sum(-1) + count - 1)[..., None, None]
-    scores = score(q_j, n, prior[..., None, :], c, total)
+    scores = score(q[..., None, :], n, prior[..., None, :], c, total)  # broadcast over slots
     open_slot = allowed[..., None, :] & (~unexpanded[..., None, :] | (j == 0))
-    scores = torch.where(open_slot, scores, torch.full_like(scores, float("-inf"))).flatten(-2)
-    ties = prior[..., None, :].expand_as(q_j).flatten(-2)
+    scores = torch.where(open_slot, scores, -torch.inf).flatten(-2)
+    ties = prior[..., None, :].expand_as(n).flatten(-2)
     order = ties.sort(dim=-1, descending=True, stable=True).indices
     ranked = scores.gather(-1, order).sort(dim=-1, descending=True, stable=True).indices
     order = order.gather(-1, ranked)

@@ -71,9 +71,9 @@ def junction(**config) -> IntersectionWorld:
 def place(world: IntersectionWorld, column: int, lane: tuple, s: float, speed: float) -> None:
     lanes, state = world.lanes, world.state
     index = torch.tensor([lanes.index[lane]])
-    x, y = lanes.position(index, torch.tensor([s], dtype=world.dtype))
-    state["x"][0, column], state["y"][0, column] = x[0], y[0]
-    state["heading"][0, column] = lanes.heading_at(index, torch.tensor([s], dtype=world.dtype))[0]
+    x, y, heading = lanes.pose(index, torch.tensor([s], dtype=world.dtype))
+    for key, value in (("x", x), ("y", y), ("heading", heading)):
+        state[key][0, column] = value[0]
     state["speed"][0, column] = speed
     state["lane"][0, column] = state["target_lane"][0, column] = index[0]
     state["present"][0, column] = True

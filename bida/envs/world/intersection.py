@@ -143,8 +143,7 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         ).to(self.device)
         first = route[..., 0]
         fresh["route"] = route
-        fresh["x"], fresh["y"] = lanes.position(first, s)
-        fresh["heading"] = lanes.heading_at(first, s)
+        fresh["x"], fresh["y"], fresh["heading"] = lanes.pose(first, s)
         fresh["speed"][:, 0] = p.ego_speed_kmh * KMH
         fresh["speed"][:, 1:] = cast(scene["speed"])
         index = self._speed_index(fresh["speed"][:, 0])

@@ -52,7 +52,7 @@ class LaneTable:
         self.is_arc = self.is_arc.bool()
         self.heading0 = torch.atan2(self.dir_y, self.dir_x)
         self.count = len(rows)
-        self._pose_table = torch.stack(
+        self._table = torch.stack(
             [
                 self.start_x,
                 self.start_y,
@@ -63,37 +63,36 @@ class LaneTable:
                 self.sense,
                 self.is_arc.to(dtype),
                 self.heading0,
-            ],
-            -1,
-        )
+                self.width,
+                self.length,
+            ]
+        )  # [11, L]
+
+    def _params(self, lane: Tensor) -> Tensor:
+        """The parameters ``[11, *lane.shape]`` of lanes `lane`, one contiguous row each (an
+        ``index_select``: several times faster than advanced indexing on large index sets)."""
+        return self._table.index_select(1, lane.reshape(-1)).view(len(self._table), *lane.shape)
 
     def local_coordinates(self, lane: Tensor, x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
         """(longitudinal, lateral) of points (x, y) in lanes `lane` (broadcast)."""
-        dx, dy = x - self.start_x[lane], y - self.start_y[lane]
-        ux, uy = self.dir_x[lane], self.dir_y[lane]
+        start_x, start_y, ux, uy, radius, phase, sense, arc, *_ = self._params(lane)
+        dx, dy = x - start_x, y - start_y
         straight_s, straight_r = dx * ux + dy * uy, -dx * uy + dy * ux
-        phase, sense, radius = self.phase[lane], self.sense[lane], self.radius[lane]
         phi = phase + wrap_to_pi(torch.atan2(dy, dx) - phase)
         arc_s = sense * (phi - phase) * radius
         arc_r = sense * (radius - torch.hypot(dx, dy))
-        arc = self.is_arc[lane]
+        arc = arc > 0
         return torch.where(arc, arc_s, straight_s), torch.where(arc, arc_r, straight_r)
 
-    def position(self, lane: Tensor, s: Tensor, lateral: Tensor | float = 0.0):
-        """World (x, y) of lane coordinates."""
-        x, y, _ = self.pose(lane, s, lateral)
-        return x, y
-
     def heading_at(self, lane: Tensor, s: Tensor) -> Tensor:
-        return self.pose(lane, s)[2]
+        """The lane's heading at longitudinal positions `s` (broadcast `lane` against `s`)."""
+        return _heading(s, *self._params(lane)[4:9])
 
     def pose(self, lane: Tensor, s: Tensor, lateral: Tensor | float = 0.0):
-        """World (x, y) and the lane's heading at lane coordinates, the lanes' parameters
-        gathered at once (broadcast `lane` against `s`)."""
-        lane = lane.expand_as(s) if lane.dim() < s.dim() else lane
-        start_x, start_y, ux, uy, radius, phase, sense, arc, heading0 = self._pose_table[
-            lane
-        ].unbind(-1)
+        """World (x, y) and the lane's heading at lane coordinates (broadcast `lane` against
+        `s`)."""
+        params = self._params(lane)
+        start_x, start_y, ux, uy, radius, phase, sense, arc, *_ = params
         sx = start_x + s * ux - lateral * uy
         sy = start_y + s * uy + lateral * ux
         phi = sense * s / radius + phase
@@ -101,14 +100,14 @@ class LaneTable:
         arc = arc > 0
         x = torch.where(arc, start_x + reach * torch.cos(phi), sx)
         y = torch.where(arc, start_y + reach * torch.sin(phi), sy)
-        heading = torch.where(arc, phi + torch.pi / 2 * sense, heading0)
-        return x, y, heading
+        return x, y, _heading(s, *params[4:9])
 
     def on_lane(self, lane: Tensor, s: Tensor, r: Tensor, margin: float = 0.0) -> Tensor:
+        width, length = self._params(lane)[9:]
         return (
-            (r.abs() <= self.width[lane] / 2 + margin)
+            (r.abs() <= width / 2 + margin)
             & (s >= -LANE_LENGTH_MARGIN)
-            & (s < self.length[lane] + LANE_LENGTH_MARGIN)
+            & (s < length + LANE_LENGTH_MARGIN)
         )
 
     def after_end(self, lane: Tensor, s: Tensor) -> Tensor:
@@ -127,6 +126,13 @@ class LaneTable:
         angle = wrap_to_pi(heading[..., None] - self.heading_at(lanes, s)).abs()
         beyond = (s - self.length).clamp(min=0) + (-s).clamp(min=0)
         return (r.abs() + beyond + angle).argmin(-1)
+
+
+def _heading(
+    s: Tensor, radius: Tensor, phase: Tensor, sense: Tensor, arc: Tensor, heading0: Tensor
+) -> Tensor:
+    """A lane's heading at `s`: the tangent of an arc, the direction of a straight lane."""
+    return torch.where(arc > 0, sense * s / radius + phase + torch.pi / 2 * sense, heading0)
 
 
 def _lane_row(lane) -> list[float]:

@@ -332,13 +332,16 @@ def _segment(starts: Tensor, s: Tensor) -> Tensor:
 def _route_pose(
     lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """(x, y, heading) at coordinates `s` along routes `rest` (lane centres)."""
-    k = _segment(starts, s)
-    rest, starts = (t.expand(*s.shape, ROUTE) for t in (rest, starts))
-    lane = rest.gather(-1, k[..., None])[..., 0]
-    local = s - starts.gather(-1, k[..., None])[..., 0]
-    x, y = lanes.position(lane, local)
-    return x, y, lanes.heading_at(lane, local)
+    """(x, y, heading) at coordinates `s` along routes `rest` (lane centres): on the last lane
+    whose start `s` has passed (`starts` increase; elementwise, no gather on `s`'s shape)."""
+    lane, start = rest[..., 0], starts[..., 0]
+    for k in range(1, ROUTE):
+        past = s >= starts[..., k]
+        lane, start = (
+            torch.where(past, rest[..., k], lane),
+            torch.where(past, starts[..., k], start),
+        )
+    return lanes.pose(lane, s - start)
 
 
 __all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_sum"]

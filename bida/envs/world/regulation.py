@@ -69,8 +69,7 @@ class PriorityRegulation:
             lon = lon - torch.where(advance, lanes.length[current], torch.zeros_like(lon))
             k = k + advance.long()
             current = lanes_ahead.gather(-1, k)
-        x, y = lanes.position(current, lon)
-        return x, y, lanes.heading_at(current, lon)
+        return lanes.pose(current, lon)
 
 
 def priority_yields(
