@@ -68,42 +68,42 @@ class LaneTable:
             ]
         )  # [11, L]
 
-    def _params(self, lane: Tensor) -> Tensor:
-        """The parameters ``[11, *lane.shape]`` of lanes `lane`, one contiguous row each (an
-        ``index_select``: several times faster than advanced indexing on large index sets)."""
-        return self._table.index_select(1, lane.reshape(-1)).view(len(self._table), *lane.shape)
+    def _params(self, lane: Tensor, rows: slice) -> Tensor:
+        """The parameters `rows` of the table ``[K, *lane.shape]`` of lanes `lane`, one
+        contiguous row each (an ``index_select``: several times faster than advanced indexing
+        on large index sets)."""
+        table = self._table[rows]
+        return table.index_select(1, lane.reshape(-1)).view(len(table), *lane.shape)
 
     def local_coordinates(self, lane: Tensor, x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
         """(longitudinal, lateral) of points (x, y) in lanes `lane` (broadcast)."""
-        start_x, start_y, ux, uy, radius, phase, sense, arc, *_ = self._params(lane)
+        start_x, start_y, ux, uy, radius, phase, sense, arc = self._params(lane, slice(8))
         dx, dy = x - start_x, y - start_y
         straight_s, straight_r = dx * ux + dy * uy, -dx * uy + dy * ux
         phi = phase + wrap_to_pi(torch.atan2(dy, dx) - phase)
         arc_s = sense * (phi - phase) * radius
         arc_r = sense * (radius - torch.hypot(dx, dy))
-        arc = arc > 0
-        return torch.where(arc, arc_s, straight_s), torch.where(arc, arc_r, straight_r)
+        return _by_kind(arc, arc_s, straight_s), _by_kind(arc, arc_r, straight_r)
 
     def heading_at(self, lane: Tensor, s: Tensor) -> Tensor:
         """The lane's heading at longitudinal positions `s` (broadcast `lane` against `s`)."""
-        return _heading(s, *self._params(lane)[4:9])
+        return _heading(s, *self._params(lane, slice(4, 9)))
 
     def pose(self, lane: Tensor, s: Tensor, lateral: Tensor | float = 0.0):
         """World (x, y) and the lane's heading at lane coordinates (broadcast `lane` against
         `s`)."""
-        params = self._params(lane)
-        start_x, start_y, ux, uy, radius, phase, sense, arc, *_ = params
+        params = self._params(lane, slice(9))
+        start_x, start_y, ux, uy, radius, phase, sense, arc, _ = params
         sx = start_x + s * ux - lateral * uy
         sy = start_y + s * uy + lateral * ux
         phi = sense * s / radius + phase
         reach = radius - lateral * sense
-        arc = arc > 0
-        x = torch.where(arc, start_x + reach * torch.cos(phi), sx)
-        y = torch.where(arc, start_y + reach * torch.sin(phi), sy)
+        x = _by_kind(arc, start_x + reach * torch.cos(phi), sx)
+        y = _by_kind(arc, start_y + reach * torch.sin(phi), sy)
         return x, y, _heading(s, *params[4:9])
 
     def on_lane(self, lane: Tensor, s: Tensor, r: Tensor, margin: float = 0.0) -> Tensor:
-        width, length = self._params(lane)[9:]
+        width, length = self._params(lane, slice(9, 11))
         return (
             (r.abs() <= width / 2 + margin)
             & (s >= -LANE_LENGTH_MARGIN)
@@ -132,7 +132,14 @@ def _heading(
     s: Tensor, radius: Tensor, phase: Tensor, sense: Tensor, arc: Tensor, heading0: Tensor
 ) -> Tensor:
     """A lane's heading at `s`: the tangent of an arc, the direction of a straight lane."""
-    return torch.where(arc > 0, sense * s / radius + phase + torch.pi / 2 * sense, heading0)
+    return _by_kind(arc, sense * s / radius + phase + torch.pi / 2 * sense, heading0)
+
+
+def _by_kind(arc: Tensor, on_arc: Tensor, straight: Tensor) -> Tensor:
+    """``where(arc, on_arc, straight)`` for the 0 / 1 flags `arc` and finite values (both
+    formulas are finite on every lane: the radius is floored): ``lerp`` is exact at weights 0
+    and 1, and several times faster than ``where`` on large CPU tensors."""
+    return torch.lerp(straight, on_arc, arc)
 
 
 def _lane_row(lane) -> list[float]:

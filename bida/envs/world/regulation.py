@@ -101,16 +101,18 @@ def priority_yields(
         apart |= (low_y[..., None, :] - high_y[..., :, None] > MODEL.length) | (
             low_y[..., :, None] - high_y[..., None, :] > MODEL.length
         )
-        *index, i, j = (both & ~apart).nonzero(as_tuple=True)
-        pick = lambda v, k: v[(*index, k)]  # noqa: E731  [K, T]
-        xi, yi, hi, xj, yj, hj = (pick(v, k) for k in (i, j) for v in (x, y, h))
+        pairs = (both & ~apart).reshape(-1, n, n)
+        scene, i, j = pairs.nonzero(as_tuple=True)
+        rows = lambda v, k: v.reshape(-1, v.shape[-1]).index_select(0, scene * n + k)  # noqa: E731
+        xi, yi, hi, xj, yj, hj = (rows(v, k) for k in (i, j) for v in (x, y, h))  # [K, T]
         near = torch.hypot(xj - xi, yj - yi) <= MODEL.length
         k, t = near.nonzero(as_tuple=True)
         hit = corners_inside(
             xi[k, t], yi[k, t], hi[k, t], xj[k, t], yj[k, t], hj[k, t], length, width
         )
-        conflict = torch.zeros_like(both)
-        conflict[(*(a[k[hit]] for a in index), i[k[hit]], j[k[hit]])] = True
+        conflict = torch.zeros_like(pairs)
+        conflict[scene[k[hit]], i[k[hit]], j[k[hit]]] = True
+        conflict = conflict.view_as(both)
     else:
         xi, yi, hi = x[..., :, None, :], y[..., :, None, :], h[..., :, None, :]
         xj, yj, hj = x[..., None, :, :], y[..., None, :, :], h[..., None, :, :]
