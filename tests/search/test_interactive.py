@@ -112,6 +112,31 @@ def test_a_pedestrian_on_the_crosswalk_is_predicted_to_cross_and_a_standing_one_
     assert float(walked[1]) == 0.0
 
 
+@pytest.mark.parametrize("ego_speed, waits", [(10.0, True), (0.0, False)])
+def test_a_pedestrian_is_predicted_to_wait_on_the_kerb_for_an_ego_that_could_not_stop(
+    ego_speed, waits
+):
+    world = junction(vehicles_count=0)
+    s, cw = world.state, 0  # the side road's crosswalk, which the ego drives over
+    assert world.crosswalks[cw].name == "side"
+    kerb = float(world.cw_from[cw]) - 0.05  # the next step leaves the kerb
+    s["walk_crosswalk"][0] = torch.tensor([cw, 1])
+    s["walk_along"][0] = torch.tensor([kerb, 0.0], dtype=world.dtype)
+    s["walk_v"][0] = torch.tensor([1.2, 0.0], dtype=world.dtype)
+    s["walk_forward"][0] = torch.tensor([True, True])
+    world._place_walkers(s)
+    # the ego on its lane 9 m before the crosswalk (10.4 m from the pedestrian's first step
+    # onto the carriageway, on the far side): 10 m/s stops in 10 m at 5 m/s^2
+    step_y = world.cw_start[cw, 1] + (kerb + 0.1) * world.cw_dir[cw, 1]
+    s["y"][0, 0] = step_y - 9.0 * math.sin(float(s["heading"][0, 0]))
+    s["speed"][0, 0] = ego_speed
+    world.positions_changed()
+    model = make_model(world, 0.125, Prediction.interactive)
+    out = roll(model, model.root(world), [IDLE])[-1]  # half a second
+    walked = float(out.state["o_walk_along"][0, 0, 0])
+    assert (walked < float(world.cw_from[cw])) == waits
+
+
 def hidden_draws_changed(world, generator: torch.Generator) -> None:
     """Redraw what the ego cannot observe: desired speeds, IDM exponents, MOBIL timers, routes,
     the pedestrians' walking speeds and kerb waits."""

@@ -87,7 +87,8 @@ def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
     }
     for key, values in walker_columns.items():
         field = fresh[f"walk_{key}"]
-        fresh[f"walk_{key}"] = torch.tensor(values, dtype=field.dtype, device=world.device)
+        values = torch.tensor(values, dtype=field.dtype, device=world.device)
+        fresh[f"walk_{key}"] = values.reshape(field.shape)  # also a scene without pedestrians
     load_episode(fresh, env, vehicles)
     fresh["road_steps"] = int(u.road.steps)
     world.state[index] = fresh

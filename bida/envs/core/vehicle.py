@@ -38,3 +38,23 @@ class ModelConstants:
 
 
 MODEL = ModelConstants()
+
+
+@dataclass(frozen=True)
+class Deviations:
+    """Where our road users deliberately differ from highway-env's, alike in both backends (each
+    an artifact that counted as a collision or an invasive action; docs/scenarios.md,
+    "Deviations from highway-env")."""
+
+    steering_min_speed: float = 3.0
+    """[m/s] the lane-keeping controller assumes at least this speed: highway-env divides by the
+    speed, so at a standstill any lateral offset saturates the steering."""
+    min_speed: float = 0.0
+    """[m/s] speeds are floored here after each step: highway-env's IDM brakes on past a
+    standstill (its ``MIN_SPEED`` is -40 m/s), so queued vehicles drove backwards."""
+    pedestrian_braking: float = -IDMVehicle.COMFORT_ACC_MIN
+    """[m/s^2] a pedestrian does not step onto the carriageway in front of a vehicle that could
+    not stop before its path at this deceleration (IDM's comfortable braking)."""
+
+
+DEVIATIONS = Deviations()

@@ -110,6 +110,9 @@ class Scenario(AbstractEnv):
     def task_complete(self) -> bool:
         raise NotImplementedError
 
+    def _after_road_step(self) -> None:
+        """Hook after every simulation step of the road (the T removes departed vehicles)."""
+
     def task_features(self) -> np.ndarray:
         """Two numbers that tell the policy where the task stands (row 0 of the observation)."""
         raise NotImplementedError
@@ -174,6 +177,7 @@ class Scenario(AbstractEnv):
         for _ in range(frames):
             self.road.act()
             self.road.step(dt)
+            self._after_road_step()
             self.steps += 1
             self.sim_time += dt
             self._watch_step()

@@ -105,13 +105,10 @@ class IntersectionScenario(Scenario):
                 )
             )
 
-    def step(self, action):
-        result = super().step(action)
-        self._remove_departed()
-        return result
-
-    def _remove_departed(self) -> None:
-        """Vehicles at the end of their route leave the scene."""
+    def _after_road_step(self) -> None:
+        """Vehicles at the end of their route leave the scene, checked at every simulation step:
+        checked once per decision, a vehicle could pass the end and turn onto the road's only
+        successor (a U-turn onto the ego's lane)."""
         self.road.vehicles = [
             v
             for v in self.road.vehicles

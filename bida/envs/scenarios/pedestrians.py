@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from highway_env.vehicle.objects import RoadObject
 
+from bida.envs.core.vehicle import DEVIATIONS
+
 
 @dataclass(frozen=True)
 class Crosswalk:
@@ -43,11 +45,13 @@ class Pedestrian(RoadObject):
     """A walker that crosses its crosswalk, waits on the far kerb, and crosses back.
 
     The waits on the kerb are drawn when the scene is (`waits`, used in turn, the last one
-    repeated), so the batched world, which draws the same, replays a pedestrian exactly."""
+    repeated), so the batched world, which draws the same, replays a pedestrian exactly.
+    A pedestrian does not take a step (:meth:`blocked_at`) into a vehicle, whatever its speed,
+    nor from the kerb onto the carriageway in front of a vehicle heading its way that could not
+    stop at ``DEVIATIONS.pedestrian_braking`` before reaching it."""
 
     LENGTH = 0.6
     WIDTH = 0.6
-    STANDING_SPEED = 0.5  # [m/s] a pedestrian waits for a vehicle slower than this in its way
 
     def __init__(
         self,
@@ -75,7 +79,10 @@ class Pedestrian(RoadObject):
 
     @property
     def on_carriageway(self) -> bool:
-        return self.crosswalk.road_from <= self.along <= self.crosswalk.road_to
+        return self._on_carriageway(self.along)
+
+    def _on_carriageway(self, along: float) -> bool:
+        return self.crosswalk.road_from <= along <= self.crosswalk.road_to
 
     def approaching(self, margin: float) -> bool:
         """On the carriageway, or within `margin` of it and walking towards it."""
@@ -94,8 +101,8 @@ class Pedestrian(RoadObject):
             self.speed = 0.0 if self.wait > 0.0 else self.walking_speed
             return
         along = self.along + (1.0 if self.forward else -1.0) * self.walking_speed * dt
-        if self._blocked_at(self.crosswalk.point(along)):
-            self.speed = 0.0  # nobody walks into a car standing on the crosswalk
+        if self.blocked_at(along):
+            self.speed = 0.0
             return
         self.speed = self.walking_speed
         self.along = along
@@ -108,12 +115,18 @@ class Pedestrian(RoadObject):
         self.position = self.crosswalk.point(self.along)
         self.heading = self._heading()
 
-    def _blocked_at(self, position: np.ndarray) -> bool:
-        reach = self.diagonal
+    def blocked_at(self, along: float) -> bool:
+        """Whether the step to `along` is not taken (see the class)."""
+        position = self.crosswalk.point(along)
+        entering = not self.on_carriageway and self._on_carriageway(along)
         for vehicle in self.road.vehicles:
-            if vehicle.speed < self.STANDING_SPEED and (
-                np.linalg.norm(vehicle.position - position) < (vehicle.diagonal + reach) / 2
-            ):
+            offset = position - vehicle.position
+            distance = float(np.linalg.norm(offset))
+            reach = (vehicle.diagonal + self.diagonal) / 2
+            if distance < reach:
+                return True
+            stopping = vehicle.speed**2 / (2 * DEVIATIONS.pedestrian_braking) + reach
+            if entering and float(offset @ vehicle.velocity) > 0 and distance < stopping:
                 return True
         return False
 

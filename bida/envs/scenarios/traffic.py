@@ -2,7 +2,9 @@
 
 highway-env's ``IntersectionEnv._make_vehicles`` rewrites ``IDMVehicle`` *class* attributes, so
 every scenario that ran before could change our traffic. :class:`SurroundingVehicle` takes its own
-copy of the IDM / MOBIL parameters from highway-env when this module is imported.
+copy of the IDM / MOBIL parameters from highway-env when this module is imported. Every vehicle
+here carries the :class:`~bida.envs.core.vehicle.Deviations` from highway-env (the batched worlds
+have the same), through :class:`Amended`.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import numpy as np
 from highway_env.envs.common.action import DiscreteMetaAction
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import MDPVehicle
+
+from bida.envs.core.vehicle import DEVIATIONS
 
 IDM_PARAMETERS = (
     "ACC_MAX",
@@ -33,7 +37,26 @@ IDM_PARAMETERS = (
 _STANDING = SimpleNamespace(velocity=np.zeros(2))
 
 
-class SurroundingVehicle(IDMVehicle):
+class Amended:
+    """highway-env's vehicle with our deviations: the lane-keeping controller at no less than
+    ``steering_min_speed``, and no speed below ``min_speed`` after a step."""
+
+    speed: float
+
+    def steering_control(self, target_lane_index) -> float:
+        speed = self.speed
+        self.speed = max(speed, DEVIATIONS.steering_min_speed)
+        try:
+            return super().steering_control(target_lane_index)  # type: ignore[misc]
+        finally:
+            self.speed = speed
+
+    def step(self, dt: float) -> None:
+        super().step(dt)  # type: ignore[misc]
+        self.speed = max(self.speed, DEVIATIONS.min_speed)
+
+
+class SurroundingVehicle(Amended, IDMVehicle):
     """highway-env's IDM + MOBIL vehicle with its parameters frozen at import time."""
 
     def idm_acceleration_to_stop(self, distance: float) -> float:
@@ -74,7 +97,7 @@ class EgoController(Protocol):
     def control(self, ego: EgoVehicle) -> tuple[float, float]: ...
 
 
-class EgoVehicle(MDPVehicle):
+class EgoVehicle(Amended, MDPVehicle):
     """highway-env's meta-action vehicle with acceleration limited to `accel_limits` [m/s^2].
 
     With a `controller` attached, meta-actions only set the target lane and speed (highway-env's

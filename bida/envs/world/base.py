@@ -144,7 +144,6 @@ class World:
             self._watch(acc, running)
             running = running & ~s["crashed"][:, 0] & ~s["success"]
         s["time"] = s["time"] + 1.0 / p.policy_frequency
-        self._end_of_decision()
         return self._outcome(acc)
 
     def _simulation_step(self, dt: float) -> None:
@@ -154,9 +153,6 @@ class World:
         """Forget what was computed from the road users' positions: the worlds call it when
         they move them, and so must code that edits ``state``'s positions from outside."""
         raise NotImplementedError
-
-    def _end_of_decision(self) -> None:
-        """Hook after the simulation steps of a decision (the T removes departed vehicles)."""
 
     # --- physics shared by both worlds -------------------------------------------------------
     def _apply_impacts(self) -> None:

@@ -35,6 +35,7 @@ from bida.envs.world.models import (
     desired_gap,
     idm_acceleration,
     lane_keeping_steering,
+    steering_speed,
     wrap_to_pi,
 )
 from bida.envs.world.pedestrians import CrosswalkPedestrians
@@ -245,7 +246,7 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         s, lanes = self.state, self.lanes
         target = s["target_lane"]
         along, lateral = self._lane_coordinates(target)
-        ahead = along + s["speed"] * MODEL.tau_pursuit
+        ahead = along + steering_speed(s["speed"]) * MODEL.tau_pursuit
         heading_error = wrap_to_pi(s["heading"] - lanes.heading_at(target, ahead))
         return lane_keeping_steering(lateral, heading_error, s["speed"])
 
@@ -333,18 +334,22 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         vehicles, walkers = self._walker_contact()
         s["crashed"] = s["crashed"] | vehicles
         s["walk_hit"] = s["walk_hit"] | walkers
+        self._remove_departed()
 
-    def _end_of_decision(self) -> None:
-        """Vehicles at the end of their route leave the scene (as the scenario's)."""
+    def _remove_departed(self) -> None:
+        """Vehicles at the end of their route leave the scene, checked at every simulation step
+        (as the scenario's): checked once per decision, a vehicle could pass the end and turn
+        onto the road's only successor, a U-turn."""
         s, lanes = self.state, self.lanes
         along, _ = self._lane_coordinates(s["lane"])
         done = (s["lane"] == s["route"][..., -1]) & (
             along >= lanes.length[s["lane"]] - MODEL.length
         )
         gone = done & s["present"] & self._sv
-        s["present"] = s["present"] & ~gone
-        self.park(s, gone)
-        self.positions_changed()
+        if self._work(gone):
+            s["present"] = s["present"] & ~gone
+            self.park(s, gone)
+            self.positions_changed()
 
     # --- task ----------------------------------------------------------------------------------
     def _caused_by_ego(self) -> Tensor:

@@ -2,8 +2,8 @@
 
 The same equations as ``highway_env.vehicle`` (kinematic bicycle with beta = atan(tan(delta)/2),
 the lane-keeping steering controller, IDM, MOBIL), with their constants read from highway-env's
-classes, so the batched world and the reference simulator agree to numerical precision while no
-discrete decision flips.
+classes and our ``DEVIATIONS`` (which the highway-env side shares), so the batched world and the
+reference simulator agree to numerical precision while no discrete decision flips.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import math
 import torch
 from torch import Tensor
 
-from bida.envs.core.vehicle import MODEL
+from bida.envs.core.vehicle import DEVIATIONS, MODEL
 
 NEIGHBOUR_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles: on a lane within width/2 + this [m]
 
@@ -82,9 +82,15 @@ def next_target_speed(
     return index, torch.where(changed, target_speeds[index], target)
 
 
+def steering_speed(speed: Tensor) -> Tensor:
+    """The speed the lane-keeping controller assumes (``DEVIATIONS.steering_min_speed``)."""
+    return speed.clamp(min=DEVIATIONS.steering_min_speed)
+
+
 def lane_keeping_steering(lateral: Tensor, heading_error: Tensor, speed: Tensor) -> Tensor:
     """highway-env's ``steering_control`` on a straight lane: `lateral` offset from the target
-    lane's centre, `heading_error` = heading - lane heading."""
+    lane's centre, `heading_error` = heading - lane heading; at :func:`steering_speed`."""
+    speed = steering_speed(speed)
     lateral_speed = -MODEL.kp_lateral * lateral
     heading_command = torch.arcsin((lateral_speed / not_zero(speed)).clamp(-1, 1))
     heading_ref = heading_command.clamp(-math.pi / 4, math.pi / 4)
@@ -97,12 +103,13 @@ def lane_keeping_steering(lateral: Tensor, heading_error: Tensor, speed: Tensor)
 def bicycle_step(
     x: Tensor, y: Tensor, heading: Tensor, speed: Tensor, steering: Tensor, accel: Tensor, dt: float
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """One Euler step of highway-env's kinematic bicycle (``Vehicle.step``)."""
+    """One Euler step of highway-env's kinematic bicycle (``Vehicle.step``), the new speed
+    floored at ``DEVIATIONS.min_speed``."""
     beta = torch.atan(0.5 * torch.tan(steering))
     x = x + speed * torch.cos(heading + beta) * dt
     y = y + speed * torch.sin(heading + beta) * dt
     heading = heading + speed * torch.sin(beta) / (MODEL.length / 2) * dt
-    return x, y, heading, speed + accel * dt
+    return x, y, heading, (speed + accel * dt).clamp(min=DEVIATIONS.min_speed)
 
 
 def clip_actions(speed: Tensor, steering: Tensor, accel: Tensor, crashed: Tensor):

@@ -11,6 +11,7 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.envs.core.spawn import WAITS
+from bida.envs.core.vehicle import DEVIATIONS
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.world.lanes import ROUTE, LaneTable
 from bida.envs.world.models import MODEL, rectangles_overlap
@@ -19,6 +20,36 @@ WALKER_REACH = (
     math.hypot(MODEL.length, MODEL.width) + math.hypot(Pedestrian.LENGTH, Pedestrian.WIDTH)
 ) / 2
 """Centre distance below which a vehicle and a pedestrian may touch (half diagonals) [m]."""
+
+
+def entering_carriageway(start: Tensor, end: Tensor, along: Tensor, after: Tensor) -> Tensor:
+    """Steps from `along` to `after` that leave the kerb for the carriageway [start, end]."""
+    on_road = lambda a: (start <= a) & (a <= end)  # noqa: E731
+    return ~on_road(along) & on_road(after)
+
+
+def steps_blocked(
+    px: Tensor,
+    py: Tensor,
+    entering: Tensor,
+    x: Tensor,
+    y: Tensor,
+    heading: Tensor,
+    speed: Tensor,
+    present: Tensor,
+) -> Tensor:
+    """Pedestrians ``[..., P]`` whose next positions `px`, `py` they do not walk to
+    (``Pedestrian.blocked_at``): within touching distance of a vehicle ``[..., N]``, or, when the
+    step is `entering` the carriageway, in front of a vehicle heading their way that could not
+    stop before them at ``DEVIATIONS.pedestrian_braking``. Shared by the world and the search's
+    interactive prediction."""
+    dx, dy = px[..., None] - x[..., None, :], py[..., None] - y[..., None, :]  # [..., P, N]
+    distance = torch.hypot(dx, dy)
+    speed, heading = speed[..., None, :], heading[..., None, :]
+    closing = speed * (dx * torch.cos(heading) + dy * torch.sin(heading)) > 0
+    stopping = speed**2 / (2 * DEVIATIONS.pedestrian_braking) + WALKER_REACH
+    blocked = (distance < WALKER_REACH) | (entering[..., None] & closing & (distance < stopping))
+    return (blocked & present[..., None, :]).any(-1)
 
 
 class CrosswalkPedestrians:
@@ -102,10 +133,7 @@ class CrosswalkPedestrians:
         sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
         along = s["walk_along"] + sign * s["walk_speed"] * dt
         cw = s["walk_crosswalk"]
-        px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
-        slow = s["present"] & (s["speed"] < Pedestrian.STANDING_SPEED)
-        gap = torch.hypot(s["x"][:, None] - px[..., None], s["y"][:, None] - py[..., None])
-        blocked = ~waiting & ((gap < WALKER_REACH) & slow[:, None]).any(-1)
+        blocked = ~waiting & self._blocked_at(cw, along)
         moving = ~waiting & ~blocked
         out = moving & ((along < 0) | (along > self.cw_length[cw]))
         turn = s["walk_turns"].clamp(max=WAITS - 1)
@@ -123,6 +151,14 @@ class CrosswalkPedestrians:
         pose = self._walker_pose(cw, s["walk_along"], s["walk_forward"])
         for key, value in zip(("walk_x", "walk_y", "walk_heading"), pose, strict=True):
             s[key] = torch.where(moving, value, s[key])
+
+    def _blocked_at(self, cw: Tensor, along: Tensor) -> Tensor:
+        """Pedestrians [B, P] who do not take the step to `along`: ``Pedestrian.blocked_at``."""
+        s = self.state
+        px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
+        entering = entering_carriageway(self.cw_from[cw], self.cw_to[cw], s["walk_along"], along)
+        vehicles = (s[key] for key in ("x", "y", "heading", "speed", "present"))
+        return steps_blocked(px, py, entering, *vehicles)
 
     def _walker_contact(self) -> tuple[Tensor, Tensor]:
         """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""

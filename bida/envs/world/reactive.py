@@ -24,10 +24,12 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   kerb; a standing one (its kerb wait is hidden) is predicted to stand. Predicting it to step
   out at once froze the ego: on development seeds 1000-1029 at the T (8 SVs) BIDA timed out in
   27 of 30 episodes, 26 of them without leaving its start, against 13 of 30 with standing
-  pedestrians (docs/benchmarks.md).
+  pedestrians (docs/benchmarks.md). A walking one keeps the world's rule
+  (:func:`~bida.envs.world.pedestrians.steps_blocked`): no step into a vehicle, none off the
+  kerb in front of the ego or a vehicle that could not stop.
 
-Not modelled: pedestrians waiting for standing vehicles, vehicles stopping at crosswalks,
-departing vehicles leaving the scene (they drive on past their route's end).
+Not modelled: vehicles stopping at crosswalks, departing vehicles leaving the scene (they drive
+on past their route's end).
 
 Fields are dicts of tensors: *fixed* ones (``[..., M]``, constant over a prediction) broadcast
 against *moving* ones (``[..., M]``, what a step advances); the ego's are ``[...]``.
@@ -46,6 +48,7 @@ from bida.envs.core.metrics import braking_caused
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
 from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
+from bida.envs.world.pedestrians import entering_carriageway, steps_blocked
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
 
 Fields = dict[str, Tensor]
@@ -160,6 +163,7 @@ class IntersectionReaction:
     def __init__(self, world: IntersectionWorld) -> None:
         self.p, self.lanes = world.p, world.lanes
         self.cw_start, self.cw_dir, self.cw_length = world.cw_start, world.cw_dir, world.cw_length
+        self.cw_from, self.cw_to = world.cw_from, world.cw_to
         self.times = world.times
         self.rest = self._rest_of_route(world)
         self.ego_route = world.ego_route
@@ -278,11 +282,30 @@ class IntersectionReaction:
         moving["s"] = s + v * dt
         moving["speed"] = (v + accel * dt).clamp(min=0)
         moving["x"], moving["y"], moving["heading"] = self._vehicle_pose(fixed, moving["s"])
-        walk = moving["walk_along"] + fixed["walk_sign"] * fixed["walk_speed"] * dt
-        moving["walk_along"] = torch.minimum(walk.clamp(min=0), self.cw_length[fixed["cw"]])
+        moving["walk_along"] = self._walk(fixed, moving, ego, dt)
         caused = behind_ego | (moving["yielding"] & (moving["yield_to"] == 0))
         radius = self.p.interaction_radius
         return braking_sum(accel, caused, x, y, ego, fixed["present"], radius)
+
+    def _walk(self, fixed: Fields, moving: Fields, ego: Fields, dt: float) -> Tensor:
+        """The pedestrians' next coordinates along their crosswalks: on at their speed, unless
+        the world's rule (``steps_blocked``) holds them beside the ego and the vehicles at their
+        new poses."""
+        cw, along, sign = fixed["cw"], moving["walk_along"], fixed["walk_sign"]
+        after = torch.minimum(
+            (along + sign * fixed["walk_speed"] * dt).clamp(min=0), self.cw_length[cw]
+        )
+        px = self.cw_start[cw, 0] + after * self.cw_dir[cw, 0]
+        py = self.cw_start[cw, 1] + after * self.cw_dir[cw, 1]
+        entering = entering_carriageway(self.cw_from[cw], self.cw_to[cw], along, after)
+        users = [
+            torch.cat([ego[key][..., None], moving[key]], -1)
+            for key in ("x", "y", "heading", "speed")
+        ]
+        present = fixed["present"].expand_as(moving["x"])
+        ego_present = torch.ones(*present.shape[:-1], 1, dtype=torch.bool, device=px.device)
+        present = torch.cat([ego_present, present], -1)
+        return torch.where(steps_blocked(px, py, entering, *users, present), along, after)
 
     def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[..., M + P]`` of the vehicles, then the pedestrians."""

@@ -15,7 +15,7 @@ from bida.envs.world.intersection import (
     IntersectionWorld,
     route_task,
 )
-from bida.envs.world.models import MODEL, lane_keeping_steering, wrap_to_pi
+from bida.envs.world.models import MODEL, lane_keeping_steering, steering_speed, wrap_to_pi
 from bida.search.models.constant_velocity import ConstantVelocityModel, Fields
 
 
@@ -64,7 +64,7 @@ class IntersectionModel(ConstantVelocityModel):
         ego["target_lane"], along, lateral = (
             torch.where(after, v[1], v[0]) for v in (both, along, lateral)
         )
-        ahead = along + ego["speed"] * MODEL.tau_pursuit
+        ahead = along + steering_speed(ego["speed"]) * MODEL.tau_pursuit
         heading_error = wrap_to_pi(ego["heading"] - lanes.heading_at(ego["target_lane"], ahead))
         return lane_keeping_steering(lateral, heading_error, ego["speed"])
 
