@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from bida.config import hydra_main
 from bida.deciders import make_batched_decider, make_decider
+from bida.envs.core import collision
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario, scenario_params
 from bida.motion.closed_loop import LowerLevel
@@ -56,6 +57,9 @@ class EpisodeResult:
     tracking_error_m: float = math.nan  # closed loop: RMS lateral distance to the planned path
     mean_tree_nodes: float = math.nan  # search methods: nodes per decision's tree (root included)
     mean_tree_depth: float = math.nan  # search methods: depth of its deepest node
+    collision_with: str = ""  # vehicle | pedestrian | offroad (bida.envs.core.collision)
+    collision_role: str = ""  # leader | follower | side | priority | crossing | pedestrian:<cw>
+    collision_phase: str = ""  # approach | at_line | arc | exit | lane_keeping | lane_change
     error: str = ""
 
 
@@ -102,7 +106,7 @@ def run_episode(
     finally:
         if recorder is not None:
             recorder.close()
-    _finish(row, info, speed_sum, decision_time)
+    _finish(row, info, speed_sum, decision_time, _crosswalks(env.unwrapped))
     trees.finish(row, 0)
     if lower is not None and lower.trace.steps:
         row.tracking_error_m = float(np.sqrt(np.mean(lower.trace.column("lateral_error") ** 2)))
@@ -127,10 +131,20 @@ def _unfinished(method: str, scenario: str, vehicles: int, seed: int) -> Episode
     )
 
 
-def _finish(row: EpisodeResult, info, speed_sum: float, decision_time: float) -> None:
+def _crosswalks(source) -> tuple[str, ...]:
+    """The names of a scenario's (or world's) crosswalks, in the order collision codes use."""
+    return tuple(cw.name for cw in getattr(source, "crosswalks", ()))
+
+
+def _finish(
+    row: EpisodeResult, info, speed_sum: float, decision_time: float, crosswalks: tuple[str, ...]
+) -> None:
     """Fill a row from an episode's last info (a mapping of scalars)."""
     if info["crashed"]:
         row.outcome = "collision"
+        codes = (int(info[key]) for key in collision.KEYS)
+        for key, name in collision.names(*codes, crosswalks).items():
+            setattr(row, key, name)
     elif info["success"]:
         row.outcome = "success"
     elif info.get("no_feasible_plan", False):
@@ -145,7 +159,14 @@ def _finish(row: EpisodeResult, info, speed_sum: float, decision_time: float) ->
 
 
 # --- the batched world: every episode at once ----------------------------------------------
-BATCHED_INFO = ("crashed", "success", "task_time", "invasive_actions", "episode_min_distance")
+BATCHED_INFO = (
+    "crashed",
+    "success",
+    "task_time",
+    "invasive_actions",
+    "episode_min_distance",
+    *collision.KEYS,
+)
 """The world's outcome fields an episode's row is filled from."""
 
 
@@ -184,7 +205,8 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
             for i in ended.nonzero().flatten().tolist():
                 rows[i].episode_return, rows[i].decisions = float(returns[i]), int(decisions[i])
                 info = {key: out[key][i].item() for key in BATCHED_INFO}
-                _finish(rows[i], info, float(speed_sum[i]), decision_time / n)  # batch time shared
+                time_per_scene = decision_time / n  # the batch's time, shared
+                _finish(rows[i], info, float(speed_sum[i]), time_per_scene, _crosswalks(world))
                 trees.finish(rows[i], i)
             running &= ~ended
             bar.update(int(ended.sum()))

@@ -5,7 +5,8 @@ method); a run directory with only a ``results.json`` contributes its counts (wi
 per-episode values there is no interval for its means). ``<dir>/tables.md`` gets, in the
 paper's layout (rows: scenario and number of SVs, then the average; columns: BIDA, MCTS, SAC,
 MOBIL/IDM), each cell as ``ours [95 % CI]``, with the paper's figure beside it under
-``--paper-figures``, and a line of episode counts per scenario. ``--training <dir>`` adds Fig. 3
+``--paper-figures``, a line of episode counts per scenario, and each cell's collisions by
+partner and phase (``bida.envs.core.collision``; also printed). ``--training <dir>`` adds Fig. 3
 (reward curves of a training multirun, :mod:`bida.plot.curves`).
 """
 
@@ -15,6 +16,7 @@ import argparse
 import csv
 import json
 import math
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,6 +84,8 @@ class Cell:
     task_times: list[float] = field(default_factory=list)  # successful episodes
     invasive_per_episode: list[int] = field(default_factory=list)
     summary_only: int = 0  # episodes known from a results.json alone (counts, no values)
+    partners: Counter = field(default_factory=Counter)  # collisions by who was hit
+    phases: Counter = field(default_factory=Counter)  # collisions by the ego's phase
 
     @property
     def valid(self) -> int:
@@ -107,6 +111,9 @@ def pool(root: Path) -> dict[Key, Cell]:
                 cell.errors += 1
                 continue
             cell.collisions += row["outcome"] == "collision"
+            if row["outcome"] == "collision":
+                cell.partners[_partner(row)] += 1
+                cell.phases[row.get("collision_phase") or "unclassified"] += 1
             invasive = int(row["invasive_actions"])
             cell.invasive_actions += invasive
             cell.invasive_per_episode.append(invasive)
@@ -123,6 +130,28 @@ def pool(root: Path) -> dict[Key, Cell]:
             cell.invasive_actions += s["invasive_actions"]
             cell.summary_only += s["episodes"] - s["errors"]
     return cells
+
+
+def _partner(row: dict) -> str:
+    """Who a collision of an ``episodes.csv`` row was with: ``vehicle:<role>``,
+    ``pedestrian:<crosswalk>``, ``offroad`` (``unclassified`` in runs older than the columns)."""
+    kind, role = row.get("collision_with") or "", row.get("collision_role") or ""
+    if kind == "vehicle":
+        return f"vehicle:{role}"
+    return role if kind == "pedestrian" else kind or "unclassified"
+
+
+def collision_breakdown(cells: dict[Key, Cell]) -> list[str]:
+    """A line per cell with collisions: how many with whom, and in which phase."""
+    lines = ["### Collisions by partner and phase", ""]
+    for (scenario, vehicles, method), cell in sorted(cells.items()):
+        if not cell.partners:
+            continue
+        partners = ", ".join(f"{k} {n}" for k, n in cell.partners.most_common())
+        phases = ", ".join(f"{k} {n}" for k, n in cell.phases.most_common())
+        head = f"{scenario} {vehicles} SVs, {METHODS.get(method, method)}"
+        lines.append(f"- {head} ({cell.collisions}): {partners}; phases: {phases}")
+    return [*lines, ""]
 
 
 # --- one figure per cell: value, interval ------------------------------------------------
@@ -253,6 +282,7 @@ def render(cells: dict[Key, Cell], paper: bool, curves: Path | None = None) -> s
     for table in TABLES:
         lines += render_table(table, cells, paper)
     lines += episode_counts(cells)
+    lines += collision_breakdown(cells)
     if curves is not None:
         lines += [
             "### Fig. 3: reward curves (mean, 90 % band over seeds)",
@@ -286,6 +316,7 @@ def main(argv: list[str] | None = None) -> None:
         plot_curves(args.training, curves, curves.with_suffix(".csv"))
     out = args.dir / "tables.md"
     out.write_text(render(cells, args.paper_figures, curves))
+    print("\n".join(collision_breakdown(cells)))
     print(f"wrote {out} ({sum(c.episodes for c in cells.values())} episodes, {len(cells)} cells)")
 
 

@@ -35,6 +35,31 @@ def test_evaluate_cli_writes_episodes_and_results(tmp_path):
     assert "intersection (6 SVs) rule" in run.stdout
 
 
+def test_every_collision_in_episodes_csv_says_with_whom_and_when(tmp_path):
+    run = run_cli(
+        "bida.evaluate",
+        "method=random",
+        "env=highway",
+        "env.backend=torch",
+        "env.vehicles_count=30",
+        "eval.episodes=12",
+        f"hydra.run.dir={tmp_path}",
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    rows = list(csv.DictReader((tmp_path / "episodes.csv").open()))
+    crashed = [r for r in rows if r["outcome"] == "collision"]
+    assert crashed  # random meta-actions in dense traffic
+    for r in rows:
+        classes = (r["collision_with"], r["collision_role"], r["collision_phase"])
+        if r["outcome"] == "collision":
+            assert r["collision_with"] in {"vehicle", "offroad"}
+            assert r["collision_phase"] in {"lane_keeping", "lane_change"}
+            assert (r["collision_role"] != "") == (r["collision_with"] == "vehicle")
+        else:
+            assert classes == ("", "", "")
+
+
 def test_rule_driver_waits_for_a_pedestrian(empty_intersection):
     env = empty_intersection
     crosswalk = env.crosswalks[0]  # across the side road, in front of the ego

@@ -55,12 +55,22 @@ FIELDS = [
 ]
 
 
-def write_run(run_dir, scenario: str, vehicles: int, method: str, outcomes: list[str], time=6.0):
+def write_run(
+    run_dir,
+    scenario: str,
+    vehicles: int,
+    method: str,
+    outcomes: list[str],
+    time=6.0,
+    extra: list[dict] | None = None,
+):
+    """An ``episodes.csv`` with one row per outcome (`extra`: more columns, per row)."""
     run_dir.mkdir(parents=True)
+    extra = extra or [{} for _ in outcomes]
     with (run_dir / "episodes.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=FIELDS)
+        writer = csv.DictWriter(f, fieldnames=FIELDS + list(extra[0]))
         writer.writeheader()
-        for seed, outcome in enumerate(outcomes):
+        for seed, (outcome, more) in enumerate(zip(outcomes, extra, strict=True)):
             writer.writerow(
                 dict(
                     method=method,
@@ -70,6 +80,7 @@ def write_run(run_dir, scenario: str, vehicles: int, method: str, outcomes: list
                     outcome=outcome,
                     task_time=time + 0.1 * seed if outcome == "success" else "nan",
                     invasive_actions=seed % 2,
+                    **more,
                 )
             )
 
@@ -164,3 +175,23 @@ def test_paper_sweep_runs_and_reports(tmp_path):
     report = run_cli("bida.report", str(tmp_path), timeout=120)
     assert report.returncode == 0, report.stderr
     assert "highway 10 SVs random" in (tmp_path / "tables.md").read_text()
+
+
+def test_collisions_are_broken_down_by_partner_and_phase(tmp_path):
+    classes = [
+        ("vehicle", "priority", "arc"),
+        ("pedestrian", "pedestrian:west", "exit"),
+        ("vehicle", "priority", "at_line"),
+        ("", "", ""),  # a success
+    ]
+    columns = ["collision_with", "collision_role", "collision_phase"]
+    outcomes = ["collision" if c[0] else "success" for c in classes]
+    extra = [dict(zip(columns, c, strict=True)) for c in classes]
+    write_run(tmp_path / "t", "intersection", 8, "bida", outcomes, extra=extra)
+    write_run(tmp_path / "old", "intersection", 8, "rule", ["collision", "success"])
+    text = render(pool(tmp_path), paper=False)
+    assert (
+        "- intersection 8 SVs, BIDA (3): vehicle:priority 2, pedestrian:west 1; "
+        "phases: arc 1, exit 1, at_line 1" in text
+    )
+    assert "- intersection 8 SVs, MOBIL/IDM (1): unclassified 1; phases: unclassified 1" in text

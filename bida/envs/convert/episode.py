@@ -17,6 +17,7 @@ def load_episode(fresh: TensorDict, env, vehicles: list) -> None:
     fresh["time"], fresh["sim_time"] = float(u.time), float(u.sim_time)
     fresh["success"], fresh["task_time"] = bool(episode.success), float(episode.task_time)
     fresh["invasive_actions"] = int(episode.invasive_actions)
+    fresh["collision"] = torch.tensor(episode.collision, dtype=torch.long)
     fresh["episode_min_distance"] = float(episode.min_distance)
     fresh["last_controls"] = torch.tensor(u.last_controls, dtype=fresh["last_controls"].dtype)
     hard = u.hard_braking

@@ -222,6 +222,9 @@ class IntersectionConfig(ScenarioConfig):
     """walkway beyond the carriageway on each side [m]"""
     pedestrian_approach_margin: float = 1.5
     """a pedestrian this close to the carriageway, walking to it, occupies the crosswalk [m]"""
+    at_line_distance: float = 6.0
+    """a collision of the ego this close to the junction mouth on the side road is "at_line"
+    (the crosswalk and the give-way line; ``bida.envs.core.collision``) [m]"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -237,6 +240,7 @@ class IntersectionConfig(ScenarioConfig):
         require(0 < slow <= fast, "pedestrian_speed", "must be positive and ordered")
         require_pair(self.pedestrian_wait, "pedestrian_wait")
         require(self.pedestrians_per_crosswalk >= 0, "pedestrians_per_crosswalk", "must be >= 0")
+        require(self.at_line_distance > 0, "at_line_distance", "must be > 0")
         require(
             0 < self.ego_start_distance < self.side_length,
             "ego_start_distance",

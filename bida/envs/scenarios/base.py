@@ -18,6 +18,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.observation import ObservationType
 
+from bida.envs.core import collision
 from bida.envs.core.config import ScenarioConfig, build_config
 from bida.envs.core.metrics import box_clearance
 from bida.envs.core.observation import FEATURES, scenario_observation
@@ -187,12 +188,14 @@ class Scenario(AbstractEnv):
     def _watch_step(self) -> None:
         ego, p, ep, dec = self.vehicle, self.params, self.episode, self._decision
         users = self.road_users()
+        gaps = torch.full((0,), float("inf"), dtype=torch.float64)
         if users:
             ego_box = torch.tensor([*ego.position, ego.heading], dtype=torch.float64)
             boxes = torch.tensor([[*u.position, u.heading] for u in users], dtype=torch.float64)
             sizes = torch.tensor([[u.LENGTH, u.WIDTH] for u in users], dtype=torch.float64)
             ego_size = torch.tensor([ego.LENGTH, ego.WIDTH], dtype=torch.float64)
-            distance = float(box_clearance(ego_box, ego_size, boxes, sizes).min())
+            gaps = box_clearance(ego_box, ego_size, boxes, sizes)
+            distance = float(gaps.min())
         else:
             distance = p.sensing_range
         dec.min_distance = min(dec.min_distance, distance)
@@ -222,9 +225,43 @@ class Scenario(AbstractEnv):
         dec.offroad |= offroad
         if (ego.crashed or offroad) and not ep.crashed:
             ep.crashed = True
+            ep.collision = self._classify_collision(users, gaps, offroad)
         elif not ep.success and not ep.crashed and self.task_complete():
             ep.success = True
             ep.task_time = self.sim_time
+
+    def _classify_collision(self, users: list, gaps: torch.Tensor, offroad: bool) -> tuple:
+        """(with, role, phase) codes of the ego's collision now (:mod:`bida.envs.core.collision`,
+        the batched world's rule)."""
+        ego = self.vehicle
+        pedestrian = torch.tensor([isinstance(u, Pedestrian) for u in users] or [False])
+        gaps = gaps if users else torch.full((1,), float("inf"), dtype=torch.float64)
+        index, kind = collision.partner(gaps, pedestrian, torch.tensor(offroad))
+        role = 0
+        if int(kind) == collision.WITH.index("pedestrian"):
+            role = collision.PEDESTRIAN_ROLE + self.crosswalks.index(users[int(index)].crosswalk)
+        elif int(kind) == collision.WITH.index("vehicle"):
+            other = users[int(index)]
+            t = lambda v: torch.tensor(float(v), dtype=torch.float64)  # noqa: E731
+            priority, ego_priority = self._lane_priority(other), self._lane_priority(ego)
+            role = collision.vehicle_role(
+                t(other.position[0] - ego.position[0]),
+                t(other.position[1] - ego.position[1]),
+                t(ego.heading),
+                t(other.heading),
+                None if priority is None else t(priority),
+                None if ego_priority is None else t(ego_priority),
+                ego.LENGTH,
+            )
+        return int(kind), int(role), int(self._collision_phase())
+
+    def _lane_priority(self, vehicle) -> float | None:
+        """A vehicle's lane priority where priorities rank the road users (the T), else None."""
+        return None
+
+    def _collision_phase(self) -> int:
+        """The ego's ``collision_phase`` code now."""
+        raise NotImplementedError
 
     def _caused_by_ego(self, vehicle) -> bool:
         """Is `vehicle` braking because of the ego: it follows the ego, or yields to it?"""
@@ -282,6 +319,7 @@ class Scenario(AbstractEnv):
             "no_feasible_plan": np.bool_(ep.no_feasible_plan),
             "task_time": np.float32(ep.task_time),
             "invasive_actions": np.int64(ep.invasive_actions),
+            **{key: np.int64(code) for key, code in zip(collision.KEYS, ep.collision, strict=True)},
             "min_distance": np.float32(self._decision.min_distance),
             "episode_min_distance": np.float32(ep.min_distance),
             "speed": np.float32(self.vehicle.speed),
@@ -301,6 +339,7 @@ class EpisodeMetrics:
     task_time: float = float("nan")
     invasive_actions: int = 0
     min_distance: float = float("inf")
+    collision: tuple[int, int, int] = (0, 0, 0)  # with, role, phase (bida.envs.core.collision)
 
 
 @dataclass

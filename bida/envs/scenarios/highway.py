@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from highway_env.road.road import Road
 
+from bida.envs.core import collision
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.spawn import sample_highway_scene
 from bida.envs.scenarios.base import Scenario
@@ -53,6 +54,10 @@ class HighwayScenario(Scenario):
             vehicle.enable_lane_change = p.sv_model == "idm_mobil"
             vehicle.DELTA = delta
             self.road.vehicles.append(vehicle)
+
+    def _collision_phase(self) -> int:
+        ego = self.vehicle
+        return int(collision.lane_phase(torch.tensor(ego.lane_index != ego.target_lane_index)))
 
     def reference_lanes(self) -> tuple[list, bool]:
         """The target lane's centreline, with lateral offsets."""

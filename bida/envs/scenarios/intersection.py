@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from bida.envs.core import collision
 from bida.envs.core.config import IntersectionConfig
 from bida.envs.core.spawn import sample_intersection_scene
 from bida.envs.core.units import KMH
@@ -116,6 +117,16 @@ class IntersectionScenario(Scenario):
             or v.lane_index != v.destination_lane
             or v.lane.local_coordinates(v.position)[0] < v.lane.length - v.LENGTH
         ]
+
+    def _lane_priority(self, vehicle) -> float:
+        return vehicle.lane.priority
+
+    def _collision_phase(self) -> int:
+        route, lane = self.junction.ego_route, self.vehicle.lane_index
+        travelled, mouth = self.route_progress()
+        route_index = torch.tensor(route.index(lane) if lane in route else 0)
+        to_mouth = torch.tensor(mouth - travelled)
+        return int(collision.junction_phase(route_index, to_mouth, self.params.at_line_distance))
 
     def reference_lanes(self) -> tuple[list, bool]:
         """The ego's route through the junction, without lateral offsets."""

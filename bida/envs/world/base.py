@@ -15,6 +15,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from bida.envs.core import collision
 from bida.envs.core.config import ScenarioConfig
 from bida.envs.core.metrics import box_clearance, braking_caused, count_onsets
 from bida.envs.core.reward import reward_terms, total_reward
@@ -100,6 +101,7 @@ class World:
             "success": torch.zeros(batch, dtype=torch.bool, device=dev),
             "task_time": torch.full((batch,), float("nan"), dtype=f, device=dev),
             "invasive_actions": torch.zeros(batch, dtype=torch.long, device=dev),
+            "collision": torch.zeros(batch, 3, dtype=torch.long, device=dev),  # with, role, phase
             "episode_min_distance": torch.full((batch,), float("inf"), dtype=f, device=dev),
             "last_controls": torch.zeros(batch, 2, dtype=f, device=dev),
         }
@@ -220,17 +222,64 @@ class World:
         size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
         return boxes, size.expand(self.batch, self.n - 1, 2), s["present"][:, 1:]
 
-    def _clearance(self) -> Tensor:
-        """Gap [m] from the ego's box to the nearest other road user's (sensing range if none)."""
-        s, p = self.state, self.p
+    def _gaps(self) -> Tensor:
+        """Gaps [m] ``[B, M]`` from the ego's box to every other road user's (inf if absent)."""
+        s = self.state
         boxes, sizes, present = self._other_boxes()
-        far = torch.full((self.batch,), p.sensing_range, dtype=self.dtype, device=self.device)
-        if boxes.shape[1] == 0:
-            return far
         ego_box = torch.stack([s["x"][:, 0], s["y"][:, 0], s["heading"][:, 0]], -1)
         size = torch.tensor([MODEL.length, MODEL.width], dtype=self.dtype, device=self.device)
         gaps = box_clearance(ego_box, size.expand(self.batch, 2), boxes, sizes)
-        return torch.where(present, gaps, torch.full_like(gaps, float("inf"))).amin(-1)
+        return torch.where(present, gaps, torch.full_like(gaps, float("inf")))
+
+    def _clearance(self, gaps: Tensor) -> Tensor:
+        """Gap [m] to the nearest other road user (sensing range if none)."""
+        if gaps.shape[1] == 0:
+            return torch.full(
+                (self.batch,), self.p.sensing_range, dtype=self.dtype, device=self.device
+            )
+        return gaps.amin(-1)
+
+    def _classify_collision(self, gaps: Tensor, offroad: Tensor) -> Tensor:
+        """``[B, 3]`` codes (with, role, phase) of a collision now
+        (:mod:`bida.envs.core.collision`)."""
+        s = self.state
+        vehicles = self.n - 1
+        columns = torch.arange(gaps.shape[1], device=self.device)
+        if gaps.shape[1] == 0:
+            gaps = torch.full((self.batch, 1), float("inf"), dtype=self.dtype, device=self.device)
+            columns = torch.zeros(1, dtype=torch.long, device=self.device)
+        index, kind = collision.partner(gaps, (columns >= vehicles).expand_as(gaps), offroad)
+        other = (index + 1).clamp(max=self.n - 1)[:, None]  # its vehicle column
+        pick = lambda key: s[key].gather(1, other)[:, 0]  # noqa: E731
+        priority = self._lane_priority()
+        role = collision.vehicle_role(
+            pick("x") - s["x"][:, 0],
+            pick("y") - s["y"][:, 0],
+            s["heading"][:, 0],
+            pick("heading"),
+            None if priority is None else priority.gather(1, other)[:, 0],
+            None if priority is None else priority[:, 0],
+            MODEL.length,
+        )
+        walker = (index - vehicles).clamp(min=0)
+        role = torch.where(
+            kind == collision.WITH.index("pedestrian"), self._walker_role(walker), role
+        )
+        role = torch.where(kind == collision.WITH.index("offroad"), 0, role)
+        return torch.stack([kind, role, self._collision_phase()], -1)
+
+    def _lane_priority(self) -> Tensor | None:
+        """Lane priorities ``[B, N]`` of every vehicle where they rank the road users (the T),
+        else None."""
+        return None
+
+    def _walker_role(self, walker: Tensor) -> Tensor:
+        """``collision_role`` codes of pedestrians ``[B]`` (the T's)."""
+        return torch.zeros_like(walker)
+
+    def _collision_phase(self) -> Tensor:
+        """``collision_phase`` codes ``[B]`` of the ego now."""
+        raise NotImplementedError
 
     def _caused_by_ego(self) -> Tensor:
         raise NotImplementedError
@@ -241,7 +290,8 @@ class World:
 
     def _watch(self, acc: _Accumulator, running: Tensor) -> None:
         s, p = self.state, self.p
-        clearance = self._clearance()
+        gaps = self._gaps()
+        clearance = self._clearance(gaps)
         acc.min_distance = torch.where(
             running, torch.minimum(acc.min_distance, clearance), acc.min_distance
         )
@@ -268,6 +318,10 @@ class World:
         offroad = task.offroad
         acc.offroad |= offroad & running
         s["crashed"][:, 0] |= offroad & running
+        first = running & s["crashed"][:, 0] & (s["collision"][:, 0] == 0)
+        if self._work(first):
+            codes = self._classify_collision(gaps, offroad)
+            s["collision"] = torch.where(first[:, None], codes, s["collision"])
         complete = running & ~s["crashed"][:, 0] & task.complete
         s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
         s["success"] = s["success"] | complete
@@ -301,6 +355,7 @@ class World:
             "no_feasible_plan": torch.zeros_like(crashed),
             "task_time": s["task_time"].clone(),
             "invasive_actions": s["invasive_actions"].clone(),
+            **{key: s["collision"][:, k].clone() for k, key in enumerate(collision.KEYS)},
             "min_distance": acc.min_distance,
             "episode_min_distance": s["episode_min_distance"].clone(),
             "speed": s["speed"][:, 0].clone(),

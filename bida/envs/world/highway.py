@@ -12,6 +12,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from bida.envs.core import collision
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.observation import scenario_observation
 from bida.envs.core.spawn import sample_highway_scene
@@ -270,6 +271,10 @@ class HighwayWorld(World):
             target_front, _ = self._neighbours(s["target_lane"])
             caused |= changing & (target_front == 0)
         return caused
+
+    def _collision_phase(self) -> Tensor:
+        s = self.state
+        return collision.lane_phase(s["lane"][:, 0] != s["target_lane"][:, 0])
 
     def _ego_task(self) -> EgoTask:
         s = self.state

@@ -19,6 +19,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from bida.envs.core import collision
 from bida.envs.core.config import IntersectionConfig
 from bida.envs.core.observation import scenario_observation
 from bida.envs.core.spawn import WAITS, sample_intersection_scene
@@ -357,6 +358,21 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         front, _ = self._front(s["lane"])
         target_front, _ = self._front(s["target_lane"])
         return (s["yielding"] & (s["yield_to"] == 0)) | (front == 0) | (target_front == 0)
+
+    def _lane_priority(self) -> Tensor:
+        return self.lanes.priority[self.state["lane"]]
+
+    def _walker_role(self, walker: Tensor) -> Tensor:
+        if self.walkers == 0:
+            return torch.zeros_like(walker)
+        crosswalk = self.state["walk_crosswalk"].gather(1, walker[:, None])[:, 0]
+        return collision.PEDESTRIAN_ROLE + crosswalk
+
+    def _collision_phase(self) -> Tensor:
+        lane = self.state["lane"][:, 0]
+        route_index = (self.ego_route == lane[:, None]).long().argmax(-1)  # 0 off the route
+        to_mouth = self._ego_task().features[:, 1] * self.p.sensing_range
+        return collision.junction_phase(route_index, to_mouth, self.p.at_line_distance)
 
     def _ego_task(self) -> EgoTask:
         s = self.state
