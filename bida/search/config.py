@@ -61,8 +61,12 @@ class SearchConfig:
     """selection sees Q min-max normalised over the root's tree (MuZero style)"""
     decision: Decision = Decision.visits
     """the root's chosen child: visits (most visited, ties by Q) or q (highest Q)"""
-    model: Prediction = Prediction.cv
-    """transition model: cv (the paper's constant velocity) or interactive (others react)"""
+    model: Prediction = Prediction.interactive
+    """transition model: interactive (others react) or cv (the paper's constant velocity);
+    interactive by default: on development seeds 100000-100199 (decision level, 200 episodes)
+    BIDA collided 8 times at the T (8 SVs) against cv's 23 (paired sign test p = 0.003) with 96
+    against 86 successes, and alike on the highway (20 SVs: 1 and 1 collisions, 196 and 195
+    successes), at 1.2-1.9x the decision time (docs/results.md)"""
     model_dt: float = 0.125
     """transition model's ego integration step [s]; divides 1 / policy_frequency"""
     root: RootRule = RootRule.gumbel

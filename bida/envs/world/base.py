@@ -244,11 +244,11 @@ class World:
         (:mod:`bida.envs.core.collision`)."""
         s = self.state
         vehicles = self.n - 1
-        columns = torch.arange(gaps.shape[1], device=self.device)
-        if gaps.shape[1] == 0:
+        pedestrian = (torch.arange(gaps.shape[1], device=self.device) >= vehicles).expand_as(gaps)
+        if gaps.shape[1] == 0:  # nobody else on the road
             gaps = torch.full((self.batch, 1), float("inf"), dtype=self.dtype, device=self.device)
-            columns = torch.zeros(1, dtype=torch.long, device=self.device)
-        index, kind = collision.partner(gaps, (columns >= vehicles).expand_as(gaps), offroad)
+            pedestrian = torch.zeros_like(gaps, dtype=torch.bool)
+        index, kind = collision.partner(gaps, pedestrian, offroad)
         other = (index + 1).clamp(max=self.n - 1)[:, None]  # its vehicle column
         pick = lambda key: s[key].gather(1, other)[:, 0]  # noqa: E731
         priority = self._lane_priority()
