@@ -12,6 +12,7 @@ import torch
 
 import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.envs.convert import scene_world
+from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.traffic import SurroundingVehicle, YieldingVehicle
 
@@ -28,6 +29,17 @@ def twin(scenario: str, seed: int, **config):
     env = gym.make(env_id, config={**defaults, **config})
     env.reset(seed=seed)
     return env, scene_world(env, torch.float64)
+
+
+def bare_intersection(pedestrians: int = 0) -> IntersectionScenario:
+    """The T with only the ego on the road (room for 3 vehicles in its world twin) and
+    `pedestrians` per crosswalk."""
+    env = IntersectionScenario(
+        config={"vehicles_count": 3, "pedestrians_per_crosswalk": pedestrians}
+    )
+    env.reset(seed=0)
+    env.road.vehicles = [env.vehicle]
+    return env
 
 
 def put_on_lane(env, lane_index, s: float, speed: float, cls=SurroundingVehicle, **kwargs):

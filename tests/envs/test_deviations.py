@@ -11,22 +11,11 @@ from highway_env.vehicle.controller import ControlledVehicle
 
 from bida.envs.convert import scene_world
 from bida.envs.core.vehicle import MODEL
-from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.traffic import YieldingVehicle
+from tests.helpers import bare_intersection as t_scene
 from tests.helpers import place_ego, put_on_lane
 
 SLOWER = 0
-
-
-def t_scene(pedestrians: int = 0) -> IntersectionScenario:
-    """The T with only the ego on the road (room for 3 vehicles in its world twin) and
-    `pedestrians` per crosswalk."""
-    env = IntersectionScenario(
-        config={"vehicles_count": 3, "pedestrians_per_crosswalk": pedestrians}
-    )
-    env.reset(seed=0)
-    env.road.vehicles = [env.vehicle]
-    return env
 
 
 def test_a_standing_ego_keeps_a_moderate_steering_angle_in_both_backends():

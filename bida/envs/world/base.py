@@ -139,11 +139,13 @@ class World:
         dt = 1.0 / p.simulation_frequency
         self._apply_meta_action(action.to(self.device))
         acc = _Accumulator(self.batch, self.dtype, self.device)
+        acc.crashed = s["crashed"][:, 0].clone()
         running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
         for _ in range(frames):
             self._simulation_step(dt)
             s["sim_time"] = s["sim_time"] + dt * running
             self._watch(acc, running)
+            acc.crashed |= running & s["crashed"][:, 0]
             running = running & ~s["crashed"][:, 0] & ~s["success"]
         s["time"] = s["time"] + 1.0 / p.policy_frequency
         return self._outcome(acc)
@@ -332,7 +334,7 @@ class World:
         controls = torch.stack([acc.accel / n, acc.steering / n], -1)
         delta = controls - s["last_controls"]
         s["last_controls"] = controls
-        crashed = s["crashed"][:, 0].clone()
+        crashed = acc.crashed  # a contact after the episode ended (a success) is not its outcome
         terms = reward_terms(
             p.reward,
             collided=crashed,
@@ -387,3 +389,4 @@ class _Accumulator:
             z(),
         )
         self.offroad = torch.zeros(batch, dtype=torch.bool, device=device)
+        self.crashed = torch.zeros(batch, dtype=torch.bool, device=device)  # while running

@@ -8,10 +8,11 @@ import pytest
 import torch
 
 import bida.envs  # noqa: F401
-from bida.envs.convert import write_scene
+from bida.envs.convert import scene_world, write_scene
 from bida.envs.core.config import IntersectionConfig
+from bida.envs.scenarios.traffic import YieldingVehicle
 from bida.envs.world.intersection import IntersectionWorld
-from tests.helpers import twin
+from tests.helpers import bare_intersection, place_ego, put_on_lane, twin
 
 # float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
 # controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of
@@ -118,3 +119,24 @@ def test_scene_distribution_is_shared_with_highway_env():
     env.reset(seed=0)
     speeds = [v.target_speed * 3.6 for v in env.unwrapped.road.vehicles[1:]]
     assert min(speeds) >= 30 and max(speeds) <= 60
+
+
+def test_a_contact_after_the_success_within_a_decision_is_no_collision():
+    # the ego 1 m short of the exit point at 10 m/s, a vehicle standing 7 m past it: success
+    # after 0.1 s, contact after 0.3 s, inside one decision; highway-env ends the episode at
+    # the success, the world simulates the decision to its end and must report the same
+    env = bare_intersection()
+    exit_lane = env.junction.ego_route[-1]
+    exit_at = env.params.exit_distance
+    place_ego(env, exit_lane, exit_at - 1.0)
+    env.vehicle.route, env.vehicle.speed = [exit_lane], 10.0
+    env.vehicle.target_speed = 10.0
+    route = list(env.junction.routes["westbound"])
+    put_on_lane(env, exit_lane, exit_at + 7.0, 0.0, cls=YieldingVehicle, route=route)
+    world = scene_world(env, torch.float64)
+    _, _, terminated, _, info = env.step(1)
+    out = world.step(torch.tensor([1]))
+    assert terminated and info["success"] and not info["crashed"]
+    assert bool(world.state["crashed"][0, 0])  # the world's ego did touch the vehicle ...
+    assert bool(out["success"][0]) and not bool(out["crashed"][0])  # ... after its success
+    assert int(out["collision_with"][0]) == 0
