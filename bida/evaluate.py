@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from bida.config import hydra_main
 from bida.deciders import make_batched_decider, make_decider
-from bida.envs.core import collision
+from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario, scenario_params
 from bida.motion.closed_loop import LowerLevel
@@ -60,6 +60,11 @@ class EpisodeResult:
     collision_with: str = ""  # vehicle | pedestrian | offroad (bida.envs.core.collision)
     collision_role: str = ""  # leader | follower | side | priority | crossing | pedestrian:<cw>
     collision_phase: str = ""  # approach | at_line | arc | exit | lane_keeping | lane_change
+    invasive_cut_in: int = 0  # invasive_actions by category (bida.envs.core.invasive)
+    invasive_junction: int = 0
+    invasive_crosswalk: int = 0
+    invasive_other: int = 0
+    hard_braking_onsets: int = 0  # the earlier count, a diagnostic (bida.envs.core.invasive)
     error: str = ""
 
 
@@ -152,7 +157,8 @@ def _finish(
     else:
         row.outcome = "timeout"
     row.task_time = float(info["task_time"])
-    row.invasive_actions = int(info["invasive_actions"])
+    for key in ("invasive_actions", *invasive.KEYS, "hard_braking_onsets"):
+        setattr(row, key, int(info[key]))
     row.min_distance = float(info["episode_min_distance"])
     row.mean_speed = speed_sum / max(row.decisions, 1)
     row.mean_decision_ms = 1e3 * decision_time / max(row.decisions, 1)
@@ -164,6 +170,8 @@ BATCHED_INFO = (
     "success",
     "task_time",
     "invasive_actions",
+    *invasive.KEYS,
+    "hard_braking_onsets",
     "episode_min_distance",
     *collision.KEYS,
 )

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bida.envs.core.invasive import CATEGORIES as INVASIVE_CATEGORIES
+from bida.envs.core.invasive import KEYS as INVASIVE_KEYS
 from bida.stats import bootstrap_mean, wilson_count
 
 METHODS = {"bida": "BIDA", "mcts": "MCTS", "sac": "SAC", "rule": "MOBIL/IDM"}
@@ -86,6 +88,8 @@ class Cell:
     summary_only: int = 0  # episodes known from a results.json alone (counts, no values)
     partners: Counter = field(default_factory=Counter)  # collisions by who was hit
     phases: Counter = field(default_factory=Counter)  # collisions by the ego's phase
+    invasive_kinds: Counter = field(default_factory=Counter)  # invasive actions by category
+    hard_braking_onsets: int = 0  # the earlier count (a diagnostic)
 
     @property
     def valid(self) -> int:
@@ -116,6 +120,9 @@ def pool(root: Path) -> dict[Key, Cell]:
                 cell.phases[row.get("collision_phase") or "unclassified"] += 1
             invasive = int(row["invasive_actions"])
             cell.invasive_actions += invasive
+            for name, column in zip(INVASIVE_CATEGORIES, INVASIVE_KEYS, strict=True):
+                cell.invasive_kinds[name] += int(row.get(column) or 0)
+            cell.hard_braking_onsets += int(row.get("hard_braking_onsets") or 0)
             cell.invasive_per_episode.append(invasive)
             if row["outcome"] == "success":
                 cell.task_times.append(float(row["task_time"]))
@@ -151,6 +158,22 @@ def collision_breakdown(cells: dict[Key, Cell]) -> list[str]:
         phases = ", ".join(f"{k} {n}" for k, n in cell.phases.most_common())
         head = f"{scenario} {vehicles} SVs, {METHODS.get(method, method)}"
         lines.append(f"- {head} ({cell.collisions}): {partners}; phases: {phases}")
+    return [*lines, ""]
+
+
+def invasive_breakdown(cells: dict[Key, Cell]) -> list[str]:
+    """A line per cell with invasive actions: how many of each category, and the earlier count
+    of every hard-braking onset the ego caused (a diagnostic)."""
+    lines = ["### Invasive actions by category", ""]
+    for (scenario, vehicles, method), cell in sorted(cells.items()):
+        if cell.summary_only or not (cell.invasive_actions or cell.hard_braking_onsets):
+            continue
+        kinds = ", ".join(f"{k} {n}" for k, n in cell.invasive_kinds.most_common() if n)
+        head = f"{scenario} {vehicles} SVs, {METHODS.get(method, method)}"
+        lines.append(
+            f"- {head} ({cell.invasive_actions}): {kinds or 'none'}; "
+            f"hard-braking onsets {cell.hard_braking_onsets}"
+        )
     return [*lines, ""]
 
 
@@ -283,6 +306,7 @@ def render(cells: dict[Key, Cell], paper: bool, curves: Path | None = None) -> s
         lines += render_table(table, cells, paper)
     lines += episode_counts(cells)
     lines += collision_breakdown(cells)
+    lines += invasive_breakdown(cells)
     if curves is not None:
         lines += [
             "### Fig. 3: reward curves (mean, 90 % band over seeds)",
@@ -316,7 +340,7 @@ def main(argv: list[str] | None = None) -> None:
         plot_curves(args.training, curves, curves.with_suffix(".csv"))
     out = args.dir / "tables.md"
     out.write_text(render(cells, args.paper_figures, curves))
-    print("\n".join(collision_breakdown(cells)))
+    print("\n".join(collision_breakdown(cells) + invasive_breakdown(cells)))
     print(f"wrote {out} ({sum(c.episodes for c in cells.values())} episodes, {len(cells)} cells)")
 
 

@@ -12,6 +12,7 @@ import torch
 
 import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.envs.convert import scene_world
+from bida.envs.core import invasive
 from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.traffic import SurroundingVehicle, YieldingVehicle
@@ -21,6 +22,8 @@ TWIN_CONFIGS = {
     "intersection": ("bida/t-intersection-v0", {"vehicles_count": 10}),
 }
 """Dense scenes of each scenario for the twin-agreement tests."""
+INVASIVE_INFO = ("invasive_actions", *invasive.KEYS, "hard_braking_onsets")
+"""The info keys of the invasive-action counts, the diagnostic one included."""
 
 
 def twin(scenario: str, seed: int, **config):

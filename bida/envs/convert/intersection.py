@@ -89,7 +89,7 @@ def load_scene(world: IntersectionWorld, env, index: int = 0) -> None:
         field = fresh[f"walk_{key}"]
         values = torch.tensor(values, dtype=field.dtype, device=world.device)
         fresh[f"walk_{key}"] = values.reshape(field.shape)  # also a scene without pedestrians
-    load_episode(fresh, env, vehicles)
+    load_episode(fresh, env, vehicles, walkers)
     fresh["road_steps"] = int(u.road.steps)
     world.state[index] = fresh
     world.positions_changed()

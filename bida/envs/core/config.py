@@ -62,6 +62,14 @@ class ScenarioConfig:
     """SVs farther than this cannot be braking because of the ego [m]"""
     invasive_decel: float = -2.0
     """an invasive action: an SV braking below this because of the ego [m/s^2]"""
+    invasive_release: float = -1.0
+    """a forced SV is released once its braking eases above this (hysteresis) [m/s^2]"""
+    invasive_min_speed: float = 1.0
+    """a vehicle slower than this is not forced to brake (IDM brakes hard at a standstill, and
+    the speed is floored at 0) [m/s]"""
+    manoeuvre_window: float = 4.0
+    """an ego manoeuvre (a lane change, the turn, the exit) is recent this long after it starts:
+    followers braking then count as invasive actions, on the highway as cut-ins [s]"""
     spawn_gap: float = 15.0
     """at reset, two vehicles in a lane are at least this far apart [m] (see spawn_headway)"""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -73,6 +81,12 @@ class ScenarioConfig:
             self.vehicles_count >= 0, "vehicles_count", f"must be >= 0, got {self.vehicles_count}"
         )
         require(self.lanes >= 1, "lanes", f"must be >= 1, got {self.lanes}")
+        require(
+            self.invasive_decel < self.invasive_release <= 0.0,
+            "invasive_release",
+            f"must be in (invasive_decel, 0], got {self.invasive_release}",
+        )
+        require(self.manoeuvre_window >= 0.0, "manoeuvre_window", "must be >= 0")
         require(self.lane_width > 0, "lane_width", f"must be > 0, got {self.lane_width}")
         require(self.speed_limit_kmh > 0, "speed_limit_kmh", "must be > 0")
         low, high = require_pair(self.sv_speed_kmh, "sv_speed_kmh")

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import torch
 
+from bida.envs.core.invasive import KEYS as INVASIVE_KEYS
+
 INFO_KEYS: dict[str, torch.dtype] = {
     "crashed": torch.bool,
     "success": torch.bool,
@@ -12,6 +14,8 @@ INFO_KEYS: dict[str, torch.dtype] = {
     "no_feasible_plan": torch.bool,
     "task_time": torch.float32,
     "invasive_actions": torch.int64,
+    **dict.fromkeys(INVASIVE_KEYS, torch.int64),
+    "hard_braking_onsets": torch.int64,
     "min_distance": torch.float32,
     "episode_min_distance": torch.float32,
     "speed": torch.float32,

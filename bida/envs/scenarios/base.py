@@ -18,7 +18,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.observation import ObservationType
 
-from bida.envs.core import collision
+from bida.envs.core import collision, invasive
 from bida.envs.core.config import ScenarioConfig, build_config
 from bida.envs.core.metrics import box_clearance
 from bida.envs.core.observation import FEATURES, scenario_observation
@@ -104,6 +104,9 @@ class Scenario(AbstractEnv):
         self.last_controls = (0.0, 0.0)
         self._decision = DecisionAccumulator()
         self.hard_braking: set[int] = set()
+        self.forced: set[int] = set()  # road users (ids) forced now (bida.envs.core.invasive)
+        self.counted_in: dict[int, int] = {}  # road user id -> manoeuvre + 1 last counted in
+        self.manoeuvre_key, self.manoeuvre, self.manoeuvre_start = self._manoeuvre_key(), 0, 0.0
 
     def _build_scene(self) -> None:
         raise NotImplementedError
@@ -203,18 +206,28 @@ class Scenario(AbstractEnv):
 
         braking = 0.0
         hard_now: set[int] = set()
+        forcing: list[tuple] = []  # (road user, hard, holding, pedestrian, yielding, follower)
         for v in self.road.vehicles:
             if v is ego or v.crashed:
                 continue
             a = float(v.action.get("acceleration", 0.0))
             if a >= 0.0 or np.linalg.norm(v.position - ego.position) > p.interaction_radius:
                 continue
-            if self._caused_by_ego(v):
+            yields, follows = self._ego_relation(v)
+            if yields or follows:
                 braking += a
                 if a < p.invasive_decel:
                     hard_now.add(id(v))
-        ep.invasive_actions += len(hard_now - self.hard_braking)
+                if v.speed > p.invasive_min_speed:
+                    hard, holding = a < p.invasive_decel, a < p.invasive_release
+                    forcing.append((v, hard, holding, False, yields and not follows, follows))
+        forcing += [
+            (w, True, True, True, False, False) for w in self.pedestrians if ego in w.held_by
+        ]
+        ep.hard_braking_onsets += len(hard_now - self.hard_braking)
         self.hard_braking = hard_now
+        if not ego.crashed:  # a contact is a collision, not also an invasive action
+            self._count_invasive(forcing)
         dec.interaction_sum += braking
         dec.accel_sum += float(ego.action["acceleration"])
         dec.steering_sum += float(ego.action["steering"])
@@ -229,6 +242,36 @@ class Scenario(AbstractEnv):
         elif not ep.success and not ep.crashed and self.task_complete():
             ep.success = True
             ep.task_time = self.sim_time
+
+    def _count_invasive(self, forcing: list[tuple]) -> None:
+        """:mod:`bida.envs.core.invasive` over the road users `forcing` lists (the batched
+        world's rule)."""
+        p, ep, t = self.params, self.episode, torch.tensor
+        key = self._manoeuvre_key()
+        manoeuvre, start = invasive.advance_manoeuvre(
+            t(key),
+            t(self.manoeuvre_key),
+            t(self.manoeuvre),
+            t(self.manoeuvre_start, dtype=torch.float64),
+            t(self.sim_time, dtype=torch.float64),
+        )
+        self.manoeuvre_key, self.manoeuvre, self.manoeuvre_start = key, int(manoeuvre), float(start)
+        if not forcing:
+            self.forced = set()
+            return
+        ids = [id(user) for user, *_ in forcing]
+        flags = invasive.Forcing(*t([row[1:] for row in forcing], dtype=torch.bool).unbind(-1))
+        accel = float(self.vehicle.action["acceleration"])
+        ego = invasive.ego_now(t(self._ego_phase()), manoeuvre, self.sim_time - start, t(accel), p)
+        forced, counted_in, counts = invasive.count(
+            t([i in self.forced for i in ids]),
+            t([self.counted_in.get(i, 0) for i in ids]),
+            flags,
+            ego,
+        )
+        self.forced = {i for i, f in zip(ids, forced.tolist(), strict=True) if f}
+        self.counted_in.update(zip(ids, counted_in.tolist(), strict=True))
+        ep.invasive = tuple(a + b for a, b in zip(ep.invasive, counts.tolist(), strict=True))
 
     def _classify_collision(self, users: list, gaps: torch.Tensor, offroad: bool) -> tuple:
         """(with, role, phase) codes of the ego's collision now (:mod:`bida.envs.core.collision`,
@@ -253,23 +296,29 @@ class Scenario(AbstractEnv):
                 None if ego_priority is None else t(ego_priority),
                 ego.LENGTH,
             )
-        return int(kind), int(role), int(self._collision_phase())
+        return int(kind), int(role), int(self._ego_phase())
 
     def _lane_priority(self, vehicle) -> float | None:
         """A vehicle's lane priority where priorities rank the road users (the T), else None."""
         return None
 
-    def _collision_phase(self) -> int:
+    def _ego_phase(self) -> int:
         """The ego's ``collision_phase`` code now."""
         raise NotImplementedError
 
-    def _caused_by_ego(self, vehicle) -> bool:
-        """Is `vehicle` braking because of the ego: it follows the ego, or yields to it?"""
+    def _ego_relation(self, vehicle) -> tuple[bool, bool]:
+        """(`vehicle` yields to the ego, the ego is its leader in its lane or target lane)."""
         ego = self.vehicle
-        if getattr(vehicle, "is_yielding", False) and getattr(vehicle, "yield_to", None) is ego:
-            return True
+        yields = (
+            getattr(vehicle, "is_yielding", False) and getattr(vehicle, "yield_to", None) is ego
+        )
         lanes = {vehicle.lane_index, getattr(vehicle, "target_lane_index", vehicle.lane_index)}
-        return any(self.road.neighbour_vehicles(vehicle, lane)[0] is ego for lane in lanes)
+        follows = any(self.road.neighbour_vehicles(vehicle, lane)[0] is ego for lane in lanes)
+        return bool(yields), follows
+
+    def _manoeuvre_key(self) -> int:
+        """What a change of marks a new ego manoeuvre (:mod:`bida.envs.core.invasive`)."""
+        raise NotImplementedError
 
     # --- reward, termination, info -------------------------------------------------------
     def _rewards(self, action=None) -> dict[str, float]:
@@ -319,6 +368,8 @@ class Scenario(AbstractEnv):
             "no_feasible_plan": np.bool_(ep.no_feasible_plan),
             "task_time": np.float32(ep.task_time),
             "invasive_actions": np.int64(ep.invasive_actions),
+            **{key: np.int64(n) for key, n in zip(invasive.KEYS, ep.invasive, strict=True)},
+            "hard_braking_onsets": np.int64(ep.hard_braking_onsets),
             **{key: np.int64(code) for key, code in zip(collision.KEYS, ep.collision, strict=True)},
             "min_distance": np.float32(self._decision.min_distance),
             "episode_min_distance": np.float32(ep.min_distance),
@@ -337,9 +388,15 @@ class EpisodeMetrics:
     success: bool = False
     no_feasible_plan: bool = False
     task_time: float = float("nan")
-    invasive_actions: int = 0
+    invasive: tuple[int, ...] = (0,) * len(invasive.CATEGORIES)  # per category
+    hard_braking_onsets: int = 0  # the diagnostic count (bida.envs.core.invasive)
     min_distance: float = float("inf")
     collision: tuple[int, int, int] = (0, 0, 0)  # with, role, phase (bida.envs.core.collision)
+
+    @property
+    def invasive_actions(self) -> int:
+        """Invasive actions of every category (:mod:`bida.envs.core.invasive`)."""
+        return sum(self.invasive)
 
 
 @dataclass

@@ -55,7 +55,10 @@ class HighwayScenario(Scenario):
             vehicle.DELTA = delta
             self.road.vehicles.append(vehicle)
 
-    def _collision_phase(self) -> int:
+    def _manoeuvre_key(self) -> int:
+        return int(self.vehicle.target_lane_index[2])
+
+    def _ego_phase(self) -> int:
         ego = self.vehicle
         return int(collision.lane_phase(torch.tensor(ego.lane_index != ego.target_lane_index)))
 

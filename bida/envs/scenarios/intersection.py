@@ -121,11 +121,18 @@ class IntersectionScenario(Scenario):
     def _lane_priority(self, vehicle) -> float:
         return vehicle.lane.priority
 
-    def _collision_phase(self) -> int:
+    def _route_index(self) -> int:
+        """The ego's lane along its route: 0 the side road (or off the route), 1 the turn, 2 the
+        exit."""
         route, lane = self.junction.ego_route, self.vehicle.lane_index
+        return route.index(lane) if lane in route else 0
+
+    def _manoeuvre_key(self) -> int:
+        return self._route_index()
+
+    def _ego_phase(self) -> int:
         travelled, mouth = self.route_progress()
-        route_index = torch.tensor(route.index(lane) if lane in route else 0)
-        to_mouth = torch.tensor(mouth - travelled)
+        route_index, to_mouth = torch.tensor(self._route_index()), torch.tensor(mouth - travelled)
         return int(collision.junction_phase(route_index, to_mouth, self.params.at_line_distance))
 
     def reference_lanes(self) -> tuple[list, bool]:

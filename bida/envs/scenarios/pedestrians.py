@@ -46,7 +46,7 @@ class Pedestrian(RoadObject):
 
     The waits on the kerb are drawn when the scene is (`waits`, used in turn, the last one
     repeated), so the batched world, which draws the same, replays a pedestrian exactly.
-    A pedestrian does not take a step (:meth:`blocked_at`) into a vehicle, whatever its speed,
+    A pedestrian does not take a step (:meth:`blockers_at`) into a vehicle, whatever its speed,
     nor from the kerb onto the carriageway in front of a vehicle heading its way that could not
     stop at ``DEVIATIONS.pedestrian_braking`` before reaching it."""
 
@@ -69,6 +69,7 @@ class Pedestrian(RoadObject):
         self.waits = list(waits)
         self.turns = 0
         self.wait = 0.0
+        self.held_by: list = []  # the vehicles that kept it from its last step
         heading = self._heading()
         super().__init__(road, crosswalk.point(along), heading, speed)
         self.check_collisions = False
@@ -96,12 +97,14 @@ class Pedestrian(RoadObject):
         return (not self.forward) and self.along - cw.road_to <= margin
 
     def step(self, dt: float) -> None:
+        self.held_by = []
         if self.wait > 0.0:
             self.wait = max(0.0, self.wait - dt)
             self.speed = 0.0 if self.wait > 0.0 else self.walking_speed
             return
         along = self.along + (1.0 if self.forward else -1.0) * self.walking_speed * dt
-        if self.blocked_at(along):
+        self.held_by = self.blockers_at(along)
+        if self.held_by:
             self.speed = 0.0
             return
         self.speed = self.walking_speed
@@ -115,20 +118,20 @@ class Pedestrian(RoadObject):
         self.position = self.crosswalk.point(self.along)
         self.heading = self._heading()
 
-    def blocked_at(self, along: float) -> bool:
-        """Whether the step to `along` is not taken (see the class)."""
+    def blockers_at(self, along: float) -> list:
+        """The vehicles that keep it from the step to `along` (see the class)."""
         position = self.crosswalk.point(along)
         entering = not self.on_carriageway and self._on_carriageway(along)
+        found = []
         for vehicle in self.road.vehicles:
             offset = position - vehicle.position
             distance = float(np.linalg.norm(offset))
             reach = (vehicle.diagonal + self.diagonal) / 2
-            if distance < reach:
-                return True
             stopping = vehicle.speed**2 / (2 * DEVIATIONS.pedestrian_braking) + reach
-            if entering and float(offset @ vehicle.velocity) > 0 and distance < stopping:
-                return True
-        return False
+            closing = entering and float(offset @ vehicle.velocity) > 0 and distance < stopping
+            if distance < reach or closing:
+                found.append(vehicle)
+        return found
 
     def to_dict(self, origin_vehicle=None, observe_intentions=True) -> dict:
         d = super().to_dict(origin_vehicle, observe_intentions)

@@ -15,7 +15,7 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
-from bida.envs.core import collision
+from bida.envs.core import collision, invasive
 from bida.envs.core.config import ScenarioConfig
 from bida.envs.core.metrics import box_clearance, braking_caused, count_onsets
 from bida.envs.core.reward import reward_terms, total_reward
@@ -52,6 +52,7 @@ class World:
         self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype
         self.generator = torch.Generator().manual_seed(seed)
         self.n = params.vehicles_count + 1
+        self.walkers = 0  # pedestrians (a scenario's _setup may add them)
         self.target_speeds = (
             torch.tensor(params.ego_target_speeds_kmh, dtype=dtype, device=device) * KMH
         )
@@ -95,12 +96,18 @@ class World:
             "steering": zeros(),
             "accel": zeros(),
             "hard_braking": zeros(torch.bool),
+            "forced": torch.zeros(batch, n + self.walkers, dtype=torch.bool, device=dev),
+            "counted_in": torch.zeros(batch, n + self.walkers, dtype=torch.long, device=dev),
+            "manoeuvre_key": torch.full((batch,), -1, dtype=torch.long, device=dev),
+            "manoeuvre": torch.zeros(batch, dtype=torch.long, device=dev),
+            "manoeuvre_start": zeros()[:, 0],
             "speed_index": torch.zeros(batch, dtype=torch.long, device=dev),
             "time": torch.zeros(batch, dtype=f, device=dev),
             "sim_time": torch.zeros(batch, dtype=f, device=dev),
             "success": torch.zeros(batch, dtype=torch.bool, device=dev),
             "task_time": torch.full((batch,), float("nan"), dtype=f, device=dev),
-            "invasive_actions": torch.zeros(batch, dtype=torch.long, device=dev),
+            "invasive": torch.zeros(batch, len(invasive.CATEGORIES), dtype=torch.long, device=dev),
+            "hard_braking_onsets": torch.zeros(batch, dtype=torch.long, device=dev),
             "collision": torch.zeros(batch, 3, dtype=torch.long, device=dev),  # with, role, phase
             "episode_min_distance": torch.full((batch,), float("inf"), dtype=f, device=dev),
             "last_controls": torch.zeros(batch, 2, dtype=f, device=dev),
@@ -137,6 +144,8 @@ class World:
         p, s = self.p, self.state
         frames = p.simulation_frequency // p.policy_frequency
         dt = 1.0 / p.simulation_frequency
+        unset = s["manoeuvre_key"] < 0  # a new scene: its first manoeuvre starts now
+        s["manoeuvre_key"] = torch.where(unset, self._manoeuvre_key(), s["manoeuvre_key"])
         self._apply_meta_action(action.to(self.device))
         acc = _Accumulator(self.batch, self.dtype, self.device)
         acc.crashed = s["crashed"][:, 0].clone()
@@ -268,7 +277,7 @@ class World:
             kind == collision.WITH.index("pedestrian"), self._walker_role(walker), role
         )
         role = torch.where(kind == collision.WITH.index("offroad"), 0, role)
-        return torch.stack([kind, role, self._collision_phase()], -1)
+        return torch.stack([kind, role, self._ego_phase()], -1)
 
     def _lane_priority(self) -> Tensor | None:
         """Lane priorities ``[B, N]`` of every vehicle where they rank the road users (the T),
@@ -279,12 +288,21 @@ class World:
         """``collision_role`` codes of pedestrians ``[B]`` (the T's)."""
         return torch.zeros_like(walker)
 
-    def _collision_phase(self) -> Tensor:
+    def _ego_phase(self) -> Tensor:
         """``collision_phase`` codes ``[B]`` of the ego now."""
         raise NotImplementedError
 
-    def _caused_by_ego(self) -> Tensor:
+    def _ego_relation(self) -> tuple[Tensor, Tensor]:
+        """(vehicles ``[B, N]`` yielding to the ego, vehicles whose leader is the ego)."""
         raise NotImplementedError
+
+    def _manoeuvre_key(self) -> Tensor:
+        """What a change of marks a new ego manoeuvre ``[B]`` (:mod:`bida.envs.core.invasive`)."""
+        raise NotImplementedError
+
+    def _held_walkers(self) -> Tensor:
+        """Pedestrians ``[B, P]`` the ego held back at this step."""
+        return torch.zeros(self.batch, 0, dtype=torch.bool, device=self.device)
 
     def _ego_task(self) -> EgoTask:
         """The ego's task in every scene (features, relative heading, off-road, complete)."""
@@ -300,15 +318,19 @@ class World:
         s["episode_min_distance"] = torch.where(
             running, torch.minimum(s["episode_min_distance"], clearance), s["episode_min_distance"]
         )
-        caused = s["present"] & ~s["crashed"] & self._caused_by_ego()
+        yields, follows = self._ego_relation()
+        caused = s["present"] & ~s["crashed"] & (yields | follows)
         dx, dy = s["x"] - s["x"][:, :1], s["y"] - s["y"][:, :1]
         braking = braking_caused(s["accel"], caused, dx, dy, p.interaction_radius)
         braking[:, 0] = False
         hard = braking & (s["accel"] < p.invasive_decel)
-        s["invasive_actions"] = (
-            s["invasive_actions"] + count_onsets(s["hard_braking"], hard) * running
+        s["hard_braking_onsets"] = (
+            s["hard_braking_onsets"] + count_onsets(s["hard_braking"], hard) * running
         )
         s["hard_braking"] = torch.where(running[:, None], hard, s["hard_braking"])
+        phase = self._ego_phase()
+        touched = s["crashed"][:, 0]  # a contact is a collision, not also an invasive action
+        self._count_invasive(braking, yields, follows, phase, running & ~touched)
         zero = torch.zeros_like(s["accel"])
         live = running.to(self.dtype)
         acc.interaction += torch.where(braking, s["accel"], zero).sum(-1) * live
@@ -327,6 +349,39 @@ class World:
         complete = running & ~s["crashed"][:, 0] & task.complete
         s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
         s["success"] = s["success"] | complete
+
+    def _count_invasive(
+        self, braking: Tensor, yields: Tensor, follows: Tensor, phase: Tensor, running: Tensor
+    ) -> None:
+        """:mod:`bida.envs.core.invasive` over the vehicles ``[B, N]`` braking because of the
+        ego and the pedestrians it holds back."""
+        s, p = self.state, self.p
+        manoeuvre, start = invasive.advance_manoeuvre(
+            self._manoeuvre_key(),
+            s["manoeuvre_key"],
+            s["manoeuvre"],
+            s["manoeuvre_start"],
+            s["sim_time"],
+        )
+        held = self._held_walkers()
+        no_walker = torch.zeros_like(held)
+        braking = braking & (s["speed"] > p.invasive_min_speed)
+        forcing = invasive.Forcing(
+            hard=torch.cat([braking & (s["accel"] < p.invasive_decel), held], 1),
+            holding=torch.cat([braking & (s["accel"] < p.invasive_release), held], 1),
+            pedestrian=torch.cat([torch.zeros_like(braking), ~no_walker], 1),
+            yielding=torch.cat([braking & yields & ~follows, no_walker], 1),
+            follower=torch.cat([braking & follows, no_walker], 1),
+        )
+        ego = invasive.ego_now(phase, manoeuvre, s["sim_time"] - start, s["accel"][:, 0], p)
+        forced, counted_in, counts = invasive.count(s["forced"], s["counted_in"], forcing, ego)
+        live = running[:, None]
+        s["forced"] = torch.where(live, forced, s["forced"])
+        s["counted_in"] = torch.where(live, counted_in, s["counted_in"])
+        s["invasive"] = s["invasive"] + counts * live
+        s["manoeuvre_key"] = torch.where(running, self._manoeuvre_key(), s["manoeuvre_key"])
+        s["manoeuvre"] = torch.where(running, manoeuvre, s["manoeuvre"])
+        s["manoeuvre_start"] = torch.where(running, start, s["manoeuvre_start"])
 
     def _outcome(self, acc: _Accumulator) -> dict[str, Tensor]:
         s, p = self.state, self.p
@@ -356,7 +411,9 @@ class World:
             "timeout": truncated,
             "no_feasible_plan": torch.zeros_like(crashed),
             "task_time": s["task_time"].clone(),
-            "invasive_actions": s["invasive_actions"].clone(),
+            "invasive_actions": s["invasive"].sum(-1),
+            **{key: s["invasive"][:, k].clone() for k, key in enumerate(invasive.KEYS)},
+            "hard_braking_onsets": s["hard_braking_onsets"].clone(),
             **{key: s["collision"][:, k].clone() for k, key in enumerate(collision.KEYS)},
             "min_distance": acc.min_distance,
             "episode_min_distance": s["episode_min_distance"].clone(),

@@ -261,18 +261,22 @@ class HighwayWorld(World):
         steering, accel = self._act()
         self._physics(steering, accel, dt)
 
-    def _caused_by_ego(self) -> Tensor:
-        """Vehicles whose leader, in their lane or the lane they change to, is the ego."""
+    def _ego_relation(self) -> tuple[Tensor, Tensor]:
+        """Nobody yields on the highway; followers: vehicles whose leader, in their lane or the
+        lane they change to, is the ego."""
         s = self.state
         front, _ = self._current_neighbours()
-        caused = front == 0
+        follows = front == 0
         changing = s["lane"] != s["target_lane"]
         if self._work(changing):
             target_front, _ = self._neighbours(s["target_lane"])
-            caused |= changing & (target_front == 0)
-        return caused
+            follows |= changing & (target_front == 0)
+        return torch.zeros_like(follows), follows
 
-    def _collision_phase(self) -> Tensor:
+    def _manoeuvre_key(self) -> Tensor:
+        return self.state["target_lane"][:, 0]
+
+    def _ego_phase(self) -> Tensor:
         s = self.state
         return collision.lane_phase(s["lane"][:, 0] != s["target_lane"][:, 0])
 

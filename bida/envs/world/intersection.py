@@ -114,6 +114,7 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
             road_steps=torch.zeros(b, dtype=torch.long, device=dev),
             walk_crosswalk=torch.zeros(b, m, dtype=torch.long, device=dev),
             walk_hit=torch.zeros(b, m, dtype=torch.bool, device=dev),
+            walk_held=torch.zeros(b, m, dtype=torch.bool, device=dev),
             walk_forward=torch.zeros(b, m, dtype=torch.bool, device=dev),
             walk_waits=torch.zeros(b, m, WAITS, dtype=f, device=dev),
             walk_turns=torch.zeros(b, m, dtype=torch.long, device=dev),
@@ -353,11 +354,22 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
             self.positions_changed()
 
     # --- task ----------------------------------------------------------------------------------
-    def _caused_by_ego(self) -> Tensor:
+    def _ego_relation(self) -> tuple[Tensor, Tensor]:
         s = self.state
         front, _ = self._front(s["lane"])
         target_front, _ = self._front(s["target_lane"])
-        return (s["yielding"] & (s["yield_to"] == 0)) | (front == 0) | (target_front == 0)
+        return s["yielding"] & (s["yield_to"] == 0), (front == 0) | (target_front == 0)
+
+    def _route_index(self) -> Tensor:
+        """The ego's lane along its route ``[B]``: 0 the side road (or off the route), 1 the
+        turn, 2 the exit."""
+        return (self.ego_route == self.state["lane"][:, :1]).long().argmax(-1)
+
+    def _manoeuvre_key(self) -> Tensor:
+        return self._route_index()
+
+    def _held_walkers(self) -> Tensor:
+        return self.state["walk_held"]
 
     def _lane_priority(self) -> Tensor:
         return self.lanes.priority[self.state["lane"]]
@@ -368,11 +380,9 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         crosswalk = self.state["walk_crosswalk"].gather(1, walker[:, None])[:, 0]
         return collision.PEDESTRIAN_ROLE + crosswalk
 
-    def _collision_phase(self) -> Tensor:
-        lane = self.state["lane"][:, 0]
-        route_index = (self.ego_route == lane[:, None]).long().argmax(-1)  # 0 off the route
+    def _ego_phase(self) -> Tensor:
         to_mouth = self._ego_task().features[:, 1] * self.p.sensing_range
-        return collision.junction_phase(route_index, to_mouth, self.p.at_line_distance)
+        return collision.junction_phase(self._route_index(), to_mouth, self.p.at_line_distance)
 
     def _ego_task(self) -> EgoTask:
         s = self.state

@@ -28,7 +28,7 @@ def entering_carriageway(start: Tensor, end: Tensor, along: Tensor, after: Tenso
     return ~on_road(along) & on_road(after)
 
 
-def steps_blocked(
+def blockers(
     px: Tensor,
     py: Tensor,
     entering: Tensor,
@@ -38,18 +38,23 @@ def steps_blocked(
     speed: Tensor,
     present: Tensor,
 ) -> Tensor:
-    """Pedestrians ``[..., P]`` whose next positions `px`, `py` they do not walk to
-    (``Pedestrian.blocked_at``): within touching distance of a vehicle ``[..., N]``, or, when the
-    step is `entering` the carriageway, in front of a vehicle heading their way that could not
-    stop before them at ``DEVIATIONS.pedestrian_braking``. Shared by the world and the search's
-    interactive prediction."""
+    """Which vehicles ``[..., N]`` keep each pedestrian ``[..., P]`` from its next position
+    `px`, `py` (``Pedestrian.blockers_at``), ``[..., P, N]``: within touching distance of it, or,
+    when the step is `entering` the carriageway, heading its way unable to stop before it at
+    ``DEVIATIONS.pedestrian_braking``. Shared by the world and the search's interactive
+    prediction."""
     dx, dy = px[..., None] - x[..., None, :], py[..., None] - y[..., None, :]  # [..., P, N]
     distance = torch.hypot(dx, dy)
     speed, heading = speed[..., None, :], heading[..., None, :]
     closing = speed * (dx * torch.cos(heading) + dy * torch.sin(heading)) > 0
     stopping = speed**2 / (2 * DEVIATIONS.pedestrian_braking) + WALKER_REACH
     blocked = (distance < WALKER_REACH) | (entering[..., None] & closing & (distance < stopping))
-    return (blocked & present[..., None, :]).any(-1)
+    return blocked & present[..., None, :]
+
+
+def steps_blocked(*args: Tensor) -> Tensor:
+    """Pedestrians ``[..., P]`` that do not take their step: :func:`blockers` by anyone."""
+    return blockers(*args).any(-1)
 
 
 class CrosswalkPedestrians:
@@ -133,7 +138,9 @@ class CrosswalkPedestrians:
         sign = torch.where(s["walk_forward"], 1.0, -1.0).to(self.dtype)
         along = s["walk_along"] + sign * s["walk_speed"] * dt
         cw = s["walk_crosswalk"]
-        blocked = ~waiting & self._blocked_at(cw, along)
+        blocking = self._blockers(cw, along)
+        blocked = ~waiting & blocking.any(-1)
+        s["walk_held"] = ~waiting & blocking[..., 0]
         moving = ~waiting & ~blocked
         out = moving & ((along < 0) | (along > self.cw_length[cw]))
         turn = s["walk_turns"].clamp(max=WAITS - 1)
@@ -152,13 +159,14 @@ class CrosswalkPedestrians:
         for key, value in zip(("walk_x", "walk_y", "walk_heading"), pose, strict=True):
             s[key] = torch.where(moving, value, s[key])
 
-    def _blocked_at(self, cw: Tensor, along: Tensor) -> Tensor:
-        """Pedestrians [B, P] who do not take the step to `along`: ``Pedestrian.blocked_at``."""
+    def _blockers(self, cw: Tensor, along: Tensor) -> Tensor:
+        """The vehicles [B, P, N] that keep each pedestrian from its step to `along`
+        (``Pedestrian.blockers_at``)."""
         s = self.state
         px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
         entering = entering_carriageway(self.cw_from[cw], self.cw_to[cw], s["walk_along"], along)
         vehicles = (s[key] for key in ("x", "y", "heading", "speed", "present"))
-        return steps_blocked(px, py, entering, *vehicles)
+        return blockers(px, py, entering, *vehicles)
 
     def _walker_contact(self) -> tuple[Tensor, Tensor]:
         """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""

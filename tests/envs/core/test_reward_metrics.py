@@ -104,7 +104,7 @@ def test_count_onsets():
     assert int(count_onsets(prev, now)) == 1
 
 
-def test_invasive_action_is_counted_once_per_onset(empty_highway):
+def test_a_hard_braking_is_one_onset_and_a_steady_ego_invades_nobody(empty_highway):
     env = empty_highway
     lane = env.vehicle.lane_index
     ego_s = env.vehicle.lane.local_coordinates(env.vehicle.position)[0]
@@ -118,6 +118,7 @@ def test_invasive_action_is_counted_once_per_onset(empty_highway):
         _, _, _, _, info = env.step(env.action_type.actions_indexes["IDLE"])
         hard_steps += follower.action["acceleration"] < -2.0
     assert hard_steps >= 2  # the follower braked hard over several decisions ...
-    assert info["invasive_actions"] == 1  # ... and that is one invasive action
+    assert info["hard_braking_onsets"] == 1  # ... one onset of the diagnostic count, and no
+    assert info["invasive_actions"] == 0  # invasive action: it closed on a steady ego
     assert braker.action["acceleration"] < -2.0 or braker.speed < 30.0
     assert info["reward_interaction"] <= 0.0

@@ -11,7 +11,7 @@ import bida.envs  # noqa: F401
 from bida.envs.convert import load_scene, write_scene
 from bida.envs.core.config import HighwayConfig
 from bida.envs.world.highway import HighwayWorld
-from tests.helpers import twin
+from tests.helpers import INVASIVE_INFO, twin
 
 POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
 
@@ -54,7 +54,8 @@ def test_collisions_and_invasive_actions_agree(seed):
         _, _, terminated, truncated, info = env.step(action)
         out = world.step(torch.tensor([action]))
         assert bool(out["crashed"][0]) == bool(info["crashed"])
-        assert int(out["invasive_actions"][0]) == int(info["invasive_actions"])
+        for key in INVASIVE_INFO:
+            assert int(out[key][0]) == int(info[key]), key
         assert bool(out["success"][0]) == bool(info["success"])
         if terminated or truncated:
             break

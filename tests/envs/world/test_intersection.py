@@ -12,7 +12,7 @@ from bida.envs.convert import scene_world, write_scene
 from bida.envs.core.config import IntersectionConfig
 from bida.envs.scenarios.traffic import YieldingVehicle
 from bida.envs.world.intersection import IntersectionWorld
-from tests.helpers import bare_intersection, place_ego, put_on_lane, twin
+from tests.helpers import INVASIVE_INFO, bare_intersection, place_ego, put_on_lane, twin
 
 # float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
 # controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of
@@ -73,7 +73,8 @@ def test_collisions_invasive_actions_and_successes_agree(seed):
     rng = np.random.default_rng(seed)
     actions = rng.choice(3, size=60, p=[0.2, 0.3, 0.5]).tolist()
     *_, (info, out) = play(env, world, actions)
-    assert int(out["invasive_actions"][0]) == info["invasive_actions"]
+    for key in INVASIVE_INFO:
+        assert int(out[key][0]) == int(info[key]), key
     assert bool(out["crashed"][0]) == info["crashed"]
     assert bool(out["success"][0]) == info["success"]
 
