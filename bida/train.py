@@ -25,7 +25,7 @@ from bida.config import hydra_main
 from bida.envs import make_env
 from bida.rl.algorithms import make_algorithm
 from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
-from bida.rl.networks import NetworkSpec
+from bida.rl.networks import Network, NetworkSpec
 
 EPISODE_COLUMNS = [
     "step",
@@ -71,7 +71,15 @@ class MetricsLog:
 
 def network_spec(env, cfg: DictConfig) -> NetworkSpec:
     obs = env.observation_spec["observation"].shape[-2:]
-    return NetworkSpec(tuple(obs), int(env.action_spec.shape[-1]), tuple(cfg.algo.hidden_sizes))
+    algo = cfg.algo
+    return NetworkSpec(
+        tuple(obs),
+        int(env.action_spec.shape[-1]),
+        tuple(algo.hidden_sizes),
+        Network(algo.network),
+        int(algo.attention_size),
+        int(algo.attention_heads),
+    )
 
 
 def train(cfg: DictConfig, run_dir: Path) -> Progress:
@@ -164,6 +172,9 @@ def save(algo, folder: Path, cfg: DictConfig, spec: NetworkSpec, progress: Progr
         "obs_shape": list(spec.obs_shape),
         "n_actions": spec.n_actions,
         "hidden_sizes": list(spec.hidden_sizes),
+        "network": str(spec.network),
+        "attention_size": spec.attention_size,
+        "attention_heads": spec.attention_heads,
         "value_kind": algo.value_kind,
     }
     write_checkpoint(folder, payload, meta)

@@ -91,7 +91,9 @@ def test_evaluate_trained_networks_and_the_search_on_highway_env(method, smoke_r
         "env.vehicles_count=6",
         "eval.episodes=1",
         "eval.closed_loop=false",
+        "env.duration=10",
         "search.simulations=32",
+        "search.model=cv",
         f"hydra.run.dir={tmp_path}",
         timeout=300,
     )
@@ -107,7 +109,7 @@ def test_batched_evaluation_runs_every_method(scenario, smoke_run):
     from bida.evaluate import run_batched_episodes
 
     base = [f"env={scenario}", "env.backend=torch", "eval.episodes=4", "eval.seed=7"]
-    base += ["env.vehicles_count=6", "search.simulations=32"]
+    base += ["env.vehicles_count=6", "search.simulations=32", "search.model=cv"]
     methods = ["mcts", "rule", "random"]
     if scenario == "intersection":  # the smoke networks are the T's (3 actions)
         methods += ["bida", "sac"]
@@ -157,7 +159,9 @@ def test_evaluate_records_episodes_for_the_rerun_viewer(tmp_path):
         "eval.episodes=2",
         "record.enabled=true",
         "record.episodes=1",
+        "env.duration=8",
         "search.simulations=16",
+        "search.model=cv",
         f"hydra.run.dir={tmp_path}",
         timeout=300,
     )

@@ -20,7 +20,7 @@ from bida.config import compose
 from bida.rl import load_agent
 from bida.rl.checkpoint import CheckpointError
 from bida.rl.configs import TRPOConfig
-from bida.rl.networks import NetworkSpec
+from bida.rl.networks import EgoAttention, NetworkSpec
 from bida.rl.trpo import TRPO, categorical_kl
 from bida.train import train
 
@@ -47,6 +47,39 @@ def test_each_algorithm_trains_and_writes_a_loadable_checkpoint(algo, scenario, 
     assert probs.shape == (7, 3 if scenario == "intersection" else 5)
     torch.testing.assert_close(probs.sum(-1), torch.ones(7))
     assert value(obs).shape == (7,) and torch.isfinite(value(obs)).all()
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo", "trpo"])
+def test_each_algorithm_trains_and_exports_ego_attention(algo, tmp_path):
+    cfg = compose([f"algo={algo}", "env=intersection", *SMOKE, "algo.network=attention"])
+    train(cfg, tmp_path)
+    policy, value = load_agent(tmp_path)
+    assert isinstance(policy.logits, EgoAttention)
+    obs = torch.zeros(4, 11, 8)
+    obs[..., 0, 0] = 1.0
+    assert policy(obs).shape == (4, 3) and torch.isfinite(value(obs)).all()
+
+
+def greedy_return(run_dir: Path) -> float:
+    """Mean return of the greedy policy of a run on 64 fixed T scenes (seeds 900000-900063,
+    disjoint from every evaluation's)."""
+    from bida.evaluate import run_batched_episodes
+
+    over = ["env=intersection", "env.backend=torch", "method=sac", "eval.episodes=64"]
+    over += ["eval.seed=900000", "eval.progress=false", f"checkpoint={run_dir}"]
+    rows = run_batched_episodes(compose(over))
+    return sum(r.episode_return for r in rows) / len(rows)
+
+
+def test_a_short_training_run_learns(tmp_path):
+    """4096 SAC steps on the batched T against the same network before its first update (a
+    run stopped inside its random frames): the greedy return on fixed scenes rises by more than
+    2 (measured: -9.5 -> -4.9; an untrained greedy policy drives into the junction's traffic)."""
+    common = ["algo=sac", "env=intersection", "seed=0", "train.progress=false"]
+    for name, steps in (("before", 1), ("after", 4096)):  # as `python -m bida.train` would
+        train(compose([*common, f"train.steps={steps}"], config_name="training"), tmp_path / name)
+    before, after = greedy_return(tmp_path / "before"), greedy_return(tmp_path / "after")
+    assert after > before + 2.0, (before, after)
 
 
 def test_same_seed_same_first_losses(tmp_path):

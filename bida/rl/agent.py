@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from bida.rl.checkpoint import read_checkpoint
-from bida.rl.networks import NetworkSpec, ObservationMLP
+from bida.rl.networks import Network, NetworkSpec, observation_network
 
 
 class PolicyNet(nn.Module):
@@ -20,7 +20,7 @@ class PolicyNet(nn.Module):
 
     def __init__(self, spec: NetworkSpec) -> None:
         super().__init__()
-        self.logits = ObservationMLP(spec, spec.n_actions)
+        self.logits = observation_network(spec, spec.n_actions)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         return torch.softmax(self.logits(observation), dim=-1)
@@ -31,7 +31,7 @@ class StateValueNet(nn.Module):
 
     def __init__(self, spec: NetworkSpec) -> None:
         super().__init__()
-        self.value = ObservationMLP(spec, 1)
+        self.value = observation_network(spec, 1)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         return self.value(observation).squeeze(-1)
@@ -43,7 +43,7 @@ class SoftValueNet(nn.Module):
     def __init__(self, spec: NetworkSpec, num_q: int = 2) -> None:
         super().__init__()
         self.policy = PolicyNet(spec)
-        self.q = nn.ModuleList(ObservationMLP(spec, spec.n_actions) for _ in range(num_q))
+        self.q = nn.ModuleList(observation_network(spec, spec.n_actions) for _ in range(num_q))
         self.register_buffer("log_alpha", torch.zeros(()))
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
@@ -60,13 +60,23 @@ def build_exported(spec: NetworkSpec, value_kind: str) -> tuple[PolicyNet, nn.Mo
     return PolicyNet(spec), VALUE_KINDS[value_kind](spec)
 
 
+def network_spec_of(meta: dict) -> NetworkSpec:
+    """The networks a checkpoint's ``meta.json`` describes (before ``network``: an MLP)."""
+    return NetworkSpec(
+        tuple(meta["obs_shape"]),
+        int(meta["n_actions"]),
+        tuple(meta["hidden_sizes"]),
+        Network(meta.get("network", Network.mlp)),
+        int(meta.get("attention_size", NetworkSpec.attention_size)),
+        int(meta.get("attention_heads", NetworkSpec.attention_heads)),
+    )
+
+
 def load_agent(run_dir: str | Path, device: str = "cpu") -> tuple[PolicyNet, nn.Module]:
     """The policy and value networks of a training run, in eval mode."""
     ckpt = read_checkpoint(Path(run_dir) / "checkpoints", device=device)
     meta = ckpt["meta"]
-    spec = NetworkSpec(
-        tuple(meta["obs_shape"]), int(meta["n_actions"]), tuple(meta["hidden_sizes"])
-    )
+    spec = network_spec_of(meta)
     policy, value = build_exported(spec, meta["value_kind"])
     policy.load_state_dict(ckpt["export"]["policy"])
     value.load_state_dict(ckpt["export"]["value"])

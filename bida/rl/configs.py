@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from bida.errors import require
+from bida.rl.networks import Network
 
 
 @dataclass
@@ -14,8 +15,15 @@ class AlgoConfig:
 
     name: str = "sac"
     """the algorithm (each schema sets its own)"""
+    network: Network = Network.mlp
+    """the networks' torso: an MLP over the flattened observation, or ego attention over the
+    observed road users (Leurent & Mercat 2019)"""
     hidden_sizes: list[int] = field(default_factory=lambda: [256, 256])
-    """hidden layers of the actor and critic networks"""
+    """hidden layers of the MLP (after the attention layer with ``network=attention``)"""
+    attention_size: int = 64
+    """``network=attention``: width of the road users' embedding, queries, keys and values"""
+    attention_heads: int = 4
+    """``network=attention``: attention heads (``attention_size`` a multiple of them)"""
     lr: float = 3e-4
     """Adam learning rate"""
     gamma: float = 0.99
@@ -27,6 +35,12 @@ class AlgoConfig:
 
     def __post_init__(self) -> None:
         require(all(h > 0 for h in self.hidden_sizes), "hidden_sizes", "must be positive")
+        require(self.attention_heads > 0, "attention_heads", "must be > 0")
+        require(
+            self.attention_size > 0 and self.attention_size % self.attention_heads == 0,
+            "attention_size",
+            f"must be a positive multiple of attention_heads ({self.attention_heads})",
+        )
         require(self.frames_per_batch > 0, "frames_per_batch", "must be > 0")
         require(self.random_frames >= 0, "random_frames", "must be >= 0")
         require(self.lr > 0, "lr", f"must be > 0, got {self.lr}")
