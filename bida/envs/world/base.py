@@ -100,7 +100,7 @@ class World:
             "counted_in": torch.zeros(batch, n + self.walkers, dtype=torch.long, device=dev),
             "manoeuvre_key": torch.full((batch,), -1, dtype=torch.long, device=dev),
             "manoeuvre": torch.zeros(batch, dtype=torch.long, device=dev),
-            "manoeuvre_start": zeros()[:, 0],
+            "manoeuvre_start": torch.zeros(batch, dtype=f, device=dev),
             "speed_index": torch.zeros(batch, dtype=torch.long, device=dev),
             "time": torch.zeros(batch, dtype=f, device=dev),
             "sim_time": torch.zeros(batch, dtype=f, device=dev),
