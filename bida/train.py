@@ -169,12 +169,7 @@ def save(algo, folder: Path, cfg: DictConfig, spec: NetworkSpec, progress: Progr
         "env": cfg.env.name,
         "seed": int(cfg.seed),
         "step": progress.step,
-        "obs_shape": list(spec.obs_shape),
-        "n_actions": spec.n_actions,
-        "hidden_sizes": list(spec.hidden_sizes),
-        "network": str(spec.network),
-        "attention_size": spec.attention_size,
-        "attention_heads": spec.attention_heads,
+        **spec.meta(),
         "value_kind": algo.value_kind,
     }
     write_checkpoint(folder, payload, meta)

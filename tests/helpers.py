@@ -13,6 +13,7 @@ import torch
 import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.envs.convert import scene_world
 from bida.envs.core import invasive
+from bida.envs.scenarios.highway import HighwayScenario
 from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.traffic import SurroundingVehicle, YieldingVehicle
@@ -32,6 +33,15 @@ def twin(scenario: str, seed: int, **config):
     env = gym.make(env_id, config={**defaults, **config})
     env.reset(seed=seed)
     return env, scene_world(env, torch.float64)
+
+
+def bare_highway() -> HighwayScenario:
+    """The highway with only the ego (lane 2, 90 km/h) on the road, room for one more in its
+    world twin."""
+    env = HighwayScenario(config={"vehicles_count": 1, "ego_speed_kmh": 90.0})
+    env.reset(seed=0)
+    env.road.vehicles = [env.vehicle]
+    return env
 
 
 def bare_intersection(pedestrians: int = 0) -> IntersectionScenario:

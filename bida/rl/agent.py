@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from bida.rl.checkpoint import read_checkpoint
-from bida.rl.networks import Network, NetworkSpec, observation_network
+from bida.rl.networks import NetworkSpec, observation_network
 
 
 class PolicyNet(nn.Module):
@@ -60,23 +60,11 @@ def build_exported(spec: NetworkSpec, value_kind: str) -> tuple[PolicyNet, nn.Mo
     return PolicyNet(spec), VALUE_KINDS[value_kind](spec)
 
 
-def network_spec_of(meta: dict) -> NetworkSpec:
-    """The networks a checkpoint's ``meta.json`` describes (before ``network``: an MLP)."""
-    return NetworkSpec(
-        tuple(meta["obs_shape"]),
-        int(meta["n_actions"]),
-        tuple(meta["hidden_sizes"]),
-        Network(meta.get("network", Network.mlp)),
-        int(meta.get("attention_size", NetworkSpec.attention_size)),
-        int(meta.get("attention_heads", NetworkSpec.attention_heads)),
-    )
-
-
 def load_agent(run_dir: str | Path, device: str = "cpu") -> tuple[PolicyNet, nn.Module]:
     """The policy and value networks of a training run, in eval mode."""
     ckpt = read_checkpoint(Path(run_dir) / "checkpoints", device=device)
     meta = ckpt["meta"]
-    spec = network_spec_of(meta)
+    spec = NetworkSpec.from_meta(meta)
     policy, value = build_exported(spec, meta["value_kind"])
     policy.load_state_dict(ckpt["export"]["policy"])
     value.load_state_dict(ckpt["export"]["value"])

@@ -9,6 +9,7 @@ rebuild them.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from enum import StrEnum, auto
 
@@ -40,6 +41,19 @@ class NetworkSpec:
     @property
     def obs_features(self) -> int:
         return int(torch.Size(self.obs_shape).numel())
+
+    def meta(self) -> dict:
+        """The JSON fields a checkpoint's ``meta.json`` keeps of it."""
+        fields = dataclasses.asdict(self)
+        return {**fields, "obs_shape": list(self.obs_shape), "network": str(self.network)}
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> NetworkSpec:
+        """The spec a ``meta.json`` describes (written before ``network``: an MLP)."""
+        fields = {f.name: meta[f.name] for f in dataclasses.fields(cls) if f.name in meta}
+        fields.update(obs_shape=tuple(meta["obs_shape"]), hidden_sizes=tuple(meta["hidden_sizes"]))
+        network = Network(fields.pop("network", Network.mlp))
+        return cls(**fields, network=network)
 
 
 class ObservationMLP(nn.Module):

@@ -10,9 +10,8 @@ from bida.envs.core import invasive
 from bida.envs.core.collision import PHASES
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import count_onsets
-from bida.envs.scenarios.highway import HighwayScenario
 from bida.envs.scenarios.traffic import YieldingVehicle
-from tests.helpers import INVASIVE_INFO, bare_intersection, place_ego, put_on_lane
+from tests.helpers import INVASIVE_INFO, bare_highway, bare_intersection, place_ego, put_on_lane
 
 P = HighwayConfig()
 T = torch.tensor
@@ -102,15 +101,6 @@ def both_count(env, actions) -> list[tuple[dict, dict]]:
         out = world.step(T([action]))
         steps.append(({k: int(info[k]) for k in keys}, {k: int(out[k][0]) for k in keys}))
     return steps
-
-
-def bare_highway() -> HighwayScenario:
-    """The highway with only the ego (lane 2, 90 km/h) on the road, room for one more in its
-    world twin."""
-    env = HighwayScenario(config={"vehicles_count": 1, "ego_speed_kmh": 90.0})
-    env.reset(seed=0)
-    env.road.vehicles = [env.vehicle]
-    return env
 
 
 def test_a_cut_in_is_counted_alike_in_both_backends():

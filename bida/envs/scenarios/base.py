@@ -216,10 +216,11 @@ class Scenario(AbstractEnv):
             yields, follows = self._ego_relation(v)
             if yields or follows:
                 braking += a
-                if a < p.invasive_decel:
+                hard = a < p.invasive_decel
+                if hard:
                     hard_now.add(id(v))
                 if v.speed > p.invasive_min_speed:
-                    hard, holding = a < p.invasive_decel, a < p.invasive_release
+                    holding = a < p.invasive_release
                     forcing.append((v, hard, holding, False, yields and not follows, follows))
         forcing += [
             (w, True, True, True, False, False) for w in self.pedestrians if ego in w.held_by

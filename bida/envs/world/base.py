@@ -250,8 +250,8 @@ class World:
             )
         return gaps.amin(-1)
 
-    def _classify_collision(self, gaps: Tensor, offroad: Tensor) -> Tensor:
-        """``[B, 3]`` codes (with, role, phase) of a collision now
+    def _classify_collision(self, gaps: Tensor, offroad: Tensor, phase: Tensor) -> Tensor:
+        """``[B, 3]`` codes (with, role, the ego's `phase`) of a collision now
         (:mod:`bida.envs.core.collision`)."""
         s = self.state
         vehicles = self.n - 1
@@ -277,7 +277,7 @@ class World:
             kind == collision.WITH.index("pedestrian"), self._walker_role(walker), role
         )
         role = torch.where(kind == collision.WITH.index("offroad"), 0, role)
-        return torch.stack([kind, role, self._ego_phase()], -1)
+        return torch.stack([kind, role, phase], -1)
 
     def _lane_priority(self) -> Tensor | None:
         """Lane priorities ``[B, N]`` of every vehicle where they rank the road users (the T),
@@ -288,8 +288,8 @@ class World:
         """``collision_role`` codes of pedestrians ``[B]`` (the T's)."""
         return torch.zeros_like(walker)
 
-    def _ego_phase(self) -> Tensor:
-        """``collision_phase`` codes ``[B]`` of the ego now."""
+    def _ego_phase(self, task: EgoTask) -> Tensor:
+        """``collision_phase`` codes ``[B]`` of the ego now, in its `task`."""
         raise NotImplementedError
 
     def _ego_relation(self) -> tuple[Tensor, Tensor]:
@@ -328,7 +328,8 @@ class World:
             s["hard_braking_onsets"] + count_onsets(s["hard_braking"], hard) * running
         )
         s["hard_braking"] = torch.where(running[:, None], hard, s["hard_braking"])
-        phase = self._ego_phase()
+        task = self._ego_task()
+        phase = self._ego_phase(task)
         touched = s["crashed"][:, 0]  # a contact is a collision, not also an invasive action
         self._count_invasive(braking, yields, follows, phase, running & ~touched)
         zero = torch.zeros_like(s["accel"])
@@ -338,13 +339,12 @@ class World:
         acc.steering += s["steering"][:, 0] * live
         acc.speed += s["speed"][:, 0] * live
         acc.substeps += live
-        task = self._ego_task()
         offroad = task.offroad
         acc.offroad |= offroad & running
         s["crashed"][:, 0] |= offroad & running
         first = running & s["crashed"][:, 0] & (s["collision"][:, 0] == 0)
         if self._work(first):
-            codes = self._classify_collision(gaps, offroad)
+            codes = self._classify_collision(gaps, offroad, phase)
             s["collision"] = torch.where(first[:, None], codes, s["collision"])
         complete = running & ~s["crashed"][:, 0] & task.complete
         s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])
@@ -356,8 +356,9 @@ class World:
         """:mod:`bida.envs.core.invasive` over the vehicles ``[B, N]`` braking because of the
         ego and the pedestrians it holds back."""
         s, p = self.state, self.p
+        key = self._manoeuvre_key()
         manoeuvre, start = invasive.advance_manoeuvre(
-            self._manoeuvre_key(),
+            key,
             s["manoeuvre_key"],
             s["manoeuvre"],
             s["manoeuvre_start"],
@@ -379,7 +380,7 @@ class World:
         s["forced"] = torch.where(live, forced, s["forced"])
         s["counted_in"] = torch.where(live, counted_in, s["counted_in"])
         s["invasive"] = s["invasive"] + counts * live
-        s["manoeuvre_key"] = torch.where(running, self._manoeuvre_key(), s["manoeuvre_key"])
+        s["manoeuvre_key"] = torch.where(running, key, s["manoeuvre_key"])
         s["manoeuvre"] = torch.where(running, manoeuvre, s["manoeuvre"])
         s["manoeuvre_start"] = torch.where(running, start, s["manoeuvre_start"])
 

@@ -276,7 +276,7 @@ class HighwayWorld(World):
     def _manoeuvre_key(self) -> Tensor:
         return self.state["target_lane"][:, 0]
 
-    def _ego_phase(self) -> Tensor:
+    def _ego_phase(self, task: EgoTask) -> Tensor:
         s = self.state
         return collision.lane_phase(s["lane"][:, 0] != s["target_lane"][:, 0])
 

@@ -380,8 +380,8 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         crosswalk = self.state["walk_crosswalk"].gather(1, walker[:, None])[:, 0]
         return collision.PEDESTRIAN_ROLE + crosswalk
 
-    def _ego_phase(self) -> Tensor:
-        to_mouth = self._ego_task().features[:, 1] * self.p.sensing_range
+    def _ego_phase(self, task: EgoTask) -> Tensor:
+        to_mouth = task.features[:, 1] * self.p.sensing_range
         return collision.junction_phase(self._route_index(), to_mouth, self.p.at_line_distance)
 
     def _ego_task(self) -> EgoTask:
