@@ -55,6 +55,9 @@ class EpisodeResult:
     decisions: int
     mean_decision_ms: float
     tracking_error_m: float = math.nan  # closed loop: RMS lateral distance to the planned path
+    mpc_fallbacks: int = 0  # closed loop: simulation steps the MPC fell back to braking
+    plans_comfort: int = 0  # closed loop: decisions the planner answered with a comfort fallback
+    plans_emergency: int = 0  # ... with an emergency one (bida.motion.lattice.TIERS)
     mean_tree_nodes: float = math.nan  # search methods: nodes per decision's tree (root included)
     mean_tree_depth: float = math.nan  # search methods: depth of its deepest node
     collision_with: str = ""  # vehicle | pedestrian | offroad (bida.envs.core.collision)
@@ -114,7 +117,11 @@ def run_episode(
     _finish(row, info, speed_sum, decision_time, _crosswalks(env.unwrapped))
     trees.finish(row, 0)
     if lower is not None and lower.trace.steps:
-        row.tracking_error_m = float(np.sqrt(np.mean(lower.trace.column("lateral_error") ** 2)))
+        trace = lower.trace
+        row.tracking_error_m = float(np.sqrt(np.mean(trace.column("lateral_error") ** 2)))
+        row.mpc_fallbacks = int(trace.column("fallback").sum())
+        row.plans_comfort = trace.plan_tiers["comfort"]
+        row.plans_emergency = trace.plan_tiers["emergency"]
     return row
 
 

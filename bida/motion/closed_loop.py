@@ -24,12 +24,16 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
+import torch
 
+from bida.envs.convert import load_scene, scene_world
 from bida.envs.scenarios.base import Scenario
 from bida.envs.scenarios.traffic import EgoVehicle
-from bida.motion.config import MotionConfig
+from bida.envs.world.forecast import Forecast, make_reaction
+from bida.motion.config import MotionConfig, PredictionKind
 from bida.motion.frenet import ReferencePath
 from bida.motion.lattice import (
+    TIERS,
     FrenetState,
     LatticePlanner,
     PlanResult,
@@ -38,6 +42,7 @@ from bida.motion.lattice import (
     body_heading,
 )
 from bida.motion.mpc import MPC, MPCResult
+from bida.motion.prediction import Prediction, Reactive
 
 
 @dataclass(frozen=True)
@@ -72,7 +77,7 @@ class EpisodeTrace:
     steps: list[StepRecord] = field(default_factory=list)
     plans: list[Trajectory] = field(default_factory=list)
     plan_ms: list[float] = field(default_factory=list)
-    braking_plans: int = 0  # decisions answered with an emergency stop
+    plan_tiers: dict[str, int] = field(default_factory=lambda: dict.fromkeys(TIERS, 0))
 
     def column(self, name: str) -> np.ndarray:
         return np.array([getattr(r, name) for r in self.steps])
@@ -99,6 +104,14 @@ class LowerLevel:
         self.previous = (0.0, 0.0)
         self.mpc.reset()
         self.trace = EpisodeTrace(seed=seed)
+        self.world, self.reaction = None, None
+        if self.cfg.prediction == PredictionKind.interactive:
+            self._new_world()
+
+    def _new_world(self) -> None:
+        """A one-scene world with room for the scene as it is now, and its reaction."""
+        self.world = scene_world(self.env, torch.float64)
+        self.reaction = make_reaction(self.world)
 
     # --- the decision rate ---------------------------------------------------------------
     def decide(self, ego: EgoVehicle) -> None:
@@ -107,19 +120,22 @@ class LowerLevel:
         path, lateral, lines = self._path(ego)
         start_state = self._start_state(ego, path)
         start = time.perf_counter()
+        users, prediction = self._road_users()
         result = self.planner.plan(
             path,
             start_state,
             0.0,
             float(ego.target_speed),
-            self._road_users(),
+            users,
             (ego.LENGTH, ego.WIDTH),
             lateral=lateral,
             time=env.sim_time,
             stop=self._stop_line(lines, start_state.s + ego.LENGTH / 2, ego.target_speed),
+            lane_offset=self._lane_offset(ego, path),
+            prediction=prediction,
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
-        self.trace.braking_plans += result.braking
+        self.trace.plan_tiers[result.tier] += 1
         self.last_plan = result
         self.plan = result.trajectory
         if result.feasible:
@@ -181,12 +197,28 @@ class LowerLevel:
             float(np.sin(beta) / (ego.LENGTH / 2)),
         )
 
-    def _road_users(self) -> RoadUsers:
-        users = self.env.road_users()
-        rows = np.array(
-            [[*u.position, u.heading, u.speed, u.LENGTH, u.WIDTH] for u in users], dtype=float
-        ).reshape(len(users), 6)
-        return RoadUsers(*rows.T)
+    @staticmethod
+    def _lane_offset(ego: EgoVehicle, path: ReferencePath) -> float:
+        """Offset [m] from `path` of the centre of the lane the ego is on, beside the ego."""
+        lane = ego.road.network.get_lane(ego.lane_index)
+        along, _ = lane.local_coordinates(ego.position)
+        return path.project(*lane.position(along, 0.0))[1]
+
+    def _road_users(self) -> tuple[RoadUsers, Prediction | None]:
+        """The others now and their prediction (None: constant velocity)."""
+        if self.world is None:
+            users = self.env.road_users()
+            rows = np.array(
+                [[*u.position, u.heading, u.speed, u.LENGTH, u.WIDTH] for u in users], dtype=float
+            ).reshape(len(users), 6)
+            return RoadUsers(*rows.T), None
+        if len(self.env.road.vehicles) > self.world.n:  # more traffic than it had room for
+            self._new_world()
+        load_scene(self.world, self.env)
+        forecast = Forecast(self.world, reaction=self.reaction)
+        keep = forecast.present
+        now = [a[keep].numpy() for a in (*forecast.now(), forecast.length, forecast.width)]
+        return RoadUsers(*now), Reactive(forecast, self.planner.t, self.cfg.forecast_dt)
 
     # --- the simulation rate -------------------------------------------------------------
     def control(self, ego: EgoVehicle) -> tuple[float, float]:
@@ -286,7 +318,7 @@ def summarize(traces: list[EpisodeTrace]) -> dict[str, float]:
         heading_error_rms_rad=float(np.sqrt(np.mean(heading**2))),
         heading_error_max_rad=float(heading.max()),
         mpc_fallbacks=int(sum(t.column("fallback").sum() for t in traces)),
-        braking_plans=sum(t.braking_plans for t in traces),
+        **{f"plans_{tier}": sum(t.plan_tiers[tier] for t in traces) for tier in TIERS},
         mpc_p50_ms=float(np.percentile(solve, 50)),
         mpc_p99_ms=float(np.percentile(solve, 99)),
         plan_p50_ms=float(np.percentile(plan, 50)),

@@ -52,8 +52,12 @@ class LatticeConfig:
     """at target speed 0 the ego's front stops this far before a stop line [m]"""
     stop_offsets: list[float] = field(default_factory=lambda: [0.0, 1.0, 2.0])
     """sampled stopping points this much further back [m]"""
-    braking_decels: list[float] = field(default_factory=lambda: [-2.0, -4.0, -6.0])
-    """emergency stops tried when no plan passes [m/s^2]"""
+    fallback_decels: list[float] = field(default_factory=lambda: [0.0, -2.0, -4.0, -6.0])
+    """when no plan passes: keep the lane and hold the speed (0) or brake to a stop [m/s^2]"""
+    lane_tolerance: float = 0.5
+    """fallbacks keep to the ego's own lane too where its centre is this far off the target [m]"""
+    comfort_decel: float = -4.0
+    """fallbacks braking harder than this are emergencies [m/s^2] (ranked after comfort ones)"""
     circles: int = 3
     """covering circles per road user for the clearance"""
     ignore_followers: bool = True
@@ -104,12 +108,18 @@ class LatticeConfig:
         require(self.stop_margin >= 0, "stop_margin", "must be >= 0")
         require(len(self.stop_offsets) >= 1, "stop_offsets", "needs at least one value")
         require(min(self.stop_offsets) >= 0, "stop_offsets", "must all be >= 0")
-        require(len(self.braking_decels) >= 1, "braking_decels", "needs at least one value")
+        require(len(self.fallback_decels) >= 1, "fallback_decels", "needs at least one value")
         require(
-            all(self.accel_limits[0] <= a < 0 for a in self.braking_decels),
-            "braking_decels",
-            "must lie in [accel_limits[0], 0)",
+            all(self.accel_limits[0] <= a <= 0 for a in self.fallback_decels),
+            "fallback_decels",
+            "must lie in [accel_limits[0], 0]",
         )
+        require(
+            self.accel_limits[0] <= self.comfort_decel <= 0,
+            "comfort_decel",
+            "must lie in [accel_limits[0], 0]",
+        )
+        require(self.lane_tolerance >= 0, "lane_tolerance", "must be >= 0")
         require(self.circles >= 1, "circles", "must be >= 1")
         require(self.replan_tolerance >= 0, "replan_tolerance", "must be >= 0")
         require(self.proximity_scale > 0, "proximity_scale", "must be > 0")
@@ -219,12 +229,29 @@ class MPCConfig:
         )
 
 
+class PredictionKind(StrEnum):
+    """What the planner expects the other road users to do (:mod:`bida.motion.prediction`)."""
+
+    interactive = auto()
+    """the envs layer's reactive prediction, beside each candidate"""
+    cv = auto()
+    """constant velocity (the paper's planner)"""
+
+
 @dataclass
 class MotionConfig:
     """The lower level: a lattice planner at the decision rate, an MPC at every simulation step."""
 
     lattice: LatticeConfig = field(default_factory=LatticeConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
+    prediction: PredictionKind = PredictionKind.interactive
+    """interactive (the others react to each candidate) or cv"""
+    forecast_dt: float = 0.25
+    """the interactive prediction's step [s], interpolated to the lattice's"""
+
+    def __post_init__(self) -> None:
+        self.prediction = choice(PredictionKind, self.prediction, "prediction")
+        require(self.forecast_dt > 0, "forecast_dt", f"must be > 0, got {self.forecast_dt}")
 
 
 def load_motion_config(**overrides: Any) -> MotionConfig:

@@ -7,21 +7,28 @@ each end state to a common horizon, and maps every candidate to Cartesian coordi
 (arrays ``[candidates, times]``). Given a stop line, quintic ``s(t)`` stops short of it are
 sampled too (position keeping), and candidates crossing it are rejected. Candidates over the
 speed, acceleration, curvature or lateral acceleration limits, or within ``safety_margin`` of
-another road user's constant-velocity prediction at the same time, are rejected; the cheapest of
-the rest (jerk, end time, deviation from the target, proximity) is the plan.
+another road user's predicted pose at the same time (:mod:`bida.motion.prediction`: constant
+velocity, or reacting to each candidate), are rejected; the cheapest of the rest (jerk, end
+time, deviation from the target, proximity) is the plan.
 
-When none is left, constant decelerations to a stop along the path are tried: a plan is
-infeasible only when no safe trajectory exists, a stop included.
+When none is left, the fallback: lane-keeping candidates (the target lane's or the ego's own)
+that hold the speed or brake to a stop (``fallback_decels``), checked against every road user,
+followers included when their prediction reacts to the ego (a hard stop on a highway is itself
+a hazard), and ranked by time to collision: the first that touches nobody within the horizon,
+comfort tiers before emergency ones (``comfort_decel``). Only when every one of them touches
+someone is nothing feasible.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from bida.motion.config import LatticeConfig
 from bida.motion.frenet import ReferencePath
+from bida.motion.prediction import ConstantVelocity, Prediction
 
 CHECKS = (
     "speed",
@@ -31,6 +38,9 @@ CHECKS = (
     "collision",
     "stop_line",
 )
+TIERS = ("regular", "comfort", "emergency", "none")
+"""How a plan was found: a regular candidate, a fallback braking within comfort, an emergency
+one, or none at all (no feasible plan)."""
 
 
 @dataclass(frozen=True)
@@ -95,17 +105,9 @@ class RoadUsers:
     def __len__(self) -> int:
         return len(self.x)
 
-    def predict(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Constant-velocity positions ``[M, K]`` at times `t` ``[K]`` from now."""
-        vx, vy = self.speed * np.cos(self.heading), self.speed * np.sin(self.heading)
-        return self.x[:, None] + vx[:, None] * t, self.y[:, None] + vy[:, None] * t
-
-    def subset(self, keep: np.ndarray) -> RoadUsers:
-        return RoadUsers(*(v[keep] for v in self._arrays))
-
-    @property
-    def _arrays(self) -> tuple[np.ndarray, ...]:
-        return self.x, self.y, self.heading, self.speed, self.length, self.width
+    def constant_velocity(self, times: np.ndarray) -> ConstantVelocity:
+        """Their constant-velocity prediction at `times` [s from now]."""
+        return ConstantVelocity(self.x, self.y, self.heading, self.speed, times)
 
 
 @dataclass(frozen=True)
@@ -143,18 +145,25 @@ def body_heading(point: dict[str, np.ndarray], length: float) -> np.ndarray:
 @dataclass(frozen=True)
 class PlanResult:
     """The chosen trajectory, or ``None`` when no candidate passed every check: neither a
-    regular one nor an emergency stop (``braking``: no regular candidate passed, the plan is the
-    safe stop). `rejected` counts the regular candidates failing each check."""
+    regular one nor a fallback (`tier`, one of :data:`TIERS`). `rejected` counts the regular
+    candidates failing each check; `time_to_collision` is the chosen fallback's (inf: none
+    within the horizon; the best fallback's when nothing is feasible)."""
 
     trajectory: Trajectory | None
     cost: float
     candidates: int
     rejected: dict[str, int] = field(default_factory=dict)
-    braking: bool = False
+    tier: str = "regular"
+    time_to_collision: float = float("inf")
 
     @property
     def feasible(self) -> bool:
         return self.trajectory is not None
+
+    @property
+    def fallback(self) -> bool:
+        """No regular candidate passed."""
+        return self.tier != "regular"
 
 
 def _polynomial(coeffs: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -205,6 +214,7 @@ class _Candidates:
     s_coeffs: np.ndarray
     longitudinal_time: np.ndarray
     hold_speed: np.ndarray
+    longitudinal_index: np.ndarray  # which longitudinal end state
 
     @classmethod
     def paired(cls, offsets: np.ndarray, longitudinal: tuple) -> _Candidates:
@@ -212,7 +222,7 @@ class _Candidates:
         speeds); the lateral manoeuvre takes as long as the longitudinal one."""
         coeffs, times, hold = longitudinal
         k, j = _grid(len(offsets), len(times))
-        return cls(offsets[k], times[j], coeffs[j], times[j], hold[j])
+        return cls(offsets[k], times[j], coeffs[j], times[j], hold[j], j)
 
     @classmethod
     def crossed(
@@ -221,10 +231,53 @@ class _Candidates:
         """Every lateral end state (`offsets` x `lateral_times`) with every longitudinal one."""
         coeffs, times, hold = longitudinal
         k, i, j = _grid(len(offsets), len(lateral_times), len(times))
-        return cls(offsets[k], lateral_times[i], coeffs[j], times[j], hold[j])
+        return cls(offsets[k], lateral_times[i], coeffs[j], times[j], hold[j], j)
 
     def __len__(self) -> int:
         return len(self.d1)
+
+
+class _Scene(NamedTuple):
+    """What one planning call checks its candidates against and ranks them by."""
+
+    path: ReferencePath
+    start: FrenetState
+    target_offset: float
+    goal: float  # the target speed, capped for the curves ahead [m/s]
+    users: RoadUsers
+    prediction: Prediction
+    ego_size: tuple[float, float]
+    time: float
+
+
+@dataclass(frozen=True)
+class _Paths:
+    """Candidate trajectories as arrays ``[C, K]`` at the planner's times `t` ``[K]``: arc
+    length and its rate, pose, speed, curvature, acceleration, the polynomials' jerks."""
+
+    s: np.ndarray
+    s_dot: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    v: np.ndarray
+    curvature: np.ndarray
+    accel: np.ndarray
+    lateral_jerk: np.ndarray
+    longitudinal_jerk: np.ndarray
+    t: np.ndarray
+
+    def trajectory(self, k: int, start: float) -> Trajectory:
+        """Candidate `k` time-stamped from `start` [s]."""
+        return Trajectory(
+            start + self.t,
+            self.x[k],
+            self.y[k],
+            self.heading[k],
+            self.v[k],
+            self.curvature[k],
+            self.accel[k],
+        )
 
 
 class LatticePlanner:
@@ -247,6 +300,8 @@ class LatticePlanner:
         lateral: bool = True,
         time: float = 0.0,
         stop: float | None = None,
+        lane_offset: float | None = None,
+        prediction: Prediction | None = None,
     ) -> PlanResult:
         """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
         `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
@@ -254,10 +309,12 @@ class LatticePlanner:
 
         `stop` [m along `path`] is a line the ego's front must not pass: stops short of it
         (``stop_margin`` + ``stop_offsets``) are sampled besides velocity keeping, and every
-        candidate crossing it is rejected. When no candidate passes, the plan is the cheapest
-        safe emergency stop along the path (``braking_decels``, the line disregarded:
-        ``braking``); only when every stop is unsafe too is nothing feasible."""
+        candidate crossing it is rejected. `users` are predicted by `prediction` (constant
+        velocity when None). When no candidate passes, the plan is the fallback (see the
+        module): lane keeping to `target_offset` or to `lane_offset` (the centre of the lane
+        the ego is on, where it differs), the line disregarded."""
         cfg = self.cfg
+        prediction = users.constant_velocity(self.t) if prediction is None else prediction
         offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
         goal = min(target_speed, self.curve_speed(path, start.s, max(start.s_dot, target_speed)))
         v0 = max(start.s_dot, 0.0)
@@ -279,39 +336,84 @@ class LatticePlanner:
         regular = _Candidates.paired(
             offsets, tuple(np.concatenate(parts) for parts in zip(*longitudinal, strict=True))
         )
-        context = (path, start, target_offset, goal, users, ego_size, time)
-        result = self._best(regular, limit, *context)
+        scene = _Scene(path, start, target_offset, goal, users, prediction, ego_size, time)
+        result = self._best(regular, limit, scene)
         if result.feasible:
             return result
-        decel = np.asarray(cfg.braking_decels, dtype=float)
-        coeffs = np.zeros((len(decel), 6))
-        coeffs[:, 0], coeffs[:, 1], coeffs[:, 2] = start.s, v0, decel / 2
-        stops = (coeffs, v0 / -decel, np.zeros(len(decel)))
-        emergency = self._best(_Candidates.crossed(offsets, end_times, stops), np.inf, *context)
+        lanes = np.array([target_offset])
+        if lane_offset is not None and abs(lane_offset - target_offset) > cfg.lane_tolerance:
+            lanes = np.array([target_offset, lane_offset])
+        fallback = self._fallback(
+            _Candidates.crossed(lanes, end_times, self._braking(start.s, v0)), scene
+        )
         return PlanResult(
-            emergency.trajectory,
-            emergency.cost,
+            fallback.trajectory,
+            fallback.cost,
             len(regular),
             result.rejected,
-            braking=emergency.feasible,
+            tier=fallback.tier,
+            time_to_collision=fallback.time_to_collision,
         )
 
-    def _best(
-        self,
-        c: _Candidates,
-        limit: float,
-        path: ReferencePath,
-        start: FrenetState,
-        target_offset: float,
-        goal: float,
-        users: RoadUsers,
-        ego_size: tuple[float, float],
-        time: float,
-    ) -> PlanResult:
+    def _braking(self, s0: float, v0: float) -> tuple[np.ndarray, ...]:
+        """Longitudinal fallbacks (coefficients, end times, held speeds): hold `v0`, or brake to
+        a stop with each of ``fallback_decels``."""
+        decel = np.asarray(self.cfg.fallback_decels, dtype=float)
+        braking = decel < 0
+        coeffs = np.zeros((len(decel), 6))
+        coeffs[:, 0], coeffs[:, 1], coeffs[:, 2] = s0, v0, decel / 2
+        end = np.where(braking, v0 / -np.where(braking, decel, -1.0), self.cfg.horizon)
+        return coeffs, end, np.where(braking, 0.0, v0)
+
+    def _best(self, c: _Candidates, limit: float, scene: _Scene) -> PlanResult:
         """Maps candidates `c` to Cartesian trajectories, checks them (the ego's centre stays
         at or before arc length `limit`, and ends near it: ``w_stop_gap``) and picks the
         cheapest that passes."""
         cfg = self.cfg
+        paths = self._trajectories(c, scene)
+        clearance = self._clearance(paths, scene, followers=not cfg.ignore_followers)
+        failed = self._kinematics(paths)
+        failed["collision"] = (paths.v > cfg.low_speed) & (clearance < cfg.safety_margin)
+        failed["stop_line"] = paths.s > limit + 1e-6
+        failed = {k: m.any(axis=1) for k, m in failed.items()}
+        ok = ~np.logical_or.reduce(list(failed.values()))
+        rejected = {k: int(m.sum()) for k, m in failed.items()}
+        if not ok.any():
+            return PlanResult(None, float("inf"), len(c), rejected)
+        cost = self._cost(c, paths, clearance, scene)
+        if np.isfinite(limit):
+            gap = np.maximum(limit - cfg.stop_margin - paths.s[:, -1], 0.0)
+            cost = cost + cfg.w_stop_gap * gap**2
+        k = int(np.argmin(np.where(ok, cost, np.inf)))
+        return PlanResult(paths.trajectory(k, scene.time), float(cost[k]), len(c), rejected)
+
+    def _fallback(self, c: _Candidates, scene: _Scene) -> PlanResult:
+        """The fallback among `c` within the kinematic limits: the latest first contact with
+        any road user, then comfort before emergency braking, then cost; `tier` "none" when
+        every one touches someone. When the prediction reacts to the ego, followers count and
+        so do contacts with a standing ego (the others would have stopped); at constant
+        velocity neither does (they would not have)."""
+        cfg = self.cfg
+        reacts = scene.prediction.reacts
+        paths = self._trajectories(c, scene)
+        clearance = self._clearance(paths, scene, followers=reacts)
+        ok = ~np.logical_or.reduce([m.any(axis=1) for m in self._kinematics(paths).values()])
+        touching = (clearance < 0.0) & (reacts | (paths.v > cfg.low_speed))
+        ttc = np.where(touching.any(axis=1), self.t[touching.argmax(axis=1)], np.inf)
+        decel = np.asarray(cfg.fallback_decels, dtype=float)[c.longitudinal_index]
+        emergency = decel < cfg.comfort_decel
+        cost = self._cost(c, paths, clearance, scene)
+        k = int(np.lexsort((cost, emergency, -np.where(ok, ttc, -1.0)))[0])
+        if not ok[k] or np.isfinite(ttc[k]):
+            return PlanResult(
+                None, float("inf"), len(c), tier="none", time_to_collision=float(ttc[k])
+            )
+        tier = "emergency" if emergency[k] else "comfort"
+        return PlanResult(paths.trajectory(k, scene.time), float(cost[k]), len(c), tier=tier)
+
+    def _trajectories(self, c: _Candidates, scene: _Scene) -> _Paths:
+        """Candidates `c` from the scene's start as Frenet and Cartesian arrays ``[C, K]``."""
+        path, start = scene.path, scene.start
         t = self.t[None, :]
         lateral_time, longitudinal_time = c.lateral_time[:, None], c.longitudinal_time[:, None]
         d, d_dot, d_ddot, d_jerk = _polynomial(
@@ -321,43 +423,41 @@ class LatticePlanner:
         tau = np.minimum(t, longitudinal_time)
         s, s_dot, s_ddot, s_jerk = _polynomial(c.s_coeffs, tau)
         s = s + c.hold_speed[:, None] * (t - tau)
+        s_ddot = np.where(t <= longitudinal_time, s_ddot, 0.0)  # held: no acceleration
         x, y, heading, v, curvature, accel = self._cartesian(
             path, s, s_dot, s_ddot, d, d_dot, d_ddot
         )
-        fast = v > cfg.low_speed
-        clearance = self._clearance(x, y, heading, users, ego_size)
-        failed = {
-            "speed": (v > cfg.max_speed + 1e-6) | (s_dot < -1e-3),
-            "acceleration": (accel < cfg.accel_limits[0] - 1e-6)
-            | (accel > cfg.accel_limits[1] + 1e-6),
-            "curvature": fast & (np.abs(curvature) > cfg.max_curvature),
-            "lateral_acceleration": fast & (v**2 * np.abs(curvature) > cfg.max_lateral_accel),
-            "collision": fast & (clearance < cfg.safety_margin),
-            "stop_line": s > limit + 1e-6,
+        lateral_jerk = np.where(t <= lateral_time, d_jerk, 0.0)
+        longitudinal_jerk = np.where(t <= longitudinal_time, s_jerk, 0.0)
+        return _Paths(
+            s, s_dot, x, y, heading, v, curvature, accel, lateral_jerk, longitudinal_jerk, self.t
+        )
+
+    def _kinematics(self, p: _Paths) -> dict[str, np.ndarray]:
+        """``[C, K]`` masks of the speed, acceleration, curvature and lateral-acceleration
+        limits broken."""
+        cfg = self.cfg
+        fast = p.v > cfg.low_speed
+        return {
+            "speed": (p.v > cfg.max_speed + 1e-6) | (p.s_dot < -1e-3),
+            "acceleration": (p.accel < cfg.accel_limits[0] - 1e-6)
+            | (p.accel > cfg.accel_limits[1] + 1e-6),
+            "curvature": fast & (np.abs(p.curvature) > cfg.max_curvature),
+            "lateral_acceleration": fast & (p.v**2 * np.abs(p.curvature) > cfg.max_lateral_accel),
         }
-        failed = {k: m.any(axis=1) for k, m in failed.items()}
-        ok = ~np.logical_or.reduce(list(failed.values()))
-        rejected = {k: int(m.sum()) for k, m in failed.items()}
-        if not ok.any():
-            return PlanResult(None, float("inf"), len(c), rejected)
-        dt = cfg.dt
+
+    def _cost(self, c: _Candidates, p: _Paths, clearance: np.ndarray, scene: _Scene) -> np.ndarray:
+        """Each candidate's cost ``[C]``: jerk, manoeuvre time, end offset and speed, proximity."""
+        cfg, dt = self.cfg, self.cfg.dt
         proximity = np.exp(-np.maximum(clearance, 0.0) / cfg.proximity_scale).sum(axis=1) * dt
-        cost = (
-            cfg.w_lateral_jerk * (np.where(t <= lateral_time, d_jerk, 0.0) ** 2).sum(axis=1) * dt
-            + cfg.w_longitudinal_jerk
-            * (np.where(t <= longitudinal_time, s_jerk, 0.0) ** 2).sum(axis=1)
-            * dt
-            + cfg.w_time * np.maximum(c.lateral_time, c.longitudinal_time)
-            + cfg.w_lateral_offset * (c.d1 - target_offset) ** 2
-            + cfg.w_speed * (c.hold_speed - goal) ** 2
+        return (
+            cfg.w_lateral_jerk * (p.lateral_jerk**2).sum(axis=1) * dt
+            + cfg.w_longitudinal_jerk * (p.longitudinal_jerk**2).sum(axis=1) * dt
+            + cfg.w_time * np.maximum(c.lateral_time, np.minimum(c.longitudinal_time, cfg.horizon))
+            + cfg.w_lateral_offset * (c.d1 - scene.target_offset) ** 2
+            + cfg.w_speed * (c.hold_speed - scene.goal) ** 2
             + cfg.w_proximity * proximity
         )
-        if np.isfinite(limit):
-            cost = cost + cfg.w_stop_gap * np.maximum(limit - cfg.stop_margin - s[:, -1], 0.0) ** 2
-        cost = np.where(ok, cost, np.inf)
-        k = int(np.argmin(cost))
-        trajectory = Trajectory(time + self.t, x[k], y[k], heading[k], v[k], curvature[k], accel[k])
-        return PlanResult(trajectory, float(cost[k]), len(c), rejected)
 
     def curve_speed(self, path: ReferencePath, s0: float, speed: float) -> float:
         """The speed at which the sharpest curve within reach of the horizon is taken with
@@ -384,27 +484,29 @@ class LatticePlanner:
         curvature = np.where(v > self.cfg.low_speed, curvature, kappa)  # slow: along the path
         return x, y, heading, v, curvature, accel
 
-    def _clearance(self, x, y, heading, users: RoadUsers, ego_size) -> np.ndarray:
-        """Smallest gap ``[C, K]`` between the ego's and any relevant user's covering circles;
-        users right behind the ego in its lane are left out (``ignore_followers``)."""
-        cfg = self.cfg
-        if cfg.ignore_followers and len(users):
-            users = users.subset(~self._followers(x[0, 0], y[0, 0], heading[0, 0], users, ego_size))
-        if not len(users):
-            return np.full(x.shape, np.inf)
-        n = cfg.circles
+    def _clearance(self, p: _Paths, scene: _Scene, followers: bool) -> np.ndarray:
+        """Smallest gap ``[C, K]`` between the ego's and the road users' covering circles, the
+        users where the scene's prediction puts them beside each candidate; without
+        `followers`, those right behind the ego in its lane are left out."""
+        users = scene.users
+        keep = np.ones(len(users), dtype=bool)
+        if not followers:
+            keep = ~self._followers(p.x[0, 0], p.y[0, 0], p.heading[0, 0], users, scene.ego_size)
+        if not keep.any():
+            return np.full(p.x.shape, np.inf)
+        n = self.cfg.circles
         along = ((np.arange(n) + 0.5) / n - 0.5)[None, :]
-        ego_len, ego_width = ego_size
+        ego_len, ego_width = scene.ego_size
         ego_r = np.hypot(ego_len / (2 * n), ego_width / 2)
-        ex = x[..., None] + np.cos(heading)[..., None] * along * ego_len  # [C, K, n]
-        ey = y[..., None] + np.sin(heading)[..., None] * along * ego_len
-        ux, uy = users.predict(self.t)  # [M, K]
-        offset = along * users.length[:, None]  # [M, n]
-        cx = ux[..., None] + (np.cos(users.heading)[:, None] * offset)[:, None, :]  # [M, K, n]
-        cy = uy[..., None] + (np.sin(users.heading)[:, None] * offset)[:, None, :]
-        user_r = np.hypot(users.length / (2 * n), users.width / 2)  # [M]
-        dx = ex[:, :, :, None, None] - cx.transpose(1, 0, 2)[None, :, None, :, :]
-        dy = ey[:, :, :, None, None] - cy.transpose(1, 0, 2)[None, :, None, :, :]
+        ex = p.x[..., None] + np.cos(p.heading)[..., None] * along * ego_len  # [C, K, n]
+        ey = p.y[..., None] + np.sin(p.heading)[..., None] * along * ego_len
+        ux, uy, uh = (a[:, keep] for a in scene.prediction(p.x, p.y, p.heading, p.v))  # [C|1, M, K]
+        offset = along * users.length[keep][:, None]  # [M, n]
+        cx = ux[..., None] + np.cos(uh)[..., None] * offset[None, :, None, :]  # [C|1, M, K, n]
+        cy = uy[..., None] + np.sin(uh)[..., None] * offset[None, :, None, :]
+        user_r = np.hypot(users.length[keep] / (2 * n), users.width[keep] / 2)  # [M]
+        dx = ex[:, :, :, None, None] - cx.transpose(0, 2, 1, 3)[:, :, None, :, :]
+        dy = ey[:, :, :, None, None] - cy.transpose(0, 2, 1, 3)[:, :, None, :, :]
         gap = np.hypot(dx, dy) - ego_r - user_r[None, None, None, :, None]
         return gap.min(axis=(2, 3, 4))
 

@@ -23,6 +23,11 @@ from highway_env.vehicle.kinematics import Vehicle
 from bida.motion.config import MPCConfig
 
 STATE = ("x", "y", "heading", "speed")
+STALLS = ("Search_Direction_Becomes_Too_Small",)
+"""SQP endings that are no failure when the iterate is feasible: the step it found was too
+small to change it (at a standstill with a standing reference, the warm start is the optimum)"""
+FEASIBILITY_TOLERANCE = 1e-6
+"""largest bound violation [model units] of an accepted stalled iterate"""
 CONTROL = ("acceleration", "steering")
 
 
@@ -183,9 +188,10 @@ class MPC:
             self.reset()
             return self.fallback(state, previous, hold_steering, period, str(error), start)
         w = np.asarray(solution["x"]).ravel()
-        if not stats["success"] or not np.isfinite(w).all():
+        status = str(stats.get("return_status", "success"))
+        stalled = status in STALLS and self._feasible(w, np.asarray(solution["g"]).ravel(), args)
+        if not (stats["success"] or stalled) or not np.isfinite(w).all():
             self.reset()
-            status = str(stats.get("return_status", "failed"))
             return self.fallback(state, previous, hold_steering, period, status, start)
         predicted = w[: 4 * (n + 1)].reshape(n + 1, 4)
         controls = w[4 * (n + 1) :].reshape(n, 2)
@@ -195,12 +201,23 @@ class MPC:
             steering=float(controls[0, 1]),
             predicted=predicted,
             controls=controls,
-            status=str(stats.get("return_status", "success")),
+            status=status,
             success=True,
             fallback=False,
             iterations=int(stats.get("iter_count", -1)),
             solve_time=time.perf_counter() - start,
         )
+
+    @staticmethod
+    def _feasible(w: np.ndarray, g: np.ndarray, args: dict) -> bool:
+        """Whether the iterate `w` (constraints `g`) keeps every bound of the problem `args`."""
+        violation = max(
+            np.max(args["lbx"] - w, initial=0.0),
+            np.max(w - args["ubx"], initial=0.0),
+            np.max(args["lbg"] - g, initial=0.0),
+            np.max(g - args["ubg"], initial=0.0),
+        )
+        return bool(violation <= FEASIBILITY_TOLERANCE)
 
     def _initial_guess(self, state, reference, period, warm) -> tuple[np.ndarray, np.ndarray]:
         """The previous solution moved forward by `period`, or the reference itself (cold)."""

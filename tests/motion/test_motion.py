@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from bida.baselines.rule import RuleDriver
 from bida.envs.scenarios.highway import HighwayScenario
 from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.traffic import YieldingVehicle
 from bida.errors import ConfigError
 from bida.motion.closed_loop import LowerLevel, run_episode
 from bida.motion.config import load_motion_config
@@ -105,17 +107,17 @@ def test_target_speed_zero_with_a_stop_line_stops_at_or_before_it(cfg, lane_path
     result = LatticePlanner(lat).plan(
         lane_path, start, 0.0, 0.0, RoadUsers.none(), EGO_SIZE, lateral=False, stop=line
     )
-    assert result.feasible and not result.braking
+    assert result.feasible and result.tier == "regular"
     front = result.trajectory.x + EGO_SIZE[0] / 2
     assert front.max() <= line - lat.stop_margin + 1e-6
     assert front[-1] >= line - lat.stop_margin - max(lat.stop_offsets) - 1e-6  # at the line
     assert result.trajectory.v[-1] == pytest.approx(0.0, abs=1e-6)
     assert np.all(np.diff(result.trajectory.x) >= -1e-9)  # never backwards
-    # a line the ego can no longer stop before: the plan is the emergency stop beyond it
+    # a line the ego can no longer stop before: the plan is the fallback stop beyond it
     late = LatticePlanner(lat).plan(
         lane_path, start, 0.0, 0.0, RoadUsers.none(), EGO_SIZE, lateral=False, stop=303.0
     )
-    assert late.braking and late.rejected["stop_line"] > 0
+    assert late.tier == "comfort" and late.rejected["stop_line"] > 0  # it brakes gently
     assert late.trajectory.v[-1] == pytest.approx(0.0, abs=1e-6)
 
 
@@ -126,7 +128,7 @@ def test_emergency_stop_when_no_regular_plan_is_safe(cfg, lane_path):
     start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, 20.0, 0.0, 0.0)
     ahead = standing([345.0], [LANE_WIDTH])
     result = LatticePlanner(lat).plan(lane_path, start, 0.0, 20.0, ahead, EGO_SIZE)
-    assert result.feasible and result.braking
+    assert result.feasible and result.tier == "emergency"
     assert result.rejected["collision"] == result.candidates
     tr = result.trajectory
     assert tr.v[-1] == pytest.approx(0.0, abs=1e-6)
@@ -239,12 +241,19 @@ def test_a_slower_target_speed_is_reached_within_two_seconds(cfg):
 
 
 def test_the_ego_stops_at_the_line_of_an_occupied_crosswalk_then_goes(cfg):
-    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+    env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 1})
     env.reset(seed=0)
+    walkers = {
+        cw.name: Pedestrian(env.road, cw, 0.0, speed=1.2, forward=True, waits=[60.0])
+        for cw in env.crosswalks
+    }
+    for other in walkers.values():
+        other.wait = 60.0  # on their kerbs the whole episode
     side = next(cw for cw in env.crosswalks if cw.name == "side")
     walker = Pedestrian(env.road, side, side.length / 2, speed=1.2, forward=True, waits=[60.0])
     walker.wait = 8.0  # stands on the carriageway, in the ego's way, for 8 s
-    env.road.pedestrians.append(walker)
+    walkers["side"] = walker
+    env.road.pedestrians[:] = list(walkers.values())
     lower = LowerLevel(cfg)
     lower.attach(env)
     driver, line, lat = RuleDriver(), env.wait_line(), cfg.lattice
@@ -260,7 +269,7 @@ def test_the_ego_stops_at_the_line_of_an_occupied_crosswalk_then_goes(cfg):
     assert fronts[-1] >= line - lat.stop_margin - max(lat.stop_offsets) - 0.5  # ... not short
     assert lower.trace.column("speed")[: 10 * len(fronts)].min() < 0.05  # it stood there
     assert info["success"] and not info["crashed"] and not info["no_feasible_plan"]
-    assert lower.trace.braking_plans == 0
+    assert lower.trace.plan_tiers["comfort"] == lower.trace.plan_tiers["emergency"] == 0
 
 
 def test_no_feasible_plan_is_the_scenarios_outcome(cfg):
@@ -269,7 +278,8 @@ def test_no_feasible_plan_is_the_scenarios_outcome(cfg):
     x0 = env.vehicle.position[0]
     for i in range(env.params.lanes):
         road_lane = env.road.network.get_lane((lane[0], lane[1], i))
-        blocker = Vehicle(env.road, road_lane.position(x0 + 20.0, 0.0), 0.0, 0.0)
+        blocker = IDMVehicle(env.road, road_lane.position(x0 + 20.0, 0.0), 0.0, 0.0, target_speed=0)
+        blocker.enable_lane_change = False
         env.road.vehicles.append(blocker)
     lower = LowerLevel(cfg)
     lower.attach(env)
@@ -279,3 +289,85 @@ def test_no_feasible_plan_is_the_scenarios_outcome(cfg):
     assert not lower.last_plan.feasible
     assert lower.trace.steps[0].fallback  # the ego brakes along its lane
     assert lower.trace.steps[0].acceleration == cfg.mpc.fallback_decel
+
+
+def idm_car(env, lane_index, x: float, speed: float) -> IDMVehicle:
+    """An IDM vehicle keeping `lane_index` at `speed`, its centre at `x` along the lane."""
+    lane = env.road.network.get_lane(lane_index)
+    car = IDMVehicle(
+        env.road,
+        lane.position(x, 0.0),
+        0.0,
+        speed,
+        target_lane_index=lane_index,
+        target_speed=speed,
+    )
+    car.enable_lane_change = False
+    env.road.vehicles.append(car)
+    return car
+
+
+@pytest.mark.parametrize("prediction", ["cv", "interactive"])
+def test_a_cut_in_that_only_a_reacting_follower_allows(prediction):
+    # 25 m/s, a standing car 52 m ahead (a -6 m/s^2 stop ends inside it), a follower in the
+    # next lane 12 m behind at 30 m/s: at constant velocity the follower runs into every lane
+    # change and every stop; reacting to the ego (IDM), it brakes and the lane change is safe
+    env = empty_highway_at(90.0)
+    ego = env.vehicle
+    lane, x0 = ego.lane_index, ego.position[0]
+    other = (lane[0], lane[1], lane[2] - 1 if lane[2] > 0 else lane[2] + 1)
+    idm_car(env, lane, x0 + 52.0, 0.0)
+    follower = idm_car(env, other, x0 - 12.0, 30.0)
+    lower = LowerLevel(load_motion_config(prediction=prediction))
+    lower.attach(env)
+    index = env.action_type.actions_indexes
+    change = index["LANE_LEFT" if other[2] < lane[2] else "LANE_RIGHT"]
+    info, speeds = {}, []
+    for k in range(8):
+        _, _, terminated, truncated, info = env.step(change if k == 0 else index["IDLE"])
+        speeds.append(follower.speed)
+        if terminated or truncated:
+            break
+    if prediction == "cv":
+        assert info["no_feasible_plan"] and lower.trace.plan_tiers["none"] == 1
+        return
+    assert not info["no_feasible_plan"] and not info["crashed"]
+    assert ego.lane_index[2] == other[2] and len(speeds) == 8
+    assert min(speeds) < 29.0  # the follower did brake for the ego
+    assert lower.trace.plan_tiers["none"] == 0
+
+
+@pytest.mark.parametrize("prediction", ["cv", "interactive"])
+def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(prediction):
+    # the ego 7 m before the side road's end at 3 m/s; a vehicle on its left turn into the side
+    # road: at constant velocity its straight line crosses the ego's lane and the planner falls
+    # back to holding its speed; along its route (the interactive prediction) it stays in its
+    # own lane and every plan is a regular one
+    env = IntersectionScenario(
+        config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0, "duration": 12}
+    )
+    env.reset(seed=0)
+    ego = env.vehicle
+    ego.position = env.road.network.get_lane(("S", "Sj", 0)).position(53.0, 0.0)
+    ego.speed = 3.0
+    route = [("Ej", "Sj", 0), ("Sj", "S", 0)]
+    arc = env.road.network.get_lane(route[0])
+    turning = YieldingVehicle(
+        env.road, arc.position(4.0, 0.0), arc.heading_at(4.0), 8.0, target_speed=8.0, route=route
+    )
+    turning.destination_lane, turning.enable_lane_change = route[-1], False
+    env.road.vehicles.append(turning)
+    lower = LowerLevel(load_motion_config(prediction=prediction))
+    lower.attach(env)
+    info = {}
+    for _ in range(8):
+        _, _, terminated, truncated, info = env.step(env.action_type.actions_indexes["IDLE"])
+        assert not (terminated or truncated)
+    assert turning.lane_index[:2] == ("Sj", "S")  # it did turn into the side road
+    assert not info["crashed"]
+    tiers = lower.trace.plan_tiers
+    assert tiers["none"] == 0
+    if prediction == "cv":
+        assert tiers["comfort"] + tiers["emergency"] >= 1
+    else:
+        assert tiers["regular"] == 8

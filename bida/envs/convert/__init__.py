@@ -7,6 +7,8 @@ and tests). The converters use only the public state of both sides.
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from bida.envs.core.registry import make_world, scenario_spec
@@ -24,7 +26,10 @@ def write_scene(world: World, env, index: int = 0) -> None:
 
 
 def scene_world(env, dtype: torch.dtype = torch.float32) -> World:
-    """A one-scene world holding `env`'s current highway-env scene."""
-    world = make_world(env.unwrapped.params, 1, dtype=dtype)
+    """A one-scene world holding `env`'s current highway-env scene, with room for as many
+    vehicles as the scene has (a hand-built one may have more than its config's)."""
+    u = env.unwrapped
+    vehicles = max(len(u.road.vehicles) - 1, u.params.vehicles_count)
+    world = make_world(dataclasses.replace(u.params, vehicles_count=vehicles), 1, dtype=dtype)
     load_scene(world, env)
     return world
