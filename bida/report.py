@@ -29,6 +29,8 @@ from bida.stats import bootstrap_mean, wilson_count
 
 METHODS = {"bida": "BIDA", "mcts": "MCTS", "sac": "SAC", "rule": "MOBIL/IDM"}
 """The paper's columns, in its order: our method name -> its heading."""
+LOWER_LEVEL_COLUMNS = ("plans_comfort", "plans_emergency", "mpc_fallbacks")
+"""``episodes.csv`` columns of what the lower level did in a closed-loop episode"""
 SCENARIOS = {
     "highway": ("Multi-lane highway", (10, 20, 30)),
     "intersection": ("Unsignalized T-intersection", (6, 8, 10)),
@@ -90,6 +92,7 @@ class Cell:
     phases: Counter = field(default_factory=Counter)  # collisions by the ego's phase
     invasive_kinds: Counter = field(default_factory=Counter)  # invasive actions by category
     hard_braking_onsets: int = 0  # the earlier count (a diagnostic)
+    lower_level: Counter = field(default_factory=Counter)  # closed loop: what the planner / MPC did
 
     @property
     def valid(self) -> int:
@@ -123,6 +126,11 @@ def pool(root: Path) -> dict[Key, Cell]:
             for name, column in zip(INVASIVE_CATEGORIES, INVASIVE_KEYS, strict=True):
                 cell.invasive_kinds[name] += int(row.get(column) or 0)
             cell.hard_braking_onsets += int(row.get("hard_braking_onsets") or 0)
+            if row.get("tracking_error_m") not in (None, "", "nan"):  # a closed-loop episode
+                cell.lower_level["episodes"] += 1
+                cell.lower_level["no_feasible_plan"] += row["outcome"] == "no_feasible_plan"
+                for column in LOWER_LEVEL_COLUMNS:
+                    cell.lower_level[column] += int(row.get(column) or 0)
             cell.invasive_per_episode.append(invasive)
             if row["outcome"] == "success":
                 cell.task_times.append(float(row["task_time"]))
@@ -173,6 +181,23 @@ def invasive_breakdown(cells: dict[Key, Cell]) -> list[str]:
         lines.append(
             f"- {head} ({cell.invasive_actions}): {kinds or 'none'}; "
             f"hard-braking onsets {cell.hard_braking_onsets}"
+        )
+    return [*lines, ""]
+
+
+def lower_level_breakdown(cells: dict[Key, Cell]) -> list[str]:
+    """A line per cell with closed-loop episodes: "no feasible plan" endings, the decisions the
+    planner answered with a fallback of each tier, the MPC's fallback steps."""
+    lines = ["### Lower level (closed-loop episodes)", ""]
+    for (scenario, vehicles, method), cell in sorted(cells.items()):
+        counts = cell.lower_level
+        if not counts["episodes"]:
+            continue
+        head = f"{scenario} {vehicles} SVs, {METHODS.get(method, method)}"
+        lines.append(
+            f"- {head} ({counts['episodes']} episodes): no feasible plan "
+            f"{counts['no_feasible_plan']}; fallback plans: comfort {counts['plans_comfort']}, "
+            f"emergency {counts['plans_emergency']}; MPC fallback steps {counts['mpc_fallbacks']}"
         )
     return [*lines, ""]
 
@@ -307,6 +332,7 @@ def render(cells: dict[Key, Cell], paper: bool, curves: Path | None = None) -> s
     lines += episode_counts(cells)
     lines += collision_breakdown(cells)
     lines += invasive_breakdown(cells)
+    lines += lower_level_breakdown(cells)
     if curves is not None:
         lines += [
             "### Fig. 3: reward curves (mean, 90 % band over seeds)",
@@ -340,7 +366,8 @@ def main(argv: list[str] | None = None) -> None:
         plot_curves(args.training, curves, curves.with_suffix(".csv"))
     out = args.dir / "tables.md"
     out.write_text(render(cells, args.paper_figures, curves))
-    print("\n".join(collision_breakdown(cells) + invasive_breakdown(cells)))
+    breakdowns = collision_breakdown(cells) + invasive_breakdown(cells)
+    print("\n".join(breakdowns + lower_level_breakdown(cells)))
     print(f"wrote {out} ({sum(c.episodes for c in cells.values())} episodes, {len(cells)} cells)")
 
 

@@ -28,6 +28,7 @@ def test_evaluate_cli_writes_episodes_and_results(tmp_path):
     assert [int(r["seed"]) for r in rows] == [5, 6]
     assert {r["outcome"] for r in rows} <= {"success", "collision", "timeout", "no_feasible_plan"}
     assert all(float(r["tracking_error_m"]) < 0.3 for r in rows)  # driven by planner + MPC
+    assert {"plans_comfort", "plans_emergency", "mpc_fallbacks"} <= set(rows[0])
     results = json.loads((tmp_path / "results.json").read_text())
     assert results[0]["episodes"] == 2 and results[0]["method"] == "rule"
     assert results[0]["vehicles_count"] == 6

@@ -195,3 +195,19 @@ def test_collisions_are_broken_down_by_partner_and_phase(tmp_path):
         "phases: arc 1, exit 1, at_line 1" in text
     )
     assert "- intersection 8 SVs, MOBIL/IDM (1): unclassified 1; phases: unclassified 1" in text
+
+
+def test_the_lower_levels_fallbacks_are_counted_per_cell(tmp_path):
+    closed = [
+        {"tracking_error_m": 0.01, "plans_comfort": 2, "plans_emergency": 0, "mpc_fallbacks": 3},
+        {"tracking_error_m": 0.02, "plans_comfort": 1, "plans_emergency": 1, "mpc_fallbacks": 0},
+    ]
+    write_run(tmp_path / "c", "highway", 20, "bida", ["success", "no_feasible_plan"], extra=closed)
+    direct = [{"tracking_error_m": "nan", "plans_comfort": 0, "plans_emergency": 0}]
+    write_run(tmp_path / "d", "highway", 20, "rule", ["success"], extra=direct)
+    text = render(pool(tmp_path), paper=False)
+    assert (
+        "- highway 20 SVs, BIDA (2 episodes): no feasible plan 1; fallback plans: comfort 3, "
+        "emergency 1; MPC fallback steps 3" in text
+    )
+    assert "highway 20 SVs, MOBIL/IDM" not in text.split("### Lower level")[1]
