@@ -3,9 +3,11 @@
 Records the MPC calls (state, reference, previous controls) of closed-loop highway episodes of
 the rule-based decision-maker, then replays the same sequence with the configured solver
 (warm-started), IPOPT warm-started and IPOPT cold (built once, every call from the reference as
-initial guess), all in this run. Prints p50 / p99 per call and the ratios to cold IPOPT.
+initial guess), all in this run. Prints p50 / p99 per call and the ratios to cold IPOPT. Then
+the lattice planner per plan in the same episodes with each prediction of the others
+(``motion.prediction``: interactive, the default, against cv as its peer).
 
-    python benchmarks/mpc_latency.py [--episodes 2]
+    python benchmarks/mpc_latency.py [--episodes 2] [--scenario highway|intersection]
 """
 
 from __future__ import annotations
@@ -36,9 +38,10 @@ def replay(mpc: MPC, calls: list, period: float, warm: bool) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2)
+    parser.add_argument("--scenario", choices=("highway", "intersection"), default="highway")
     args = parser.parse_args()
     cfg = load_motion_config()
-    traces = rule_episodes("highway", args.episodes, seed=0, motion=cfg)
+    traces = rule_episodes(args.scenario, args.episodes, seed=0, motion=cfg)
     lower = LowerLevel(cfg)
     calls = []
     for trace in traces:
@@ -60,7 +63,7 @@ def main() -> None:
     baseline = timings["ipopt cold"]
     print(
         f"{len(calls)} MPC calls (N={cfg.mpc.horizon}, dt={cfg.mpc.dt}) from {len(traces)} "
-        "closed-loop highway episodes"
+        f"closed-loop {args.scenario} episodes"
     )
     for name, t in timings.items():
         p50, p99 = np.percentile(t, [50, 99])
@@ -69,13 +72,26 @@ def main() -> None:
             f"  {name:28s} p50 {1e3 * p50:6.3f} ms ({b50 / p50:5.2f}x faster than ipopt cold)"
             f"  p99 {1e3 * p99:6.3f} ms ({b99 / p99:5.2f}x)"
         )
-    plan = np.concatenate([t.plan_ms for t in traces])
-    p50, p99 = np.percentile(plan, [50, 99])
-    decision = 1e3 / 2  # one decision period at 2 Hz [ms]
+    lateral = np.abs(np.concatenate([t.column("lateral_error") for t in traces]))
+    fallbacks = sum(int(t.column("fallback").sum()) for t in traces)
     print(
-        f"lattice planner, {len(plan)} plans: p50 {p50:.2f} ms ({p50 / decision:.3f} of a decision"
-        f" period), p99 {p99:.2f} ms ({p99 / decision:.3f})"
+        f"tracking: lateral error RMS {1e3 * np.sqrt(np.mean(lateral**2)):.2f} mm, max "
+        f"{1e3 * lateral.max():.2f} mm; MPC fallback steps {fallbacks} of {len(lateral)}"
     )
+    cv = rule_episodes(
+        args.scenario, args.episodes, seed=0, motion=load_motion_config(prediction="cv")
+    )
+    decision = 1e3 / 2  # one decision period at 2 Hz [ms]
+    plans = {}
+    for name, runs in ((f"{cfg.prediction} (configured)", traces), ("cv", cv)):
+        plans[name] = np.concatenate([t.plan_ms for t in runs])
+        p50, p99 = np.percentile(plans[name], [50, 99])
+        print(
+            f"lattice planner, {name}, {len(plans[name])} plans: p50 {p50:.2f} ms "
+            f"({p50 / decision:.3f} of a decision period), p99 {p99:.2f} ms ({p99 / decision:.3f})"
+        )
+    configured, peer = (np.median(p) for p in plans.values())
+    print(f"lattice planner: {cfg.prediction} / cv = {configured / peer:.2f}x per plan (p50)")
 
 
 if __name__ == "__main__":

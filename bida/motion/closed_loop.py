@@ -4,10 +4,14 @@ to continuous controls of the ego at every simulation step (20 Hz) of a highway-
 :class:`LowerLevel` is an :class:`~bida.envs.traffic.EgoController`: attached to a scenario's
 ego, it plans when a meta-action sets the ego's target lane / speed and tracks the plan at every
 simulation step. A target speed of 0 stops the ego before the next crosswalk stop line ahead of
-its front on its route (the scenario's ``road.crosswalk_stops``), where there is one. When no
-regular candidate is feasible the ego follows the planner's safe emergency stop; only when no
-safe trajectory exists at all, a stop included, is the scenario told (``no_feasible_plan``: an
-outcome that ends the episode), and the ego brakes along its lane.
+its front on its route (the scenario's ``road.crosswalk_stops``), where there is one. The others
+are predicted as ``motion.prediction`` says: reacting to each candidate (the envs layer's
+:class:`~bida.envs.world.forecast.Forecast` on a one-scene world twin of the scene, loaded at
+every decision from what the ego observes) or at constant velocity. When no regular candidate
+is feasible the ego follows the planner's lane-keeping fallback (comfort or emergency tier);
+only when every fallback touches someone within the horizon is the scenario told
+(``no_feasible_plan``: an outcome that ends the episode), and the ego brakes along its lane.
+The trace counts the plans of each tier.
 Every simulation step is recorded (:class:`StepRecord`): the tracking error to the plan, the
 controls, the solver status.
 
