@@ -10,6 +10,7 @@ line naming the key.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import sys
 from collections.abc import Callable, Sequence
@@ -180,18 +181,27 @@ register_schemas()
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
     for key in ("env", "algo", "reward", "eval", "record", "rule", "train", "search", "motion"):
-        try:
-            OmegaConf.to_object(cfg[key])
-        except ConfigError as error:
-            raise error.under(key) from None
-        except OmegaConfBaseException as error:
-            raise _from_omegaconf(error) from None
+        _check(cfg[key], key)
     require(
         cfg.method not in NEEDS_CHECKPOINT or bool(cfg.checkpoint),
         "checkpoint",
         f"method={cfg.method} needs checkpoint=<training run dir>",
     )
     return cfg
+
+
+def _check(node: DictConfig, key: str) -> None:
+    """Build the structured config at `node` (dotted `key`), its nested ones first, so that a
+    failed check names the whole path (``motion.lattice.dt``, not ``motion.dt``)."""
+    for name, child in node.items_ex(resolve=False):
+        if isinstance(child, DictConfig) and dataclasses.is_dataclass(OmegaConf.get_type(child)):
+            _check(child, f"{key}.{name}")
+    try:
+        OmegaConf.to_object(node)
+    except ConfigError as error:
+        raise error.under(key) from None
+    except OmegaConfBaseException as error:
+        raise _from_omegaconf(error) from None
 
 
 def compose(overrides: Sequence[str] = (), config_name: str = "config") -> DictConfig:

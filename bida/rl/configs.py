@@ -3,6 +3,7 @@ training run; each default is set here."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from bida.errors import require
@@ -34,6 +35,7 @@ class AlgoConfig:
     """environment steps with uniformly random actions before learning starts (SAC only)"""
 
     def __post_init__(self) -> None:
+        require(len(self.hidden_sizes) >= 1, "hidden_sizes", "needs at least one layer")
         require(all(h > 0 for h in self.hidden_sizes), "hidden_sizes", "must be positive")
         require(self.attention_heads > 0, "attention_heads", "must be > 0")
         require(
@@ -43,7 +45,9 @@ class AlgoConfig:
         )
         require(self.frames_per_batch > 0, "frames_per_batch", "must be > 0")
         require(self.random_frames >= 0, "random_frames", "must be >= 0")
-        require(self.lr > 0, "lr", f"must be > 0, got {self.lr}")
+        require(
+            math.isfinite(self.lr) and self.lr > 0, "lr", f"must be > 0 and finite, got {self.lr}"
+        )
         require(0.0 <= self.gamma <= 1.0, "gamma", f"must be in [0, 1], got {self.gamma}")
 
 
@@ -76,7 +80,12 @@ class SACConfig(AlgoConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require(self.batch_size > 0, "batch_size", "must be > 0")
+        require(self.buffer_size > 0, "buffer_size", f"must be > 0, got {self.buffer_size}")
+        require(
+            0 < self.batch_size <= self.buffer_size,
+            "batch_size",
+            f"must be in (0, buffer_size = {self.buffer_size}], got {self.batch_size}",
+        )
         require(0.0 < self.tau <= 1.0, "tau", f"must be in (0, 1], got {self.tau}")
         require(self.updates_per_frame > 0, "updates_per_frame", "must be > 0")
 
@@ -117,6 +126,7 @@ class PPOConfig(OnPolicyConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         require(0.0 < self.clip_epsilon < 1.0, "clip_epsilon", "must be in (0, 1)")
+        require(self.epochs >= 1, "epochs", f"must be >= 1, got {self.epochs}")
 
 
 @dataclass
@@ -143,6 +153,7 @@ class TRPOConfig(OnPolicyConfig):
         require(self.max_kl > 0, "max_kl", f"must be > 0, got {self.max_kl}")
         require(self.cg_iterations > 0, "cg_iterations", "must be > 0")
         require(0.0 < self.line_search_decay < 1.0, "line_search_decay", "must be in (0, 1)")
+        require(self.critic_epochs >= 1, "critic_epochs", f"must be >= 1, got {self.critic_epochs}")
 
 
 @dataclass

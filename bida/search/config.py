@@ -7,6 +7,9 @@ from enum import StrEnum, auto
 
 from bida.errors import choice, require
 
+MAX_SIMULATIONS = 10_000
+"""the largest budget per decision: a tree of this many nodes per scene is allocated up front"""
+
 
 class Decision(StrEnum):
     """How the root's child is chosen after the simulations."""
@@ -89,7 +92,12 @@ class SearchConfig:
         require(self.considered >= 1, "considered", f"must be >= 1, got {self.considered}")
         require(self.gumbel_scale >= 0, "gumbel_scale", "must be >= 0")
         require(self.maxvisit_init >= 0 and self.value_scale > 0, "value_scale", "must be > 0")
-        require(self.simulations >= 1, "simulations", f"must be >= 1, got {self.simulations}")
+        require(
+            1 <= self.simulations <= MAX_SIMULATIONS,
+            "simulations",
+            f"must be in [1, {MAX_SIMULATIONS}] (trees are preallocated per scene), "
+            f"got {self.simulations}",
+        )
         require(self.parallel >= 1, "parallel", f"must be >= 1, got {self.parallel}")
         require(self.max_depth >= 1, "max_depth", f"must be >= 1, got {self.max_depth}")
         require(self.c >= 0, "c", f"must be >= 0, got {self.c}")

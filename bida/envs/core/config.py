@@ -24,6 +24,11 @@ class SVModel(StrEnum):
     """IDM only, no lane changes"""
 
 
+MAX_VEHICLES = 200
+"""the most surrounding vehicles a scene is drawn with (highway-env's spawn loop does not end
+when a road has no room left)"""
+
+
 @dataclass
 class ScenarioConfig:
     """Keys common to both scenarios (paper Table I); the defaults are the highway's."""
@@ -78,7 +83,10 @@ class ScenarioConfig:
     def __post_init__(self) -> None:
         self.sv_model = choice(SVModel, self.sv_model, "sv_model")
         require(
-            self.vehicles_count >= 0, "vehicles_count", f"must be >= 0, got {self.vehicles_count}"
+            0 <= self.vehicles_count <= MAX_VEHICLES,
+            "vehicles_count",
+            f"must be in [0, {MAX_VEHICLES}] (the scene is drawn on a finite road), "
+            f"got {self.vehicles_count}",
         )
         require(self.lanes >= 1, "lanes", f"must be >= 1, got {self.lanes}")
         require(
@@ -114,6 +122,13 @@ class ScenarioConfig:
         require(self.sensing_range > 0, "sensing_range", "must be > 0")
         require(self.observed_objects >= 1, "observed_objects", "must be >= 1")
         require(self.invasive_decel < 0, "invasive_decel", "must be < 0")
+        require(self.interaction_radius >= 0, "interaction_radius", "must be >= 0")
+        require(self.spawn_gap > 0, "spawn_gap", f"must be > 0, got {self.spawn_gap}")
+        require(
+            0 <= self.ego_speed_kmh <= self.speed_limit_kmh,
+            "ego_speed_kmh",
+            f"must be in [0, speed_limit_kmh], got {self.ego_speed_kmh}",
+        )
 
     @property
     def speed_limit(self) -> float:
