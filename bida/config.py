@@ -282,10 +282,9 @@ def hydra_main(config_name: str = "config") -> Callable:
         @functools.wraps(task)
         def run_task(cfg: DictConfig) -> Any:
             try:
-                cfg = validate(cfg)
-            except ConfigError as error:
+                return task(validate(cfg))
+            except ConfigError as error:  # at start, or an input the task found unfit
                 _exit_with(error)
-            return task(cfg)
 
         hydra_entry = hydra.main(
             config_path=str(CONF_DIR), config_name=config_name, version_base="1.3"

@@ -52,7 +52,7 @@ def make_decider(cfg: DictConfig) -> Decider:
         rng = np.random.default_rng(cfg.eval.seed)
         return lambda env, obs: int(rng.integers(env.action_space.n))
     if cfg.method == "sac":
-        policy, _ = load_agent(cfg.checkpoint)
+        policy, _ = load_agent(cfg.checkpoint, env=cfg.env.name, algo="sac")
         return lambda env, obs: int(policy(torch.as_tensor(obs)).argmax())
     raise ConfigError("method", f"no decision-maker {cfg.method!r}")
 
@@ -65,7 +65,7 @@ def make_batched_decider(cfg: DictConfig, world: World) -> BatchedDecider:
         generator = torch.Generator().manual_seed(cfg.eval.seed)
         return lambda w, obs: torch.randint(w.n_actions, (w.batch,), generator=generator)
     if cfg.method == "sac":
-        policy, _ = load_agent(cfg.checkpoint)
+        policy, _ = load_agent(cfg.checkpoint, env=cfg.env.name, algo="sac")
         return lambda w, obs: policy(obs).argmax(-1)
     if cfg.method == "rule":
         return _rule_on_world(cfg)
@@ -103,7 +103,9 @@ class _Search:
 
     def __init__(self, cfg: DictConfig) -> None:
         self.config = SearchConfig(**OmegaConf.to_container(cfg.search))
-        networks = load_agent(cfg.checkpoint) if cfg.method == "bida" else (None, None)
+        networks = (
+            load_agent(cfg.checkpoint, env=cfg.env.name) if cfg.method == "bida" else (None, None)
+        )
         self.policy = make_policy(cfg.method, self.config, *networks)
         self.seed = int(cfg.eval.seed) * 1000
         self.decisions = 0

@@ -82,6 +82,24 @@ def test_rule_driver_completes_an_empty_scene(scenario, request):
     assert info["success"] and np.isfinite(info["task_time"])
 
 
+@pytest.mark.parametrize(("method", "env"), [("sac", "highway"), ("bida", "highway")])
+def test_networks_of_another_scenario_stop_the_run_with_one_line(method, env, smoke_run, tmp_path):
+    # the smoke run trained on the T (3 actions); the highway has 5
+    run = run_cli(
+        "bida.evaluate",
+        f"method={method}",
+        f"checkpoint={smoke_run}",
+        f"env={env}",
+        "eval.episodes=1",
+        "env.backend=torch",
+        f"hydra.run.dir={tmp_path}",
+        timeout=300,
+    )
+    assert run.returncode != 0
+    assert "error: checkpoint:" in run.stderr and "env=intersection" in run.stderr
+    assert not (tmp_path / "episodes.csv").exists()
+
+
 @pytest.mark.parametrize("method", ["sac", "bida", "mcts"])
 def test_evaluate_trained_networks_and_the_search_on_highway_env(method, smoke_run, tmp_path):
     run = run_cli(

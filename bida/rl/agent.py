@@ -11,6 +11,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from bida.errors import require
 from bida.rl.checkpoint import read_checkpoint
 from bida.rl.networks import NetworkSpec, observation_network
 
@@ -60,10 +61,19 @@ def build_exported(spec: NetworkSpec, value_kind: str) -> tuple[PolicyNet, nn.Mo
     return PolicyNet(spec), VALUE_KINDS[value_kind](spec)
 
 
-def load_agent(run_dir: str | Path, device: str = "cpu") -> tuple[PolicyNet, nn.Module]:
-    """The policy and value networks of a training run, in eval mode."""
+def load_agent(
+    run_dir: str | Path, device: str = "cpu", *, env: str | None = None, algo: str | None = None
+) -> tuple[PolicyNet, nn.Module]:
+    """The policy and value networks of a training run, in eval mode; a run trained on another
+    scenario than `env`, or by another algorithm than `algo` (where given), is a ConfigError."""
     ckpt = read_checkpoint(Path(run_dir) / "checkpoints", device=device)
     meta = ckpt["meta"]
+    for key, wanted in (("env", env), ("algo", algo)):
+        require(
+            wanted is None or meta.get(key) == wanted,
+            "checkpoint",
+            f"{run_dir} was trained with {key}={meta.get(key)}, this run needs {key}={wanted}",
+        )
     spec = NetworkSpec.from_meta(meta)
     policy, value = build_exported(spec, meta["value_kind"])
     policy.load_state_dict(ckpt["export"]["policy"])

@@ -140,7 +140,13 @@ class World:
         self._apply_speed_action(action)
 
     def step(self, action: Tensor) -> dict[str, Tensor]:
-        """One decision in every scene; returns observation, reward, done flags and info."""
+        """One decision in every scene; returns observation, reward, done flags and info.
+        An action outside ``[0, n_actions)`` (e.g. a network trained on the other scenario) is
+        a ValueError."""
+        if action.numel() and not (0 <= int(action.min()) and int(action.max()) < self.n_actions):
+            raise ValueError(
+                f"actions must lie in [0, {self.n_actions}), got {action.unique().tolist()}"
+            )
         p, s = self.p, self.state
         frames = p.simulation_frequency // p.policy_frequency
         dt = 1.0 / p.simulation_frequency

@@ -67,3 +67,13 @@ def test_world_batches_are_independent(scenario, keys):
         single.step(torch.tensor([action]))
     for key in keys:
         torch.testing.assert_close(single.state[key][0], world.state[key][2])
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_actions_outside_the_meta_action_set_are_refused(scenario):
+    world = make_world(scenario_spec(scenario).config(vehicles_count=2), 2)
+    world.reset()
+    world.step(torch.tensor([0, world.n_actions - 1]))  # the edges of the set are fine
+    for bad in ([0, world.n_actions], [-1, 0]):
+        with pytest.raises(ValueError, match="actions must lie in"):
+            world.step(torch.tensor(bad))
