@@ -157,6 +157,26 @@ def test_a_corrupt_checkpoint_gives_a_clear_error(tmp_path):
         load_agent(tmp_path / "nowhere")
 
 
+def test_bytes_changed_inside_the_weights_are_caught(tmp_path):
+    import zipfile
+
+    train(compose(["algo=sac", *SMOKE]), tmp_path)
+    path = tmp_path / "checkpoints" / "last.pt"
+    load_agent(tmp_path)  # intact: loads
+    with zipfile.ZipFile(path) as archive:  # torch.save's records are stored, not compressed
+        record = max(archive.infolist(), key=lambda info: info.file_size)
+    raw = bytearray(path.read_bytes())
+    name_and_extra = int.from_bytes(
+        raw[record.header_offset + 26 : record.header_offset + 30], "little"
+    )
+    start = record.header_offset + 30 + (name_and_extra & 0xFFFF) + (name_and_extra >> 16)
+    middle = start + record.file_size // 2
+    raw[middle : middle + 16] = bytes(16)  # 16 bytes of weights zeroed, the archive intact
+    path.write_bytes(bytes(raw))
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_agent(tmp_path)
+
+
 def test_trpo_step_stays_in_the_trust_region_and_improves_the_surrogate():
     torch.manual_seed(0)
     cfg = TRPOConfig(hidden_sizes=[16], max_kl=0.01)

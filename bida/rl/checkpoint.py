@@ -3,12 +3,15 @@
 ``checkpoints/last.pt`` holds tensors and plain Python values only (no pickled objects);
 ``checkpoints/meta.json`` says how to rebuild the networks. Each is written to a temporary file
 in the same folder, flushed to disk, then renamed over the old one, so a kill at any moment
-leaves the previous checkpoint intact.
+leaves the previous checkpoint intact. The payload carries a SHA-256 digest of its own values
+(``digest``), checked on every load: bytes changed inside a tensor are an error, not weights.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -17,6 +20,9 @@ import torch
 
 CHECKPOINT = "last.pt"
 META = "meta.json"
+DIGEST = "digest"
+
+log = logging.getLogger(__name__)
 
 
 class CheckpointError(RuntimeError):
@@ -32,10 +38,36 @@ def _atomic_write(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+def digest(value: Any) -> str:
+    """SHA-256 over `value`'s tensors (dtype, shape, bytes) and plain values, keys in order."""
+    h = hashlib.sha256()
+
+    def feed(v: Any) -> None:
+        if isinstance(v, torch.Tensor):
+            t = v.detach().cpu().contiguous()
+            h.update(f"T{t.dtype}{tuple(t.shape)}".encode())
+            h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        elif isinstance(v, dict):
+            for key in sorted(v, key=str):
+                h.update(f"K{key!r}".encode())
+                feed(v[key])
+        elif isinstance(v, list | tuple):
+            h.update(f"L{len(v)}".encode())
+            for item in v:
+                feed(item)
+        else:
+            h.update(f"V{v!r}".encode())
+
+    feed(value)
+    return h.hexdigest()
+
+
 def write_checkpoint(folder: Path, payload: dict[str, Any], meta: dict[str, Any]) -> None:
-    """Write `payload` (tensors, dicts, lists, numbers, strings) and `meta` (JSON) atomically."""
+    """Write `payload` (tensors, dicts, lists, numbers, strings) with its digest, and `meta`
+    (JSON), atomically."""
     folder.mkdir(parents=True, exist_ok=True)
-    _atomic_write(folder / CHECKPOINT, lambda f: torch.save(payload, f))
+    signed = {**payload, DIGEST: digest(payload)}
+    _atomic_write(folder / CHECKPOINT, lambda f: torch.save(signed, f))
     _atomic_write(folder / META, lambda f: f.write(json.dumps(meta, indent=2).encode()))
 
 
@@ -54,5 +86,12 @@ def read_checkpoint(folder: Path, device: str = "cpu") -> dict[str, Any]:
         ) from error
     if not isinstance(payload, dict) or "export" not in payload or "step" not in payload:
         raise CheckpointError(f"checkpoint {path} is not a bida checkpoint (missing fields)")
+    stored = payload.pop(DIGEST, None)
+    if stored is None:
+        log.warning("checkpoint %s has no digest (written before digests): not verified", path)
+    elif stored != digest(payload):
+        raise CheckpointError(
+            f"checkpoint {path} is corrupt: its values do not match the digest written with them"
+        )
     payload["meta"] = meta
     return payload
