@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from bida.config import hydra_main
 from bida.envs import make_env
+from bida.errors import require
 from bida.rl.algorithms import make_algorithm
 from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
 from bida.rl.networks import Network, NetworkSpec
@@ -84,6 +85,12 @@ def network_spec(env, cfg: DictConfig) -> NetworkSpec:
 
 def train(cfg: DictConfig, run_dir: Path) -> Progress:
     """Train ``cfg.algo`` on ``cfg.env`` into `run_dir`; returns where it stopped."""
+    require(
+        cfg.train.resume or not (run_dir / "checkpoints" / "last.pt").exists(),
+        "train.resume",
+        f"{run_dir} holds a training run: train.resume=true continues it, another "
+        "hydra.run.dir starts a new one (nothing was overwritten)",
+    )
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.train.torch_threads)

@@ -17,6 +17,7 @@ from torchrl.data import OneHot
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from bida.config import compose
+from bida.errors import ConfigError
 from bida.rl import load_agent
 from bida.rl.checkpoint import CheckpointError
 from bida.rl.configs import TRPOConfig
@@ -104,6 +105,22 @@ def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     assert after[: len(before)] == before
     steps = [int(r["step"]) for r in after]
     assert steps == sorted(steps) and steps[-1] == 200
+
+
+def test_training_into_a_finished_run_without_resume_is_refused(tmp_path):
+    train(compose(["algo=sac", *SMOKE]), tmp_path)
+    before = (
+        (tmp_path / "metrics.csv").read_bytes(),
+        (tmp_path / "checkpoints" / "last.pt").read_bytes(),
+    )
+    with pytest.raises(ConfigError) as error:
+        train(compose(["algo=sac", *SMOKE, "train.steps=200"]), tmp_path)
+    assert error.value.key == "train.resume"
+    after = (
+        (tmp_path / "metrics.csv").read_bytes(),
+        (tmp_path / "checkpoints" / "last.pt").read_bytes(),
+    )
+    assert after == before
 
 
 def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
