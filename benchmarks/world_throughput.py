@@ -31,7 +31,7 @@ WORLDS = {
 
 def highway_env_rate(scenario: str, vehicles: int, steps: int) -> float:
     actions = WORLDS[scenario][2]
-    env = gym.make(SCENARIOS[scenario], config={"vehicles_count": vehicles})
+    env = gym.make(SCENARIOS[scenario].gym_id, config={"vehicles_count": vehicles})
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     start = time.perf_counter()
