@@ -86,7 +86,7 @@ def main() -> None:
     parser.add_argument("--model", choices=[p.value for p in Prediction], default="cv")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    env_id, config_class = SCENARIOS[args.env].gym_id, SCENARIOS[args.env].config
+    env_id, config_class = SCENARIOS[args.env]
     vehicles = args.vehicles or config_class().vehicles_count
     params = config_class(vehicles_count=vehicles)
     peer, env = env_step(env_id, vehicles, args.reference_steps)
