@@ -146,24 +146,17 @@ def body_heading(point: dict[str, np.ndarray], length: float) -> np.ndarray:
 class PlanResult:
     """The chosen trajectory, or ``None`` when no candidate passed every check: neither a
     regular one nor a fallback (`tier`, one of :data:`TIERS`). `rejected` counts the regular
-    candidates failing each check; `time_to_collision` is the chosen fallback's (inf: none
-    within the horizon; the best fallback's when nothing is feasible)."""
+    candidates failing each check."""
 
     trajectory: Trajectory | None
     cost: float
     candidates: int
     rejected: dict[str, int] = field(default_factory=dict)
     tier: str = "regular"
-    time_to_collision: float = float("inf")
 
     @property
     def feasible(self) -> bool:
         return self.trajectory is not None
-
-    @property
-    def fallback(self) -> bool:
-        """No regular candidate passed."""
-        return self.tier != "regular"
 
 
 def _polynomial(coeffs: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -352,7 +345,6 @@ class LatticePlanner:
             len(regular),
             result.rejected,
             tier=fallback.tier,
-            time_to_collision=fallback.time_to_collision,
         )
 
     def _braking(self, s0: float, v0: float) -> tuple[np.ndarray, ...]:
@@ -405,9 +397,7 @@ class LatticePlanner:
         cost = self._cost(c, paths, clearance, scene)
         k = int(np.lexsort((cost, emergency, -np.where(ok, ttc, -1.0)))[0])
         if not ok[k] or np.isfinite(ttc[k]):
-            return PlanResult(
-                None, float("inf"), len(c), tier="none", time_to_collision=float(ttc[k])
-            )
+            return PlanResult(None, float("inf"), len(c), tier="none")
         tier = "emergency" if emergency[k] else "comfort"
         return PlanResult(paths.trajectory(k, scene.time), float(cost[k]), len(c), tier=tier)
 

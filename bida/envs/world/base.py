@@ -143,7 +143,10 @@ class World:
         """One decision in every scene; returns observation, reward, done flags and info.
         An action outside ``[0, n_actions)`` (e.g. a network trained on the other scenario) is
         a ValueError."""
-        if action.numel() and not (0 <= int(action.min()) and int(action.max()) < self.n_actions):
+        legal = ((action >= 0) & (action < self.n_actions)).all()
+        if action.device.type != "cpu":  # no host synchronisation: the device asserts
+            torch._assert_async(legal, f"actions must lie in [0, {self.n_actions})")
+        elif not legal:
             raise ValueError(
                 f"actions must lie in [0, {self.n_actions}), got {action.unique().tolist()}"
             )

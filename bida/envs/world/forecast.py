@@ -24,15 +24,12 @@ from bida.envs.world.reactive import Fields, HighwayReaction, IntersectionReacti
 
 
 class Motion(NamedTuple):
-    """Poses ``[C, M, K]`` of the road users at ``K`` times, beside `C` ego trajectories; their
-    sizes ``[M]`` and which of the ``M`` columns hold a road user."""
+    """Poses ``[C, M, K]`` of the road users at ``K`` times, beside `C` ego trajectories (their
+    sizes and which columns hold one: the forecast's `length`, `width`, `present`)."""
 
     x: Tensor
     y: Tensor
     heading: Tensor
-    length: Tensor
-    width: Tensor
-    present: Tensor
 
 
 def make_reaction(world: World) -> HighwayReaction | IntersectionReaction:
@@ -99,7 +96,7 @@ class Forecast:
             self.reaction.step(self.fixed, moving, ego(k), dt)
             poses.append(self._poses(moving))
         ux, uy, uh = (torch.stack(p, -1) for p in zip(*poses, strict=True))
-        return Motion(ux, uy, uh, self.length, self.width, self.present)
+        return Motion(ux, uy, uh)
 
     def _poses(self, moving: Fields) -> tuple[Tensor, Tensor, Tensor]:
         x, y, heading, _ = self.reaction.poses(self.fixed, moving)
