@@ -2,7 +2,9 @@
 planner + MPC.
 
 ``closed-loop --scenario highway --episodes 20`` prints success, collisions, task time and
-tracking error; ``plot [--out docs]`` writes the tracking figures of :mod:`bida.motion.plot`.
+tracking error, and why the MPC fell back; ``lane-change [--motion lattice.w_time=100]`` times
+one lane change on an empty highway through highway-env's controllers and through planner +
+MPC; ``plot [--out docs]`` writes the tracking figures of :mod:`bida.motion.plot`.
 The rule driver lives above the motion layer (``bida.baselines.rule.rule_episodes``), so
 only this entry point imports it.
 """
@@ -10,11 +12,16 @@ only this entry point imports it.
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 from pathlib import Path
+
+from omegaconf import OmegaConf
 
 from bida.baselines.rule import rule_episodes
 from bida.envs.core.registry import SCENARIOS
-from bida.motion.closed_loop import summarize
+from bida.envs.scenarios.highway import HighwayScenario
+from bida.motion.closed_loop import LowerLevel, summarize
+from bida.motion.config import load_motion_config
 from bida.motion.plot import write_tracking_figures
 
 
@@ -26,6 +33,31 @@ def closed_loop(args: argparse.Namespace) -> None:
         print(f"seed {trace.seed}: {trace.outcome}, task time {trace.task_time:.2f} s")
     for key, value in summarize(traces).items():
         print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
+    statuses = Counter(r.status for t in traces for r in t.steps if r.fallback)
+    standing = sum(r.speed < 0.1 for t in traces for r in t.steps if r.fallback)
+    print(f"mpc_fallback_statuses: {dict(statuses)} ({standing} with the ego standing)")
+
+
+def lane_change(args: argparse.Namespace) -> None:
+    """Seconds from a lane-change decision until the ego's lane index changes, on an empty
+    highway at 100 km/h, through highway-env's controllers and through planner + MPC."""
+    motion = load_motion_config(**OmegaConf.to_container(OmegaConf.from_dotlist(args.motion)))
+    for lower in (None, LowerLevel(motion)):
+        env = HighwayScenario(config={"vehicles_count": 0, "ego_speed_kmh": 100.0})
+        env.reset(seed=0)
+        if lower is not None:
+            lower.attach(env)
+        start = env.vehicle.lane_index[2]
+        index = env.action_type.actions_indexes
+        action = index["LANE_LEFT" if start > 0 else "LANE_RIGHT"]
+        period = 1.0 / env.params.policy_frequency
+        crossed = None
+        for k in range(10):
+            env.step(action if k == 0 else index["IDLE"])
+            if crossed is None and env.vehicle.lane_index[2] != start:
+                crossed = (k + 1) * period
+        name = "highway-env's controllers" if lower is None else "planner + MPC"
+        print(f"{name}: the lane index changes within {crossed} s of the decision")
 
 
 def plot(args: argparse.Namespace) -> None:
@@ -46,6 +78,11 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--vehicles", type=int, default=None, help="vehicles_count override")
     c.set_defaults(run=closed_loop)
+    lc = commands.add_parser("lane-change", help="one lane change's time, both lower levels")
+    lc.add_argument(
+        "--motion", nargs="*", default=[], help="motion overrides, e.g. lattice.w_time=100"
+    )
+    lc.set_defaults(run=lane_change)
     p = commands.add_parser("plot", help="tracking figures: a lane change and a left turn")
     p.add_argument("--out", type=Path, default=Path("docs"), help="directory of the PNGs")
     p.set_defaults(run=plot)

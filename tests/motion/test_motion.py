@@ -371,3 +371,14 @@ def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(predic
         assert tiers["comfort"] + tiers["emergency"] >= 1
     else:
         assert tiers["regular"] == 8
+
+
+def test_the_planned_lane_change_is_slower_than_highway_envs(capsys):
+    from bida.motion.__main__ import main
+
+    main(["lane-change"])
+    direct, planned = (
+        float(line.split("within ")[1].split(" s")[0])
+        for line in capsys.readouterr().out.splitlines()
+    )
+    assert direct < planned  # highway-env crosses the lane line sooner than a comfortable plan
