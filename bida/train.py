@@ -17,12 +17,14 @@ from pathlib import Path
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
+from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.envs import RewardSum, TransformedEnv
 from tqdm import tqdm
 
 from bida.config import hydra_main
 from bida.envs import make_env
+from bida.envs.world.env import WorldEnv
 from bida.errors import require
 from bida.rl.algorithms import make_algorithm
 from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
@@ -99,9 +101,10 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     action_spec = env.action_spec_unbatched
     algo = make_algorithm(cfg.algo, spec, action_spec)
     checkpoints = run_dir / "checkpoints"
-    progress = Progress()
+    progress, saved = Progress(), None
     if cfg.train.resume and (checkpoints / "last.pt").exists():
-        progress = restore(algo, checkpoints, cfg)
+        saved = read_checkpoint(checkpoints)
+        progress = restore(algo, saved, checkpoints, cfg)
     log = MetricsLog(
         run_dir / "metrics.csv",
         EPISODE_COLUMNS + algo.loss_keys,
@@ -119,6 +122,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
         init_random_frames=random_frames or None,
         auto_register_policy_transforms=False,
     )
+    if saved is not None:
+        resume_rollout(env, collector, saved)
     start, last_checkpoint = time.perf_counter() - progress.wall_time_s, progress.step
     bar = tqdm(
         total=cfg.train.steps,
@@ -153,23 +158,28 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
             log.append(row)
         bar.update(batch.numel())
         if progress.step - last_checkpoint >= cfg.train.checkpoint_every:
-            save(algo, checkpoints, cfg, spec, progress)
+            save(algo, checkpoints, cfg, spec, progress, rollout_state(env, collector))
             last_checkpoint = progress.step
-    save(algo, checkpoints, cfg, spec, progress)
+    save(algo, checkpoints, cfg, spec, progress, rollout_state(env, collector))
     bar.close()
     collector.shutdown()
     return progress
 
 
-def save(algo, folder: Path, cfg: DictConfig, spec: NetworkSpec, progress: Progress) -> None:
-    exported = algo.export()
+def save(
+    algo, folder: Path, cfg: DictConfig, spec: NetworkSpec, progress: Progress, rollout: dict
+) -> None:
+    rng = torch.get_rng_state()
+    with torch.random.fork_rng(devices=[]):  # building the exported modules draws: not the run's
+        exported = algo.export()
     payload = {
         "step": progress.step,
         "episodes": progress.episodes,
         "wall_time_s": progress.wall_time_s,
         "algo_state": algo.state_dict(),
         "export": {name: module.state_dict() for name, module in exported.items()},
-        "torch_rng": torch.get_rng_state(),
+        "torch_rng": rng,
+        "rollout": rollout,
     }
     meta = {
         "algo": cfg.algo.name,
@@ -182,16 +192,35 @@ def save(algo, folder: Path, cfg: DictConfig, spec: NetworkSpec, progress: Progr
     write_checkpoint(folder, payload, meta)
 
 
-def restore(algo, folder: Path, cfg: DictConfig) -> Progress:
-    ckpt = read_checkpoint(folder)
+def restore(algo, ckpt: dict, folder: Path, cfg: DictConfig) -> Progress:
+    """Load the updater's state (networks, optimisers, a replay buffer) from checkpoint `ckpt`."""
     if ckpt["meta"]["algo"] != cfg.algo.name or ckpt["meta"]["env"] != cfg.env.name:
         raise CheckpointError(
             f"checkpoint in {folder} is {ckpt['meta']['algo']} on {ckpt['meta']['env']}, "
             f"not {cfg.algo.name} on {cfg.env.name}"
         )
     algo.load_state_dict(ckpt["algo_state"])
-    torch.set_rng_state(ckpt["torch_rng"])
     return Progress(int(ckpt["step"]), int(ckpt["episodes"]), float(ckpt["wall_time_s"]))
+
+
+def rollout_state(env, collector: Collector) -> dict:
+    """Where collection stands: the batched world's scenes and generator, and the collector's
+    carrier (each scene's last observation and its episode's reward so far). Empty on
+    highway-env, whose scenes are not saved: a run resumed there starts new episodes."""
+    if not isinstance(env.base_env, WorldEnv):
+        return {}
+    return {"world": env.base_env.world.state_dict(), "carrier": collector._carrier.to_dict()}
+
+
+def resume_rollout(env, collector: Collector, ckpt: dict) -> None:
+    """Put the scenes, the carrier and the RNG back as :func:`save` found them, so that the run
+    goes on as if it had not stopped (the collector's reset at construction is undone)."""
+    rollout = ckpt.get("rollout") or {}
+    if rollout:
+        env.base_env.world.load_state_dict(rollout["world"])
+        carrier = TensorDict(rollout["carrier"], batch_size=env.batch_size, device=env.device)
+        collector._carrier.update(carrier)
+    torch.set_rng_state(ckpt["torch_rng"])
 
 
 def env_count(cfg: DictConfig) -> int:

@@ -107,6 +107,28 @@ def test_resume_continues_the_step_count_and_the_curve(tmp_path):
     assert steps == sorted(steps) and steps[-1] == 200
 
 
+@pytest.mark.parametrize("algo", ["sac", "ppo"])
+def test_a_stopped_and_resumed_run_equals_the_uninterrupted_one(algo, tmp_path):
+    """The replay buffer, the world's scenes, the collector's carrier and the RNG all come back:
+    every metric of every row is equal (the wall time aside). The stopped run saves at its end,
+    the uninterrupted one inside its loop at the same step."""
+    run = [f"algo={algo}", "train=smoke", "env.backend=torch", "train.num_envs=8"]
+    run += ["env.vehicles_count=6", "algo.frames_per_batch=48"]
+    if algo == "sac":
+        run.append("algo.random_frames=48")  # updates start before the stop
+    train(compose([*run, "train.steps=288"]), tmp_path / "whole")
+    train(compose([*run, "train.steps=144"]), tmp_path / "parts")
+    train(compose([*run, "train.steps=288", "train.resume=true"]), tmp_path / "parts")
+
+    def curve(name: str) -> list[dict]:
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows(tmp_path / name)]
+
+    whole, parts = curve("whole"), curve("parts")
+    assert [r["step"] for r in whole] == [r["step"] for r in parts] and len(whole) >= 4
+    assert int(whole[-1]["episodes"]) > 0
+    assert parts == whole
+
+
 def test_training_into_a_finished_run_without_resume_is_refused(tmp_path):
     train(compose(["algo=sac", *SMOKE]), tmp_path)
     before = (

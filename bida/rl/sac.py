@@ -80,15 +80,20 @@ class SAC:
         return {key: value / n for key, value in sums.items()}
 
     def state_dict(self) -> dict:
+        """Networks, optimisers and the replay buffer (its storage, tensors only): a resumed
+        run samples the transitions the uninterrupted one would."""
         return {
             "loss": self.loss.state_dict(),
             "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
+            "buffer": self.buffer.state_dict(),
         }
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
         for k, o in self.optimizers.items():
             o.load_state_dict(state["optimizers"][k])
+        if "buffer" in state:  # checkpoints before the buffer was saved resume with it empty
+            self.buffer.load_state_dict(state["buffer"])
 
     def export(self) -> dict[str, nn.Module]:
         """The policy and the soft value V(s) as plain modules (see :mod:`bida.rl.agent`)."""

@@ -78,6 +78,21 @@ class World:
         raise NotImplementedError
 
     # --- state -----------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The scenes and the generator that draws the next ones (tensors only, so it saves with
+        ``torch.save`` and loads with ``weights_only=True``): a resumed training run goes on
+        exactly where it stopped."""
+        return {"state": self.state.to_dict(), "generator": self.generator.get_state()}
+
+    def load_state_dict(self, saved: dict) -> None:
+        """Continue from :meth:`state_dict`'s scenes and generator."""
+        state = TensorDict(saved["state"], batch_size=[self.batch], device=self.device)
+        if set(state.keys(True, True)) != set(self.state.keys(True, True)):
+            raise ValueError("the saved scenes are of another world (their fields differ)")
+        self.state = state
+        self.generator.set_state(saved["generator"])
+        self.positions_changed()
+
     def _common_state(self, batch: int) -> dict[str, Tensor]:
         """Fields every world has, zeroed, for `batch` scenes."""
         n, f, dev = self.n, self.dtype, self.device
