@@ -11,6 +11,7 @@ line naming the key.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import sys
 from collections.abc import Callable, Sequence
@@ -180,6 +181,7 @@ register_schemas()
 
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
+    _reject_unknown_keys(cfg, "")
     for key in ("env", "algo", "reward", "eval", "record", "rule", "train", "search", "motion"):
         _check(cfg[key], key)
     require(
@@ -188,6 +190,23 @@ def validate(cfg: DictConfig) -> DictConfig:
         f"method={cfg.method} needs checkpoint=<training run dir>",
     )
     return cfg
+
+
+def _reject_unknown_keys(node: DictConfig, path: str) -> None:
+    """Keys a schema does not have (Hydra's ``+key=value`` adds them even to structured
+    configs) are errors, like unknown keys without the ``+``."""
+    schema = OmegaConf.get_type(node)
+    if not dataclasses.is_dataclass(schema):
+        return
+    fields = [f.name for f in dataclasses.fields(schema)]
+    for name, child in node.items_ex(resolve=False):
+        key = f"{path}.{name}" if path else str(name)
+        if name not in fields:
+            close = difflib.get_close_matches(str(name), fields, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ConfigError(key, f"no such key in {schema.__name__}{hint}")
+        if isinstance(child, DictConfig):
+            _reject_unknown_keys(child, key)
 
 
 def _check(node: DictConfig, key: str) -> None:

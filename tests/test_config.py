@@ -57,6 +57,10 @@ def test_compose_matches_the_cli_defaults():
         (["method=mcts", "search.simulations=1000000000"], "search.simulations"),
         (["motion.prediction=oracle"], "motion.prediction"),
         (["motion.lattice.fallback_decels=[1.0]"], "motion.lattice.fallback_decels"),
+        (["+eval.episode=2"], "eval.episode"),
+        (["+foo=1"], "foo"),
+        (["algo=ppo", "+algo.epoch=3"], "algo.epoch"),
+        (["+motion.lattice.speed=1"], "motion.lattice.speed"),
     ],
 )
 def test_bad_values_name_their_key(overrides, key):
@@ -73,6 +77,7 @@ def test_bad_values_name_their_key(overrides, key):
         (["env.lanes=abc"], "env.lanes"),
         (["algo=nope"], "algo"),
         (["-m", "seed=0,1", "env.vehicles_count=1,-3"], "env.vehicles_count"),
+        (["+eval.episode=2"], "eval.episode"),
     ],
 )
 def test_cli_fails_at_start_with_one_line(args, key, tmp_path):
