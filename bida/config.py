@@ -13,16 +13,19 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum, auto
+from pathlib import Path
 from typing import Any
 
 import hydra
 from hydra._internal.utils import get_args_parser
 from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf import MISSING, DictConfig, OmegaConf
@@ -321,6 +324,24 @@ def hydra_main(config_name: str = "config") -> Callable:
         return entry
 
     return decorate
+
+
+def record_run_config(cfg: DictConfig, run_dir: Path) -> None:
+    """``.hydra/config.yaml``, ``overrides.yaml`` and ``hydra.yaml``, as Hydra writes them, but
+    only once the task has accepted `run_dir` (Hydra's own writing is off: a run refused for
+    the dir it was pointed at must not rewrite the record of the run that owns it)."""
+    folder = run_dir / ".hydra"
+    folder.mkdir(parents=True, exist_ok=True)
+    hydra_cfg = HydraConfig.get()
+    records = {
+        "config.yaml": cfg,
+        "overrides.yaml": OmegaConf.create(list(hydra_cfg.overrides.task)),
+        "hydra.yaml": OmegaConf.create({"hydra": OmegaConf.to_container(hydra_cfg)}),
+    }
+    for name, node in records.items():
+        tmp = folder / f".{name}.{os.getpid()}.tmp"
+        OmegaConf.save(node, tmp)
+        os.replace(tmp, folder / name)
 
 
 def _exit_with(error: ConfigError) -> None:

@@ -10,11 +10,7 @@ directory, and prints the summary.
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import json
 import math
-import os
 import time
 import traceback
 from collections.abc import Callable
@@ -28,13 +24,14 @@ from omegaconf import DictConfig, OmegaConf
 from torch import Tensor
 from tqdm import tqdm
 
-from bida.config import hydra_main
+from bida.config import hydra_main, record_run_config
 from bida.deciders import make_batched_decider, make_decider
 from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario, scenario_params
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
+from bida.results_dir import ResultsDir, open_results_dir
 from bida.search import SearchResult
 
 
@@ -294,34 +291,38 @@ def _mean(values: list[float]) -> float | None:
     return sum(finite) / len(finite) if finite else None
 
 
-def write_results(out_dir: Path, results: list[EpisodeResult]) -> list[dict]:
-    """``episodes.csv`` and ``results.json``, each written to a temporary file then renamed."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fields = [f.name for f in dataclasses.fields(EpisodeResult)]
-    tmp = out_dir / "episodes.csv.tmp"
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(dataclasses.asdict(r) for r in results)
-    os.replace(tmp, out_dir / "episodes.csv")
-    summaries = summarize(results)
-    tmp = out_dir / "results.json.tmp"
-    tmp.write_text(json.dumps(summaries, indent=2))
-    os.replace(tmp, out_dir / "results.json")
-    return summaries
+def row_key(row: EpisodeResult) -> tuple:
+    """What identifies a row in a run dir (its order there, too)."""
+    return (row.scenario, row.vehicles_count, row.method, row.seed)
 
 
 def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
-    """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results."""
-    if cfg.env.backend == "torch":
-        return write_results(out_dir, run_batched_episodes(cfg))
+    """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results
+    beside those of other methods, densities and seeds already in `out_dir`
+    (:mod:`bida.results_dir`)."""
+    with open_results_dir(out_dir, cfg, EpisodeResult, row_key) as store:
+        if HydraConfig.initialized():
+            record_run_config(cfg, out_dir)
+        seeds = range(cfg.eval.seed, cfg.eval.seed + cfg.eval.episodes)
+        keys = {(cfg.env.name, cfg.env.vehicles_count, cfg.method, seed) for seed in seeds}
+        claimed = store.claim(keys)
+        if cfg.env.backend == "torch":
+            return store.write(run_batched_episodes(cfg), summarize)
+        done = {k[-1]: r for k, r in claimed.items() if r.outcome != "error"}
+        return run_scenario_episodes(cfg, out_dir, done if cfg.eval.resume else {}, store)
+
+
+def run_scenario_episodes(
+    cfg: DictConfig, out_dir: Path, done: dict[int, EpisodeResult], store: ResultsDir
+) -> list[dict]:
+    """The episodes on highway-env, one after another, each written when it ends (a killed
+    run keeps them); those in `done` (by seed, from a killed run) are kept, not run again."""
     decide = make_decider(cfg)
     env = make_scenario(cfg)
     direct = cfg.method == "rule" and cfg.rule.direct  # highway-env's IDM drives the ego itself
     lower = (
         LowerLevel(OmegaConf.to_object(cfg.motion)) if cfg.eval.closed_loop and not direct else None
     )
-    done = finished_episodes(out_dir, cfg) if cfg.eval.resume else {}
     results = []
     label = f"{cfg.env.name} {cfg.env.vehicles_count} {cfg.method}"
     for i in tqdm(range(cfg.eval.episodes), desc=label, disable=not cfg.eval.progress):
@@ -334,31 +335,9 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
             name = f"{cfg.env.name}_{cfg.env.vehicles_count}_{cfg.method}_seed{seed}.rrd"
             record = out_dir / "recordings" / name
         results.append(run_episode(env, decide, seed, cfg.method, cfg.env.name, lower, record))
-        write_results(out_dir, results)  # after every episode: a killed run leaves its results
+        store.write(results, summarize)
     env.close()
-    return write_results(out_dir, results)
-
-
-def finished_episodes(out_dir: Path, cfg: DictConfig) -> dict[int, EpisodeResult]:
-    """Episodes of this method, scenario and density that a previous (killed) run in `out_dir`
-    finished without error, by seed: a resumed run keeps them instead of running them again."""
-    path = out_dir / "episodes.csv"
-    if not path.exists():
-        return {}
-    kinds = {f.name: f.type for f in dataclasses.fields(EpisodeResult)}
-    cast = {"int": int, "float": float, "str": str}
-    rows = {}
-    with path.open(newline="") as f:
-        for raw in csv.DictReader(f):
-            row = EpisodeResult(**{k: cast[kinds[k]](v) for k, v in raw.items()})
-            same = (row.method, row.scenario, row.vehicles_count) == (
-                cfg.method,
-                cfg.env.name,
-                cfg.env.vehicles_count,
-            )
-            if same and row.outcome != "error":
-                rows[row.seed] = row
-    return rows
+    return store.write(results, summarize)
 
 
 def format_summary(summary: dict) -> str:

@@ -22,7 +22,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import RewardSum, TransformedEnv
 from tqdm import tqdm
 
-from bida.config import hydra_main
+from bida.config import hydra_main, record_run_config
 from bida.envs import make_env
 from bida.envs.world.env import WorldEnv
 from bida.errors import require
@@ -94,6 +94,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
         "hydra.run.dir starts a new one (nothing was overwritten)",
     )
     run_dir.mkdir(parents=True, exist_ok=True)
+    if HydraConfig.initialized():
+        record_run_config(cfg, run_dir)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.train.torch_threads)
     env = TransformedEnv(make_env(cfg, num_envs=env_count(cfg), seed=cfg.seed), RewardSum())

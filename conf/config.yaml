@@ -12,6 +12,7 @@ defaults:
   - _self_
 
 hydra:
+  output_subdir: null  # the task writes .hydra/ itself once it accepts the run dir
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

@@ -115,7 +115,8 @@ def test_a_stopped_and_resumed_run_equals_the_uninterrupted_one(algo, tmp_path):
     run = [f"algo={algo}", "train=smoke", "env.backend=torch", "train.num_envs=8"]
     run += ["env.vehicles_count=6", "algo.frames_per_batch=48"]
     if algo == "sac":
-        run.append("algo.random_frames=48")  # updates start before the stop
+        # updates start before the stop, and the buffer has wrapped round by then
+        run += ["algo.random_frames=48", "algo.buffer_size=100", "algo.batch_size=32"]
     train(compose([*run, "train.steps=288"]), tmp_path / "whole")
     train(compose([*run, "train.steps=144"]), tmp_path / "parts")
     train(compose([*run, "train.steps=288", "train.resume=true"]), tmp_path / "parts")

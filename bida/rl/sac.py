@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from tensordict import TensorDictBase
 from torch import nn
@@ -85,7 +87,7 @@ class SAC:
         return {
             "loss": self.loss.state_dict(),
             "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
-            "buffer": self.buffer.state_dict(),
+            "buffer": _filled_part(self.buffer.state_dict()),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -93,7 +95,7 @@ class SAC:
         for k, o in self.optimizers.items():
             o.load_state_dict(state["optimizers"][k])
         if "buffer" in state:  # checkpoints before the buffer was saved resume with it empty
-            self.buffer.load_state_dict(state["buffer"])
+            self.buffer.load_state_dict(_full_size(state["buffer"], self.cfg.buffer_size))
 
     def export(self) -> dict[str, nn.Module]:
         """The policy and the soft value V(s) as plain modules (see :mod:`bida.rl.agent`)."""
@@ -107,3 +109,29 @@ class SAC:
             net.load_state_dict(params.detach().to_dict())
         value.log_alpha.copy_(self.loss.log_alpha.detach())
         return {"policy": policy, "value": value}
+
+
+def _filled_part(buffer_state: dict) -> dict:
+    """A replay buffer's ``state_dict`` with its storage cut to the rows it holds (the rest is
+    unwritten memory, up to ``buffer_size`` rows of it)."""
+    storage = buffer_state["_storage"]
+    if not storage.get("initialized"):
+        return buffer_state
+    rows = storage["_len"]
+    cut = copy.copy(storage["_storage"])  # an OrderedDict whose _metadata holds the shapes
+    for key, tensor in cut.items():
+        cut[key] = tensor[:rows].clone()
+    return {**buffer_state, "_storage": {**storage, "_storage": cut}}
+
+
+def _full_size(buffer_state: dict, capacity: int) -> dict:
+    """Undo :func:`_filled_part`: the storage back at `capacity` rows, the filled ones first."""
+    storage = buffer_state["_storage"]
+    if not storage.get("initialized"):
+        return buffer_state
+    full = copy.copy(storage["_storage"])
+    for key, tensor in full.items():
+        full[key] = torch.cat(
+            [tensor, tensor.new_zeros((capacity - len(tensor), *tensor.shape[1:]))]
+        )
+    return {**buffer_state, "_storage": {**storage, "_storage": full}}
