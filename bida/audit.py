@@ -23,6 +23,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from bida.cli import Parser, count, one_line_errors
 from bida.envs.core.config import build_config
 from bida.envs.core.registry import SCENARIOS, make_world, scenario_spec
 from bida.rl import load_agent
@@ -99,14 +100,15 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     return {**counts, "mean_search_ms": 1e3 * seconds / counts["scenes"]}
 
 
+@one_line_errors
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m bida.audit", description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", choices=sorted(SCENARIOS), default="highway")
     parser.add_argument("--checkpoint", required=True)
     parser.add_argument("--vehicles", type=int, help="default: the scenario's")
-    parser.add_argument("--scenes", type=int, default=50)
+    parser.add_argument("--scenes", type=count(1), default=50)
     parser.add_argument("--seed", type=int, default=5000, help="development seeds: keep apart")
-    parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--batch", type=count(1), default=32)
     parser.add_argument("--horizon", type=float, default=3.0, help="[s]")
     parser.add_argument("--model", choices=[p.value for p in Prediction], default="cv")
     parser.add_argument("--root", choices=[r.value for r in RootRule], default="gumbel")

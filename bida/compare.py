@@ -13,13 +13,13 @@ sign test on them, McNemar's) and the paired mean difference of invasive actions
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from bida.cli import Parser, one_line_errors
 from bida.report import read_episodes
 from bida.stats import bootstrap_mean, wilson_count
 
@@ -96,8 +96,9 @@ def paired(runs: dict[str, dict[int, dict]], a: str, b: str) -> list[str]:
     ]
 
 
+@one_line_errors
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m bida.compare", description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", type=Path, nargs="+")
     parser.add_argument("--root", type=Path, help="labels are run dirs relative to this")
     parser.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"))

@@ -32,9 +32,10 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from bida.baselines.rule import RuleConfig
+from bida.cli import fail
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
-from bida.errors import ConfigError, require
+from bida.errors import ConfigError, InputError, require
 from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR
 from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
@@ -111,6 +112,7 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
+        require(self.seed >= 0, "seed", f"must be >= 0 (gymnasium's seeds are), got {self.seed}")
 
 
 @dataclass
@@ -187,6 +189,12 @@ def validate(cfg: DictConfig) -> DictConfig:
     _reject_unknown_keys(cfg, "")
     for key in ("env", "algo", "reward", "eval", "record", "rule", "train", "search", "motion"):
         _check(cfg[key], key)
+    require(cfg.seed >= 0, "seed", f"must be >= 0, got {cfg.seed}")
+    require(
+        not cfg.record.enabled or cfg.env.backend == Backend.highway_env,
+        "record.enabled",
+        "recordings are of highway-env episodes: add env.backend=highway_env",
+    )
     require(
         cfg.method not in NEEDS_CHECKPOINT or bool(cfg.checkpoint),
         "checkpoint",
@@ -288,13 +296,29 @@ def _override_sets(args: Sequence[str]) -> list[list[str]]:
 
 def check_cli(args: Sequence[str], config_name: str = "config") -> None:
     """Compose the CLI's overrides (every swept value too) before Hydra starts a run."""
-    overrides = get_args_parser().parse_args(list(args)).overrides  # Hydra's own CLI parsing
+    parser = get_args_parser()  # Hydra's own CLI parsing, its errors one line
+    parser.error = lambda message: fail(f"{parser.prog}: {message}")  # type: ignore[method-assign]
+    overrides = parser.parse_args(list(args)).overrides
     try:
         sets = _override_sets(overrides)
     except HydraException as error:
         raise one_line_error(error) from None
     for override_set in sets:
         compose(override_set, config_name)
+    for line in overrides:
+        key, _, value = line.partition("=")
+        if key.lstrip("+~") in ("hydra.run.dir", "hydra.sweep.dir"):
+            _check_run_dir(key.lstrip("+~"), value)
+
+
+def _check_run_dir(key: str, value: str) -> None:
+    """A run dir given on the command line must be a directory or not exist yet."""
+    require(bool(value.strip()), key, "is empty (it would write into the current directory)")
+    path = Path(value)
+    for parent in (path, *path.parents):
+        if parent.exists():
+            require(parent.is_dir(), key, f"{parent} is a file, not a directory")
+            break
 
 
 def hydra_main(config_name: str = "config") -> Callable:
@@ -305,8 +329,8 @@ def hydra_main(config_name: str = "config") -> Callable:
         def run_task(cfg: DictConfig) -> Any:
             try:
                 return task(validate(cfg))
-            except ConfigError as error:  # at start, or an input the task found unfit
-                _exit_with(error)
+            except InputError as error:  # at start, or an input the task found unfit
+                fail(str(error))
 
         hydra_entry = hydra.main(
             config_path=str(CONF_DIR), config_name=config_name, version_base="1.3"
@@ -317,7 +341,7 @@ def hydra_main(config_name: str = "config") -> Callable:
             try:
                 check_cli(sys.argv[1:], config_name)
             except ConfigError as error:
-                _exit_with(error)
+                fail(str(error))
             GlobalHydra.instance().clear()
             return hydra_entry()
 
@@ -342,8 +366,3 @@ def record_run_config(cfg: DictConfig, run_dir: Path) -> None:
         tmp = folder / f".{name}.{os.getpid()}.tmp"
         OmegaConf.save(node, tmp)
         os.replace(tmp, folder / name)
-
-
-def _exit_with(error: ConfigError) -> None:
-    print(f"error: {error}", file=sys.stderr)
-    raise SystemExit(2)

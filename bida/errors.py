@@ -1,4 +1,4 @@
-"""The one error type for bad configuration, shared by every layer."""
+"""The error types for bad input, shared by every layer."""
 
 from __future__ import annotations
 
@@ -8,7 +8,12 @@ from typing import TypeVar
 E = TypeVar("E", bound=Enum)
 
 
-class ConfigError(ValueError):
+class InputError(ValueError):
+    """Input a user gave is unusable (a config value, a checkpoint, a results file, an
+    argument): every command line ends it with one line, ``error: <message>``, and exit 2."""
+
+
+class ConfigError(InputError):
     """A configuration value is wrong; `key` is its dotted path (e.g. ``env.vehicles_count``)."""
 
     def __init__(self, key: str, message: str) -> None:

@@ -12,7 +12,6 @@ partner and phase (``bida.envs.core.collision``; also printed). ``--training <di
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -23,8 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from bida.cli import Parser, one_line_errors
 from bida.envs.core.invasive import CATEGORIES as INVASIVE_CATEGORIES
 from bida.envs.core.invasive import KEYS as INVASIVE_KEYS
+from bida.errors import InputError
 from bida.stats import bootstrap_mean, wilson_count
 
 METHODS = {"bida": "BIDA", "mcts": "MCTS", "sac": "SAC", "rule": "MOBIL/IDM"}
@@ -100,9 +101,34 @@ class Cell:
         return self.episodes - self.errors
 
 
+NEEDED_COLUMNS = ("scenario", "vehicles_count", "method", "outcome", "invasive_actions")
+"""The ``episodes.csv`` columns every report needs (later columns may be absent in old runs)."""
+
+
 def read_episodes(path: Path) -> list[dict]:
-    with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+    """The rows of an ``episodes.csv``; an :class:`InputError` naming it if it is not one."""
+    try:
+        with path.open(newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise InputError(f"{path}: not a readable episodes file ({error})") from None
+    for number, row in enumerate(rows, start=2):
+        missing = [c for c in NEEDED_COLUMNS if row.get(c) in (None, "")]
+        if missing:
+            raise InputError(f"{path}: line {number} lacks {', '.join(missing)}")
+    return rows
+
+
+def read_summaries(path: Path) -> list[dict]:
+    """The summaries of a ``results.json``; an :class:`InputError` naming it if unreadable."""
+    needed = ("scenario", "vehicles_count", "method", "episodes", "errors", "collisions")
+    try:
+        summaries = json.loads(path.read_text())
+        if not all(isinstance(s, dict) and all(k in s for k in needed) for s in summaries):
+            raise ValueError(f"each summary needs {', '.join(needed)}")
+    except (ValueError, UnicodeDecodeError, TypeError) as error:
+        raise InputError(f"{path}: not a readable results file ({error})") from None
+    return summaries
 
 
 def pool(root: Path) -> dict[Key, Cell]:
@@ -137,7 +163,7 @@ def pool(root: Path) -> dict[Key, Cell]:
     for path in sorted(root.rglob("results.json")):
         if path.parent in runs:
             continue
-        for s in json.loads(path.read_text()):
+        for s in read_summaries(path):
             cell = cells.setdefault((s["scenario"], int(s["vehicles_count"]), s["method"]), Cell())
             cell.episodes += s["episodes"]
             cell.errors += s["errors"]
@@ -343,10 +369,9 @@ def render(cells: dict[Key, Cell], paper: bool, curves: Path | None = None) -> s
     return "\n".join(lines)
 
 
+@one_line_errors
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
-        prog="python -m bida.report", description=__doc__.splitlines()[0]
-    )
+    parser = Parser(prog="python -m bida.report", description=__doc__.splitlines()[0])
     parser.add_argument("dir", type=Path, help="a (multi)run directory of bida.evaluate")
     parser.add_argument(
         "--paper-figures", action="store_true", help="the paper's figure beside each cell"

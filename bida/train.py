@@ -201,6 +201,12 @@ def restore(algo, ckpt: dict, folder: Path, cfg: DictConfig) -> Progress:
             f"checkpoint in {folder} is {ckpt['meta']['algo']} on {ckpt['meta']['env']}, "
             f"not {cfg.algo.name} on {cfg.env.name}"
         )
+    require(
+        int(ckpt["meta"]["seed"]) == int(cfg.seed),
+        "seed",
+        f"the run in {folder.parent} was trained with seed={ckpt['meta']['seed']}; resume it "
+        f"with that seed, or train seed={cfg.seed} into another hydra.run.dir",
+    )
     algo.load_state_dict(ckpt["algo_state"])
     return Progress(int(ckpt["step"]), int(ckpt["episodes"]), float(ckpt["wall_time_s"]))
 

@@ -18,7 +18,7 @@ from bida.envs.core.config import ScenarioConfig, build_config
 from bida.envs.core.info import INFO_KEYS
 from bida.envs.core.registry import register_gym_ids, scenario_spec
 from bida.envs.world.env import WorldEnv
-from bida.errors import ConfigError
+from bida.errors import ConfigError, require
 
 HYDRA_ONLY_KEYS = ("name", "backend")
 
@@ -72,6 +72,7 @@ def make_env(
     """The TorchRL env of a composed config (``bida.config.compose``): ``cfg.env`` picks the
     scenario, ``cfg.reward`` its weights. With ``env.backend=highway_env``, ``num_envs > 1`` runs
     them in ``ParallelEnv`` workers; with ``env.backend=torch`` it is the world's batch size."""
+    require(num_envs >= 1, "num_envs", f"must be >= 1, got {num_envs}")
     spec = scenario_spec(cfg.env.name)
     backend = cfg.env.get("backend", "highway_env")
     if backend == "torch":

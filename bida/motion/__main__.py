@@ -18,6 +18,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from bida.baselines.rule import rule_episodes
+from bida.cli import Parser, count, one_line_errors
 from bida.envs.core.registry import SCENARIOS
 from bida.envs.scenarios.highway import HighwayScenario
 from bida.motion.closed_loop import LowerLevel, summarize
@@ -68,13 +69,14 @@ def plot(args: argparse.Namespace) -> None:
         print(path)
 
 
+@one_line_errors
 def main(argv: list[str] | None = None) -> None:
     """Parse the sub-command and run it."""
-    parser = argparse.ArgumentParser(prog="python -m bida.motion")
+    parser = Parser(prog="python -m bida.motion")
     commands = parser.add_subparsers(dest="command", required=True)
     c = commands.add_parser("closed-loop", help="rule-driver episodes, outcomes, tracking error")
     c.add_argument("--scenario", choices=sorted(SCENARIOS), default="highway")
-    c.add_argument("--episodes", type=int, default=20)
+    c.add_argument("--episodes", type=count(1), default=20)
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--vehicles", type=int, default=None, help="vehicles_count override")
     c.set_defaults(run=closed_loop)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from bida.baselines.rule import RuleDriver
+from bida.cli import Parser, count, one_line_errors
 from bida.config import compose
 from bida.envs.make import make_scenario
 from bida.plot.curves import plot_curves
@@ -29,6 +30,7 @@ def scene(args: argparse.Namespace) -> None:
 def curves(args: argparse.Namespace) -> None:
     root = Path(args.run_dir)
     png = Path(args.out) if args.out else root / "curves.png"
+    png.parent.mkdir(parents=True, exist_ok=True)
     rows = plot_curves(root, png, png.with_suffix(".csv"), bins=args.bins)
     groups = sorted({(r["scenario"], r["algo"], r["seeds"]) for r in rows})
     for scenario, algo, seeds in groups:
@@ -36,8 +38,9 @@ def curves(args: argparse.Namespace) -> None:
     print(f"wrote {png} and {png.with_suffix('.csv')}")
 
 
+@one_line_errors
 def main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m bida.plot")
+    parser = Parser(prog="python -m bida.plot")
     commands = parser.add_subparsers(dest="command", required=True)
     p = commands.add_parser("scene", help="draw one scene of a scenario (after a few rule steps)")
     p.add_argument("--out", required=True)
@@ -48,7 +51,7 @@ def main() -> None:
     c = commands.add_parser("curves", help="Fig. 3: reward curves of a (multi)run directory")
     c.add_argument("run_dir")
     c.add_argument("--out", help="PNG path (default: <run_dir>/curves.png); the CSV goes beside it")
-    c.add_argument("--bins", type=int, default=50)
+    c.add_argument("--bins", type=count(1), default=50)
     c.set_defaults(run=curves)
     args = parser.parse_args()
     args.run(args)

@@ -19,6 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
+from bida.errors import InputError  # noqa: E402
+
 
 def read_runs(root: Path) -> dict[tuple[str, str], list[np.ndarray]]:
     """(scenario, algorithm) -> one ``[n, 2]`` array (step, episode_reward) per seed."""
@@ -99,7 +101,7 @@ def plot_curves(root: Path, out_png: Path, out_csv: Path, bins: int = 50) -> lis
     """Draw Fig. 3 (one panel per scenario) and write the CSV it is drawn from."""
     rows = reward_curves(root, bins)
     if not rows:
-        raise FileNotFoundError(f"no training runs (metrics.csv + .hydra/config.yaml) under {root}")
+        raise InputError(f"no training runs (metrics.csv + .hydra/config.yaml) under {root}")
     with out_csv.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

@@ -18,14 +18,18 @@ from typing import Any
 
 import torch
 
+from bida.errors import InputError
+
 CHECKPOINT = "last.pt"
 META = "meta.json"
 DIGEST = "digest"
+META_KEYS = ("algo", "env", "seed", "step", "obs_shape", "n_actions", "hidden_sizes", "value_kind")
+"""What every ``meta.json`` says (the run and how to rebuild its networks)."""
 
 log = logging.getLogger(__name__)
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(InputError):
     """A checkpoint is missing, truncated or not one of ours."""
 
 
@@ -86,6 +90,9 @@ def read_checkpoint(folder: Path, device: str = "cpu") -> dict[str, Any]:
         ) from error
     if not isinstance(payload, dict) or "export" not in payload or "step" not in payload:
         raise CheckpointError(f"checkpoint {path} is not a bida checkpoint (missing fields)")
+    missing = [k for k in META_KEYS if not isinstance(meta, dict) or k not in meta]
+    if missing:
+        raise CheckpointError(f"{folder / META} lacks {', '.join(missing)}: not a bida checkpoint")
     stored = payload.pop(DIGEST, None)
     if stored is None:
         log.warning("checkpoint %s has no digest (written before digests): not verified", path)

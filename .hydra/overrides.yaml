@@ -1,0 +1,3 @@
+- eval.episodes=1
+- eval.progress=false
+- method=rule
