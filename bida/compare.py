@@ -23,6 +23,9 @@ from bida.cli import Parser, one_line_errors
 from bida.report import read_episodes
 from bida.stats import bootstrap_mean, wilson_count
 
+COMPARED_COLUMNS = ("seed", "outcome", "task_time", "invasive_actions")
+"""The ``episodes.csv`` columns a comparison reads (``mean_tree_nodes`` where present)."""
+
 
 def load_runs(dirs: list[Path], root: Path | None) -> dict[str, dict[int, dict]]:
     """Each run's episodes by seed, labelled by its directory relative to `root`."""
@@ -34,7 +37,8 @@ def load_runs(dirs: list[Path], root: Path | None) -> dict[str, dict[int, dict]]
         path = d / "episodes.csv"
         if path.exists():
             label = str(d.resolve().relative_to(base))
-            runs[label] = {int(row["seed"]): row for row in read_episodes(path)}
+            rows = read_episodes(path, COMPARED_COLUMNS)
+            runs[label] = {int(row["seed"]): row for row in rows}
     return runs
 
 
@@ -61,7 +65,7 @@ def table(runs: dict[str, dict[int, dict]]) -> list[str]:
     for label, by_seed in runs.items():
         rows = list(by_seed.values())
         times = [float(r["task_time"]) for r in rows if r["outcome"] == "success"]
-        nodes = [float(r["mean_tree_nodes"] or "nan") for r in rows]
+        nodes = [float(r.get("mean_tree_nodes") or "nan") for r in rows]
         invasive = [float(r["invasive_actions"]) for r in rows]
         lines.append(
             f"| {label} | {len(rows)} | {_count(rows, 'success')} | {_count(rows, 'collision')} "

@@ -29,6 +29,8 @@ from bida.deciders import make_batched_decider, make_decider
 from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario, scenario_params
+from bida.errors import InputError
+from bida.memory import require_memory, row_bytes
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
 from bida.results_dir import ResultsDir, open_results_dir
@@ -104,6 +106,8 @@ def run_episode(
             row.decisions += 1
             speed_sum += float(info["speed"])
             done = terminated or truncated
+    except InputError:  # the input is unfit for every episode: the run stops, with one line
+        raise
     except Exception as error:  # noqa: BLE001 - an episode's failure is data, the sweep goes on
         traceback.print_exc()
         row.error = f"{type(error).__name__}: {error}"
@@ -187,6 +191,8 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     scene has ended once; a failure ends the still-running episodes as errors."""
     params = scenario_params(cfg)
     n = cfg.eval.episodes
+    scene = row_bytes(make_world(params, 1).state)
+    require_memory("eval.episodes", n * scene, f"a batched world of {n} scenes")
     world = make_world(params, n, seed=cfg.eval.seed)
     decide = make_batched_decider(cfg, world)
     rows = [
@@ -222,6 +228,8 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
                 trees.finish(rows[i], i)
             running &= ~ended
             bar.update(int(ended.sum()))
+    except InputError:
+        raise
     except Exception as error:  # noqa: BLE001 - recorded: the sweep goes on
         traceback.print_exc()
         for i in running.nonzero().flatten().tolist():

@@ -105,15 +105,16 @@ NEEDED_COLUMNS = ("scenario", "vehicles_count", "method", "outcome", "invasive_a
 """The ``episodes.csv`` columns every report needs (later columns may be absent in old runs)."""
 
 
-def read_episodes(path: Path) -> list[dict]:
-    """The rows of an ``episodes.csv``; an :class:`InputError` naming it if it is not one."""
+def read_episodes(path: Path, needed: tuple[str, ...] = NEEDED_COLUMNS) -> list[dict]:
+    """The rows of an ``episodes.csv``; an :class:`InputError` naming it if it is not one (or
+    a row lacks one of the `needed` columns)."""
     try:
         with path.open(newline="") as f:
             rows = list(csv.DictReader(f))
     except (UnicodeDecodeError, csv.Error) as error:
         raise InputError(f"{path}: not a readable episodes file ({error})") from None
     for number, row in enumerate(rows, start=2):
-        missing = [c for c in NEEDED_COLUMNS if row.get(c) in (None, "")]
+        missing = [c for c in needed if row.get(c) in (None, "")]
         if missing:
             raise InputError(f"{path}: line {number} lacks {', '.join(missing)}")
     return rows

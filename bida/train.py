@@ -26,6 +26,7 @@ from bida.config import hydra_main, record_run_config
 from bida.envs import make_env
 from bida.envs.world.env import WorldEnv
 from bida.errors import require
+from bida.memory import require_memory, row_bytes
 from bida.rl.algorithms import make_algorithm
 from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
 from bida.rl.networks import Network, NetworkSpec
@@ -98,6 +99,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
         record_run_config(cfg, run_dir)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.train.torch_threads)
+    check_memory(cfg)
     env = TransformedEnv(make_env(cfg, num_envs=env_count(cfg), seed=cfg.seed), RewardSum())
     spec = network_spec(env, cfg)
     action_spec = env.action_spec_unbatched
@@ -229,6 +231,20 @@ def resume_rollout(env, collector: Collector, ckpt: dict) -> None:
         carrier = TensorDict(rollout["carrier"], batch_size=env.batch_size, device=env.device)
         collector._carrier.update(carrier)
     torch.set_rng_state(ckpt["torch_rng"])
+
+
+def check_memory(cfg: DictConfig) -> None:
+    """The batched world and the replay buffer fit, before either is allocated."""
+    probe = TransformedEnv(make_env(cfg, num_envs=1), RewardSum())
+    step = row_bytes(probe.fake_tensordict())  # one transition, its next observation included
+    probe.close()
+    if cfg.env.backend == "torch":
+        key = "train.num_envs" if cfg.train.num_envs is not None else "train.world_batch"
+        scene = row_bytes(probe.base_env.world.state)
+        require_memory(key, env_count(cfg) * scene, f"a batched world of {env_count(cfg)} scenes")
+    if "buffer_size" in cfg.algo:
+        size = int(cfg.algo.buffer_size)
+        require_memory("algo.buffer_size", size * step, f"a replay buffer of {size} transitions")
 
 
 def env_count(cfg: DictConfig) -> int:

@@ -71,6 +71,16 @@ CASES = [
     ("evaluate", ["hydra.run.dir="], "hydra.run.dir"),
     ("evaluate", ["hydra.run.dir={file}"], "is a file"),
     ("evaluate", ["hydra.run.dir={file}/below"], "is a file"),
+    (
+        "evaluate",
+        ["env.backend=torch", "method=random", "eval.episodes=2000000000"],
+        "eval.episodes",
+    ),
+    (
+        "evaluate",
+        ["env.backend=torch", "method=mcts", "eval.episodes=100000", "search.simulations=10000"],
+        "search.simulations",
+    ),
     # bida.evaluate: checkpoints
     ("evaluate", ["method=sac", "checkpoint=/nonexistent"], "/nonexistent"),
     ("evaluate", ["method=sac", "checkpoint={empty}"], "no checkpoint"),
@@ -90,6 +100,8 @@ CASES = [
     ("train", ["algo=trpo", "algo.critic_epochs=0"], "algo.critic_epochs"),
     ("train", ["algo=trpo", "algo.gae_lambda=2"], "algo.gae_lambda"),
     ("train", ["algo.hidden_sizes=[]"], "algo.hidden_sizes"),
+    ("train", ["algo.buffer_size=10000000000"], "algo.buffer_size"),
+    ("train", ["train.world_batch=1000000000"], "train.world_batch"),
     ("train", ["train.checkpoint_every=0"], "train.checkpoint_every"),
     ("train", ["train.torch_threads=0"], "train.torch_threads"),
     ("train", ["train=smoke", "hydra.run.dir={smoke}"], "train.resume"),

@@ -12,6 +12,8 @@ import torch
 from tensordict import TensorDict, tensorclass
 from torch import Tensor
 
+from bida.memory import require_memory, row_bytes
+
 NONE = -1
 
 
@@ -44,6 +46,9 @@ class Tree:
     def empty(cls, root: TensorDict, nodes: int, actions: int, dtype: torch.dtype) -> Tree:
         """A tree holding only the roots (`root`, batch ``[B]``), room for `nodes` nodes."""
         b, dev = root.batch_size[0], root.device
+        width = torch.finfo(dtype).bits // 8
+        per_node = row_bytes(root) + 8 * 3 + width * 2 + 2 + actions * (8 + 3 * width + 1)
+        require_memory("search.simulations", b * nodes * per_node, f"{b} trees of {nodes} nodes")
         states = root.unsqueeze(1).expand(b, nodes).clone()
 
         def full(shape, value, kind=dtype):
