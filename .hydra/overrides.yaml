@@ -1,3 +1,0 @@
-- eval.episodes=1
-- eval.progress=false
-- method=rule
