@@ -27,11 +27,11 @@ def available_bytes() -> int:
 
 
 def row_bytes(rows: TensorDictBase) -> int:
-    """Bytes of one row (batch element) of `rows`."""
-    per_row = 0
-    for tensor in rows.values(include_nested=True, leaves_only=True):
-        per_row += tensor.element_size() * tensor[0].numel() if tensor.numel() else 0
-    return per_row
+    """Bytes of one row (batch element) of `rows` (all of it if it has no batch dimension)."""
+    total = sum(
+        t.element_size() * t.numel() for t in rows.values(include_nested=True, leaves_only=True)
+    )
+    return total // max(rows.batch_size.numel(), 1)
 
 
 def require_memory(key: str, needed: int, what: str) -> None:

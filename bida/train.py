@@ -95,8 +95,6 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
         "hydra.run.dir starts a new one (nothing was overwritten)",
     )
     run_dir.mkdir(parents=True, exist_ok=True)
-    if HydraConfig.initialized():
-        record_run_config(cfg, run_dir)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.train.torch_threads)
     check_memory(cfg)
@@ -109,6 +107,8 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     if cfg.train.resume and (checkpoints / "last.pt").exists():
         saved = read_checkpoint(checkpoints)
         progress = restore(algo, saved, checkpoints, cfg)
+    if HydraConfig.initialized():  # the run dir is ours: record what runs in it
+        record_run_config(cfg, run_dir)
     log = MetricsLog(
         run_dir / "metrics.csv",
         EPISODE_COLUMNS + algo.loss_keys,

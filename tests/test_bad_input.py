@@ -247,6 +247,9 @@ def test_a_refused_run_leaves_the_run_dirs_record_alone(inputs, tmp_path, monkey
     refused = run_main("train", [*args[:2], "env=highway", args[3]], monkeypatch, tmp_path)
     assert refused.code == 2 and "train.resume" in capsys.readouterr().err
     assert (run / ".hydra" / "config.yaml").read_text() == record
+    other_seed = run_main("train", [*args, "seed=5", "train.resume=true"], monkeypatch, tmp_path)
+    assert other_seed.code == 2 and "seed" in capsys.readouterr().err
+    assert (run / ".hydra" / "config.yaml").read_text() == record
     assert (run / "checkpoints" / "last.pt").read_bytes() == checkpoint
 
 
