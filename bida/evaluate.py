@@ -312,8 +312,8 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
         if HydraConfig.initialized():
             record_run_config(cfg, out_dir)
         seeds = range(cfg.eval.seed, cfg.eval.seed + cfg.eval.episodes)
-        keys = {(cfg.env.name, cfg.env.vehicles_count, cfg.method, seed) for seed in seeds}
-        claimed = store.claim(keys)
+        this_run = (cfg.env.name, cfg.env.vehicles_count, cfg.method)
+        claimed = store.claim(lambda row: row_key(row)[:3] == this_run and row.seed in seeds)
         if cfg.env.backend == "torch":
             return store.write(run_batched_episodes(cfg), summarize)
         done = {k[-1]: r for k, r in claimed.items() if r.outcome != "error"}

@@ -106,12 +106,12 @@ class ResultsDir:
                 "evaluate into another run dir",
             ) from None
 
-    def claim(self, ours: set[tuple]) -> dict[tuple, Any]:
-        """Take the rows keyed `ours` for this run (returned, by key); the rest are kept as
-        they are in every later :meth:`write`."""
+    def claim(self, ours: Callable[[Any], bool]) -> dict[tuple, Any]:
+        """Take the rows for which `ours` holds for this run (returned, by key); the rest are
+        kept as they are in every later :meth:`write`."""
         rows = self.read_rows()
-        self.kept = [r for r in rows if self.key(r) not in ours]
-        return {self.key(r): r for r in rows if self.key(r) in ours}
+        self.kept = [r for r in rows if not ours(r)]
+        return {self.key(r): r for r in rows if ours(r)}
 
     def write(self, rows: list, summarize: Callable[[list], list[dict]]) -> list[dict]:
         """``episodes.csv`` (the kept rows and `rows`) and ``results.json`` (their summaries)."""

@@ -14,6 +14,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+import torch
 
 from bida.config import compose
 from bida.rl.agent import load_agent
@@ -75,11 +76,6 @@ CASES = [
         "evaluate",
         ["env.backend=torch", "method=random", "eval.episodes=2000000000"],
         "eval.episodes",
-    ),
-    (
-        "evaluate",
-        ["env.backend=torch", "method=mcts", "eval.episodes=100000", "search.simulations=10000"],
-        "search.simulations",
     ),
     # bida.evaluate: checkpoints
     ("evaluate", ["method=sac", "checkpoint=/nonexistent"], "/nonexistent"),
@@ -261,3 +257,19 @@ def test_the_good_input_beside_the_bad_is_good(inputs, tmp_path):
     assert policy is not None
     overrides = [*SMOKE_T, "train.steps=100", "train.resume=true"]
     assert train(compose(overrides, "training"), run).step == 100
+
+
+def test_a_search_tree_too_large_for_memory_names_its_key():
+    """Checked before the tree's tensors are allocated: one root whose state has 10^7 floats,
+    10 001 nodes, would need ~400 GB."""
+    from tensordict import TensorDict
+
+    from bida.errors import ConfigError
+    from bida.search.tree import Tree
+
+    root = TensorDict({"x": torch.zeros(1, 10_000_000)}, batch_size=[1])
+    with pytest.raises(ConfigError) as error:
+        Tree.empty(root, 10_001, 5, torch.float32)
+    assert error.value.key == "search.simulations" and "GiB" in error.value.message
+    small = TensorDict({"x": torch.zeros(1, 4)}, batch_size=[1])
+    assert Tree.empty(small, 101, 5, torch.float32).n_nodes.item() == 1
