@@ -35,11 +35,11 @@ def test_other_methods_and_seeds_survive_a_later_run(tmp_path):
 def test_a_rerun_with_other_settings_stops_naming_the_keys(tmp_path):
     assert evaluate(tmp_path, "method=rule", "eval.episodes=2").returncode == 0
     before = (tmp_path / "episodes.csv").read_bytes()
-    changed = evaluate(tmp_path, "method=rule", "eval.episodes=2", "env.duration=2")
+    changed = evaluate(tmp_path, "method=rule", "eval.episodes=2", "reward.safety=0.5")
     assert changed.returncode == 2
     lines = changed.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: env.duration:"), changed.stderr
-    assert "20.0 there, 2.0 now" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("error: reward.safety:"), changed.stderr
+    assert "0.2 there, 0.5 now" in lines[0]
     assert (tmp_path / "episodes.csv").read_bytes() == before
     other_backend = evaluate(tmp_path, "method=rule", "eval.episodes=2", "env.backend=torch")
     assert other_backend.returncode == 2 and "env.backend" in other_backend.stderr
