@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
-import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from bida.cli import fail
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
 from bida.errors import ConfigError, InputError, require
+from bida.files import atomic_write
 from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR
 from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
@@ -363,6 +363,4 @@ def record_run_config(cfg: DictConfig, run_dir: Path) -> None:
         "hydra.yaml": OmegaConf.create({"hydra": OmegaConf.to_container(hydra_cfg)}),
     }
     for name, node in records.items():
-        tmp = folder / f".{name}.{os.getpid()}.tmp"
-        OmegaConf.save(node, tmp)
-        os.replace(tmp, folder / name)
+        atomic_write(folder / name, lambda f, node=node: OmegaConf.save(node, f))

@@ -16,7 +16,6 @@ import fcntl
 import hashlib
 import json
 import os
-import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import IO, Any
 from omegaconf import DictConfig, OmegaConf
 
 from bida.errors import ConfigError
+from bida.files import atomic_write
 
 EPISODES = "episodes.csv"
 SETTINGS = "evaluation.json"
@@ -64,18 +64,6 @@ def _sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return f"sha256:{h.hexdigest()}"
-
-
-def atomic_write(path: Path, write: Callable[[IO[str]], None]) -> None:
-    """Write through a temporary file of a name no other writer uses, then rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class ResultsDir:

@@ -26,6 +26,7 @@ from bida.config import hydra_main, record_run_config
 from bida.envs import make_env
 from bida.envs.world.env import WorldEnv
 from bida.errors import require
+from bida.files import atomic_write
 from bida.memory import require_memory, row_bytes
 from bida.rl.algorithms import make_algorithm
 from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
@@ -61,12 +62,12 @@ class MetricsLog:
             self._rewrite([])
 
     def _rewrite(self, rows: list[dict]) -> None:
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with tmp.open("w", newline="") as f:
+        def write(f) -> None:
             writer = csv.DictWriter(f, fieldnames=self.columns)
             writer.writeheader()
             writer.writerows(rows)
-        tmp.replace(self.path)
+
+        atomic_write(self.path, write)
 
     def append(self, row: dict) -> None:
         with self.path.open("a", newline="") as f:

@@ -14,7 +14,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "bida"
 
 LAYERS: list[tuple[str, ...]] = [
-    ("bida.errors", "bida.paths", "bida.stats", "bida.cli", "bida.memory", "bida.results_dir"),
+    (
+        "bida.errors",
+        "bida.paths",
+        "bida.stats",
+        "bida.cli",
+        "bida.files",
+        "bida.memory",
+        "bida.results_dir",
+    ),
     ("bida.envs.core",),
     ("bida.envs.scenarios",),
     ("bida.envs.world",),

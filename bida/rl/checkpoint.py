@@ -12,13 +12,13 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from bida.errors import InputError
+from bida.files import atomic_write
 
 CHECKPOINT = "last.pt"
 META = "meta.json"
@@ -31,15 +31,6 @@ log = logging.getLogger(__name__)
 
 class CheckpointError(InputError):
     """A checkpoint is missing, truncated or not one of ours."""
-
-
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("wb") as f:
-        write(f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def digest(value: Any) -> str:
@@ -71,8 +62,8 @@ def write_checkpoint(folder: Path, payload: dict[str, Any], meta: dict[str, Any]
     (JSON), atomically."""
     folder.mkdir(parents=True, exist_ok=True)
     signed = {**payload, DIGEST: digest(payload)}
-    _atomic_write(folder / CHECKPOINT, lambda f: torch.save(signed, f))
-    _atomic_write(folder / META, lambda f: f.write(json.dumps(meta, indent=2).encode()))
+    atomic_write(folder / CHECKPOINT, lambda f: torch.save(signed, f), binary=True)
+    atomic_write(folder / META, lambda f: f.write(json.dumps(meta, indent=2)))
 
 
 def read_checkpoint(folder: Path, device: str = "cpu") -> dict[str, Any]:
