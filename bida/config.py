@@ -38,7 +38,7 @@ from bida.errors import ConfigError, InputError, require
 from bida.files import atomic_write
 from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR
-from bida.rl.configs import PPOConfig, SACConfig, TrainConfig, TRPOConfig
+from bida.rl.configs import LoggerConfig, PPOConfig, SACConfig, TrainConfig, TRPOConfig
 from bida.search.config import SearchConfig
 
 
@@ -152,6 +152,8 @@ class Config:
     """the rule-based drivers"""
     train: TrainConfig = field(default_factory=TrainConfig)
     """the training run"""
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    """the training run's TorchRL logger"""
     search: SearchConfig = field(default_factory=SearchConfig)
     """the tree search of method=bida / mcts"""
     motion: MotionConfig = field(default_factory=MotionConfig)
@@ -187,7 +189,18 @@ register_schemas()
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
     _reject_unknown_keys(cfg, "")
-    for key in ("env", "algo", "reward", "eval", "record", "rule", "train", "search", "motion"):
+    for key in (
+        "env",
+        "algo",
+        "reward",
+        "eval",
+        "record",
+        "rule",
+        "train",
+        "logger",
+        "search",
+        "motion",
+    ):
         _check(cfg[key], key)
     require(cfg.seed >= 0, "seed", f"must be >= 0, got {cfg.seed}")
     require(

@@ -31,8 +31,9 @@ SETTINGS = "evaluation.json"
 LOCK = ".evaluate.lock"
 
 FREE_KEYS = ("method", "env.vehicles_count", "eval.seed", "eval.episodes", "eval.progress")
-"""Keys whose rows may coexist in one run dir (``eval.resume`` and recording change no row)."""
-IGNORED_KEYS = ("eval.resume", "record")
+"""Keys whose rows may coexist in one run dir (``eval.resume``, recording and the training
+logger change no row)."""
+IGNORED_KEYS = ("eval.resume", "record", "logger")
 
 
 def settings(cfg: DictConfig) -> dict[str, Any]:

@@ -4,12 +4,16 @@ The run directory (Hydra's) gets ``metrics.csv`` (one row per collected batch th
 episode or updated the networks), the resolved config (``.hydra/config.yaml``) and
 ``checkpoints/`` (policy and value networks, optimiser states, step counter), written
 atomically every ``train.checkpoint_every`` steps and at the end. ``train.resume=true``
-continues from the last checkpoint of the run directory, keeping the curve up to it.
+continues from the last checkpoint of the run directory, keeping the curve up to it. The same
+scalars go to a TorchRL logger (``logger.backend=tensorboard|csv|none``, under ``logs/``), and
+the run's progress to Python logging (Hydra's ``train.log`` in the run dir).
 """
 
 from __future__ import annotations
 
 import csv
+import logging
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +24,7 @@ from omegaconf import DictConfig
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.record.loggers import Logger, get_logger
 from tqdm import tqdm
 
 from bida.config import hydra_main, record_run_config
@@ -30,7 +35,10 @@ from bida.files import atomic_write
 from bida.memory import require_memory, row_bytes
 from bida.rl.algorithms import make_algorithm
 from bida.rl.checkpoint import CheckpointError, read_checkpoint, write_checkpoint
+from bida.rl.configs import LoggerBackend
 from bida.rl.networks import Network, NetworkSpec
+
+log = logging.getLogger(__name__)
 
 EPISODE_COLUMNS = [
     "step",
@@ -74,6 +82,22 @@ class MetricsLog:
             csv.DictWriter(f, fieldnames=self.columns).writerow(row)
 
 
+def make_logger(cfg: DictConfig, run_dir: Path) -> Logger | None:
+    """The TorchRL logger ``logger.backend`` names, writing under ``<run dir>/logs/``."""
+    if cfg.logger.backend == LoggerBackend.none:
+        return None
+    return get_logger(str(cfg.logger.backend), str(run_dir / "logs"), cfg.logger.exp_name)
+
+
+def log_scalars(logger: Logger | None, row: dict) -> None:
+    """A ``metrics.csv`` row's values, at its step (the curve and the losses)."""
+    if logger is None:
+        return
+    for name, value in row.items():
+        if name != "step" and isinstance(value, float | int) and math.isfinite(value):
+            logger.log_scalar(name, value, step=row["step"])
+
+
 def network_spec(env, cfg: DictConfig) -> NetworkSpec:
     obs = env.observation_spec["observation"].shape[-2:]
     algo = cfg.algo
@@ -108,9 +132,21 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     if cfg.train.resume and (checkpoints / "last.pt").exists():
         saved = read_checkpoint(checkpoints)
         progress = restore(algo, saved, checkpoints, cfg)
+        log.info("resumed from %s at step %d", checkpoints, progress.step)
     if HydraConfig.initialized():  # the run dir is ours: record what runs in it
         record_run_config(cfg, run_dir)
-    log = MetricsLog(
+    log.info(
+        "training %s (%s) on %s (%s backend, %d scenes), seed %d, %d steps -> %s",
+        cfg.algo.name,
+        cfg.algo.network,
+        cfg.env.name,
+        cfg.env.backend,
+        env_count(cfg),
+        cfg.seed,
+        cfg.train.steps,
+        run_dir,
+    )
+    metrics = MetricsLog(
         run_dir / "metrics.csv",
         EPISODE_COLUMNS + algo.loss_keys,
         progress.step if cfg.train.resume else None,
@@ -118,6 +154,7 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     remaining = cfg.train.steps - progress.step
     if remaining <= 0:
         return progress
+    logger = make_logger(cfg, run_dir)
     random_frames = max(algo.random_frames - progress.step, 0)
     collector = Collector(
         env,
@@ -160,14 +197,25 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
             )
             bar.set_postfix(reward=f"{row['episode_reward']:.2f}")
         if finished or losses:
-            log.append(row)
+            metrics.append(row)
+            log_scalars(logger, row)
         bar.update(batch.numel())
         if progress.step - last_checkpoint >= cfg.train.checkpoint_every:
             save(algo, checkpoints, cfg, spec, progress, rollout_state(env, collector))
             last_checkpoint = progress.step
+            if logger is not None:
+                logger.flush()
+            log.info(
+                "step %d: %d episodes, %.0f steps/s, checkpoint written",
+                progress.step,
+                progress.episodes,
+                progress.step / max(progress.wall_time_s, 1e-9),
+            )
     save(algo, checkpoints, cfg, spec, progress, rollout_state(env, collector))
     bar.close()
     collector.shutdown()
+    if logger is not None:
+        logger.close()
     return progress
 
 
@@ -260,9 +308,14 @@ def env_count(cfg: DictConfig) -> int:
 def main(cfg: DictConfig) -> None:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     progress = train(cfg, run_dir)
-    print(
-        f"trained {cfg.algo.name} on {cfg.env.name} for {progress.step} steps "
-        f"({progress.episodes} episodes, {progress.wall_time_s:.0f} s) -> {run_dir}"
+    log.info(
+        "trained %s on %s for %d steps (%d episodes, %.0f s) -> %s",
+        cfg.algo.name,
+        cfg.env.name,
+        progress.step,
+        progress.episodes,
+        progress.wall_time_s,
+        run_dir,
     )
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from tensordict import TensorDict
 from torchrl.data import OneHot
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -92,6 +93,30 @@ def test_same_seed_same_first_losses(tmp_path):
     assert first[0]["loss_objective"] == first[1]["loss_objective"]
     assert first[0]["episode_reward"] == first[1]["episode_reward"]
     assert first[0]["loss_critic"] != first[2]["loss_critic"]
+
+
+def test_the_tensorboard_logger_holds_every_metrics_row(tmp_path):
+    train(compose(["algo=ppo", *SMOKE, "logger.backend=tensorboard"]), tmp_path)
+    events = EventAccumulator(str(tmp_path / "logs" / "train")).Reload()
+    logged = rows(tmp_path)
+    for name in ("episode_reward", "loss_critic", "loss_objective"):
+        expected = [(int(r["step"]), float(r[name])) for r in logged if r[name]]
+        scalars = events.Scalars(name)
+        assert len(expected) >= 1
+        assert [e.step for e in scalars] == [step for step, _ in expected]
+        assert [e.value for e in scalars] == pytest.approx([v for _, v in expected], rel=1e-6)
+
+
+@pytest.mark.parametrize("backend", ["csv", "none"])
+def test_the_csv_logger_writes_a_file_per_scalar_and_none_writes_nothing(backend, tmp_path):
+    train(compose(["algo=sac", *SMOKE, f"logger.backend={backend}"]), tmp_path)
+    scalars = tmp_path / "logs" / "train" / "scalars"
+    if backend == "none":
+        assert not (tmp_path / "logs").exists()
+        return
+    written = scalars / "loss_qvalue.csv"
+    expected = [r["loss_qvalue"] for r in rows(tmp_path) if r["loss_qvalue"]]
+    assert len(written.read_text().splitlines()) == len(expected) >= 1
 
 
 def test_resume_continues_the_step_count_and_the_curve(tmp_path):
@@ -177,6 +202,9 @@ def test_a_killed_run_resumes_from_its_last_checkpoint(tmp_path):
     )
     assert resumed.returncode == 0, resumed.stderr
     assert f"for {ckpt_step + 50} steps" in resumed.stdout
+    run_log = (tmp_path / "train.log").read_text()  # Python logging, both runs
+    assert f"resumed from {tmp_path / 'checkpoints'} at step {ckpt_step}" in run_log
+    assert run_log.count("training ppo (mlp) on highway") == 2
     steps = [int(r["step"]) for r in rows(tmp_path)]
     assert steps == sorted(steps) and steps[-1] == ckpt_step + 50
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum, auto
 
 from bida.errors import require
 from bida.rl.networks import Network
@@ -186,3 +187,30 @@ class TrainConfig:
         require(self.num_envs is None or self.num_envs >= 1, "num_envs", "must be >= 1 or null")
         require(self.world_batch >= 1, "world_batch", "must be >= 1")
         require(self.checkpoint_every > 0, "checkpoint_every", "must be > 0")
+
+
+class LoggerBackend(StrEnum):
+    """Where training scalars go besides ``metrics.csv`` (``logger.backend=``)."""
+
+    tensorboard = auto()
+    """TorchRL's ``TensorboardLogger``: event files under ``<run dir>/logs/``"""
+    csv = auto()
+    """TorchRL's ``CSVLogger``: one file per scalar under ``<run dir>/logs/``"""
+    none = auto()
+    """``metrics.csv`` only"""
+
+
+@dataclass
+class LoggerConfig:
+    """The training run's TorchRL logger (``metrics.csv`` is always written: resume and
+    ``bida.plot curves`` read it)."""
+
+    backend: LoggerBackend = LoggerBackend.tensorboard
+    """tensorboard (``tensorboard --logdir <run dir>/logs``), csv, or none"""
+    exp_name: str = "train"
+    """the experiment's folder under ``<run dir>/logs/`` (a resumed run appends to it)"""
+
+    def __post_init__(self) -> None:
+        require(
+            bool(self.exp_name) and "/" not in self.exp_name, "exp_name", "must be a folder name"
+        )
