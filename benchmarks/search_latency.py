@@ -23,10 +23,10 @@ import bida.envs  # noqa: F401
 from bida.envs.convert import scene_world
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.registry import make_world
-from bida.rl.agent import PolicyNet, StateValueNet
+from bida.rl.agent import Agent, PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
-from bida.search import SearchConfig, make_model, make_policy, search
+from bida.search import SearchConfig, make_model, make_policy, module_prior, module_value, search
 from bida.search.config import Prediction
 
 SCENARIOS = {
@@ -106,7 +106,8 @@ def main() -> None:
         root = model.root(single)
         obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
         spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
-        policy, value = Timed(PolicyNet(spec).eval()), Timed(StateValueNet(spec).eval())
+        agent = Agent.from_networks(PolicyNet(spec).eval(), StateValueNet(spec).eval())
+        policy, value = Timed(module_prior(agent.actor)), Timed(module_value(agent.value))
         rule = make_policy(method, config, policy, value)
         search(model, root, config, rule)  # warm-up
         policy.seconds = value.seconds = 0.0

@@ -27,7 +27,17 @@ from bida.cli import Parser, count, one_line_errors
 from bida.envs.core.config import build_config
 from bida.envs.core.registry import SCENARIOS, make_world, scenario_spec
 from bida.rl import load_agent
-from bida.search import Root, SearchConfig, Step, TransitionModel, make_model, make_policy, search
+from bida.search import (
+    Root,
+    SearchConfig,
+    Step,
+    TransitionModel,
+    make_model,
+    make_policy,
+    module_prior,
+    module_value,
+    search,
+)
 from bida.search.config import Prediction, RootRule
 
 
@@ -60,10 +70,11 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     params = build_config(scenario_spec(args.env).config, overrides)
     world = make_world(params, args.batch, seed=args.seed)
     world.reset()
-    prior, value = load_agent(args.checkpoint)
+    actor, value = load_agent(args.checkpoint)
+    prior = module_prior(actor)
     config = SearchConfig(model=args.model, root=args.root)
     model = make_model(world, config.model_dt, config.model)
-    rule = make_policy(args.method, config, prior, value)
+    rule = make_policy(args.method, config, prior, module_value(value))
     decisions = round(args.horizon * params.policy_frequency)
     every = torch.arange(model.n_actions).expand(world.batch, -1)
     follow_policy = lambda out, first: prior(out.observation).argmax(-1)  # noqa: E731

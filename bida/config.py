@@ -39,6 +39,7 @@ from bida.files import atomic_write
 from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR
 from bida.rl.configs import LoggerConfig, PPOConfig, SACConfig, TrainConfig, TRPOConfig
+from bida.rl.pretrained import shipped_run
 from bida.search.config import SearchConfig
 
 
@@ -143,7 +144,8 @@ class Config:
     method: Method = Method.rule
     """the decision-maker bida.evaluate runs"""
     checkpoint: str | None = None
-    """training run dir whose networks method=bida / sac use"""
+    """training run dir whose networks method=bida / sac use; null: the networks shipped for
+    the scenario (``bida/pretrained``, see bida.rl.pretrained)"""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """the test episodes"""
     record: RecordConfig = field(default_factory=RecordConfig)
@@ -208,11 +210,8 @@ def validate(cfg: DictConfig) -> DictConfig:
         "record.enabled",
         "recordings are of highway-env episodes: add env.backend=highway_env",
     )
-    require(
-        cfg.method not in NEEDS_CHECKPOINT or bool(cfg.checkpoint),
-        "checkpoint",
-        f"method={cfg.method} needs checkpoint=<training run dir>",
-    )
+    if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
+        shipped_run(cfg.env.name)  # the networks shipped for the scenario, or a ConfigError
     return cfg
 
 

@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDict
 
 from bida.baselines.rule import RuleConfig, RuleDriver, take_over
 from bida.envs.convert import load_scene, write_scene
@@ -32,7 +33,16 @@ from bida.envs.scenarios.traffic import SurroundingVehicle
 from bida.envs.world.base import World
 from bida.errors import ConfigError
 from bida.rl import load_agent
-from bida.search import SearchConfig, SearchResult, make_model, make_policy, search
+from bida.rl.pretrained import networks_run
+from bida.search import (
+    SearchConfig,
+    SearchPolicy,
+    SearchResult,
+    make_model,
+    make_policy,
+    module_prior,
+    module_value,
+)
 
 Decider = Callable[[gym.Env, np.ndarray], int]
 BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
@@ -52,8 +62,8 @@ def make_decider(cfg: DictConfig) -> Decider:
         rng = np.random.default_rng(cfg.eval.seed)
         return lambda env, obs: int(rng.integers(env.action_space.n))
     if cfg.method == "sac":
-        policy, _ = load_agent(cfg.checkpoint, env=cfg.env.name, algo="sac")
-        return lambda env, obs: int(policy(torch.as_tensor(obs)).argmax())
+        greedy = _greedy_policy(cfg)
+        return lambda env, obs: int(greedy(torch.as_tensor(obs)))
     raise ConfigError("method", f"no decision-maker {cfg.method!r}")
 
 
@@ -65,11 +75,19 @@ def make_batched_decider(cfg: DictConfig, world: World) -> BatchedDecider:
         generator = torch.Generator().manual_seed(cfg.eval.seed)
         return lambda w, obs: torch.randint(w.n_actions, (w.batch,), generator=generator)
     if cfg.method == "sac":
-        policy, _ = load_agent(cfg.checkpoint, env=cfg.env.name, algo="sac")
-        return lambda w, obs: policy(obs).argmax(-1)
+        greedy = _greedy_policy(cfg)
+        return lambda w, obs: greedy(obs)
     if cfg.method == "rule":
         return _rule_on_world(cfg)
     raise ConfigError("method", f"no decision-maker {cfg.method!r}")
+
+
+def _greedy_policy(cfg: DictConfig) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The SAC run's actor, greedy: observation ``[..., K + 1, F]`` -> action index ``[...]``."""
+    run = networks_run(cfg.checkpoint, cfg.env.name)
+    actor, _ = load_agent(run, env=cfg.env.name, algo="sac")
+    probabilities = module_prior(actor)
+    return lambda observation: probabilities(observation).argmax(-1)
 
 
 def _direct_rule_driver(env: gym.Env, obs: np.ndarray) -> int:
@@ -98,50 +116,51 @@ def _rule_on_world(cfg: DictConfig) -> BatchedDecider:
     return decide
 
 
-class _Search:
-    """The search's configuration and networks (``bida`` only) for one evaluation."""
-
-    def __init__(self, cfg: DictConfig) -> None:
-        self.config = SearchConfig(**OmegaConf.to_container(cfg.search))
-        networks = (
-            load_agent(cfg.checkpoint, env=cfg.env.name) if cfg.method == "bida" else (None, None)
-        )
-        self.policy = make_policy(cfg.method, self.config, *networks)
-        self.seed = int(cfg.eval.seed) * 1000
-        self.decisions = 0
-        self.last: SearchResult | None = None  # the latest search, for recordings
-
-    def _decide(self, model, world: World) -> torch.Tensor:
-        """One search from every scene of `world`; the seed differs per decision and scene."""
-        seeds = self.seed + self.decisions * world.batch + torch.arange(world.batch)
-        self.decisions += 1
-        root = model.root(world)
-        self.last = search(model, root, self.config, self.policy, seeds)
-        return self.last.action
+def make_search_policy(cfg: DictConfig, world: World) -> SearchPolicy:
+    """``method=bida|mcts`` as a TorchRL policy over scenes shaped like `world`'s (its
+    scenario and size of scene); ``bida`` queries the run's actor and value operator."""
+    config = SearchConfig(**OmegaConf.to_container(cfg.search))
+    networks = ()
+    if cfg.method == "bida":
+        actor, value = load_agent(networks_run(cfg.checkpoint, cfg.env.name), env=cfg.env.name)
+        networks = (module_prior(actor), module_value(value))
+    policy = make_policy(cfg.method, config, *networks)
+    model = make_model(world, config.model_dt, config.model)
+    return SearchPolicy(model, config, policy, seed=int(cfg.eval.seed) * 1000)
 
 
-class WorldSearch(_Search):
-    """``bida`` / ``mcts`` on the scenes of a batched world."""
+class WorldSearch:
+    """``bida`` / ``mcts`` on the scenes of a batched world: the search policy on its state."""
 
     def __init__(self, cfg: DictConfig, world: World) -> None:
-        super().__init__(cfg)
-        self.model = make_model(world, self.config.model_dt, self.config.model)
+        self.module = make_search_policy(cfg, world)
+
+    @property
+    def last(self) -> SearchResult | None:
+        return self.module.last
 
     def __call__(self, world: World, obs: torch.Tensor) -> torch.Tensor:
-        return self._decide(self.model, world)
+        scenes = TensorDict(observation=obs, scene=world.state, batch_size=[world.batch])
+        return self.module(scenes)["action"].argmax(-1)
 
 
-class SceneSearch(_Search):
-    """``bida`` / ``mcts`` in a highway-env scenario: its scene is read into a one-scene world."""
+class SceneSearch:
+    """``bida`` / ``mcts`` in a highway-env scenario: its scene is read into a one-scene world,
+    whose state the search policy decides from."""
 
     def __init__(self, cfg: DictConfig) -> None:
-        super().__init__(cfg)
+        self.cfg = cfg
         self.world: World | None = None  # built from the first scene's parameters
-        self.model = None
+        self.module: SearchPolicy | None = None
+
+    @property
+    def last(self) -> SearchResult | None:
+        return None if self.module is None else self.module.last
 
     def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
         if self.world is None:
             self.world = make_world(env.unwrapped.params, 1)
-            self.model = make_model(self.world, self.config.model_dt, self.config.model)
+            self.module = make_search_policy(self.cfg, self.world)
         load_scene(self.world, env)
-        return int(self._decide(self.model, self.world)[0])
+        scene = TensorDict(observation=torch.as_tensor(obs), scene=self.world.state[0])
+        return int(self.module(scene)["action"].argmax(-1))

@@ -10,6 +10,7 @@ directory, and prints the summary.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import traceback
@@ -24,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch import Tensor
 from tqdm import tqdm
 
-from bida.config import hydra_main, record_run_config
+from bida.config import NEEDS_CHECKPOINT, hydra_main, record_run_config
 from bida.deciders import make_batched_decider, make_decider
 from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world
@@ -34,7 +35,10 @@ from bida.memory import require_memory, row_bytes
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
 from bida.results_dir import ResultsDir, open_results_dir
+from bida.rl.pretrained import shipped_run
 from bida.search import SearchResult
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -164,7 +168,7 @@ def _finish(
         row.outcome = "no_feasible_plan"
     else:
         row.outcome = "timeout"
-    row.task_time = float(info["task_time"])
+    row.task_time = float(info["task_time"]) if info["success"] else math.nan
     for key in ("invasive_actions", *invasive.KEYS, "hard_braking_onsets"):
         setattr(row, key, int(info[key]))
     row.min_distance = float(info["episode_min_distance"])
@@ -308,6 +312,9 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results
     beside those of other methods, densities and seeds already in `out_dir`
     (:mod:`bida.results_dir`)."""
+    if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
+        cfg.checkpoint = str(shipped_run(cfg.env.name))
+        log.info("method=%s on the shipped networks %s", cfg.method, cfg.checkpoint)
     with open_results_dir(out_dir, cfg, EpisodeResult, row_key) as store:
         if HydraConfig.initialized():
             record_run_config(cfg, out_dir)

@@ -114,7 +114,8 @@ ENTITIES = [
     "/tree/edges",
     "/tree/chosen",
 ]
-"""Entities every recorded closed-loop search episode holds."""
+"""Entities every recorded closed-loop search episode of the T holds (``/scene/pedestrians`` is
+logged only in frames with pedestrians: never on the highway)."""
 
 
 def rrd(*args: str) -> subprocess.CompletedProcess:

@@ -65,8 +65,6 @@ CASES = [
     ("evaluate", ["motion.mpc.solver=nope"], "motion.mpc.solver"),
     ("evaluate", ["motion.prediction=oracle"], "motion.prediction"),
     ("evaluate", ["motion.lattice.fallback_decels=[1.0]"], "motion.lattice.fallback_decels"),
-    ("evaluate", ["method=sac"], "checkpoint"),
-    ("evaluate", ["method=bida"], "checkpoint"),
     ("evaluate", ["seed=-2"], "seed"),
     ("evaluate", ["-m", "seed=0,1", "env.vehicles_count=1,-3"], "env.vehicles_count"),
     ("evaluate", ["hydra.run.dir="], "hydra.run.dir"),

@@ -65,3 +65,13 @@ def test_an_episodes_file_that_is_not_ours_is_an_error_not_data(tmp_path):
     run = evaluate(tmp_path, "method=rule", "eval.episodes=1")
     assert run.returncode == 2 and "is not a bida episodes file" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_atomic_writes_get_the_mode_open_would_give(tmp_path):
+    from bida.files import UMASK, atomic_write
+
+    target = tmp_path / "file.txt"
+    atomic_write(target, lambda f: f.write("x"))
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    assert target.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777 == 0o666 & ~UMASK

@@ -43,23 +43,25 @@ def test_each_algorithm_trains_and_writes_a_loadable_checkpoint(algo, scenario, 
     logged = rows(tmp_path)
     assert logged and int(logged[-1]["step"]) == 100
     assert any(r["loss_critic" if algo != "sac" else "loss_qvalue"] for r in logged)
-    policy, value = load_agent(tmp_path)
-    obs = torch.randn(7, 11, 8)
-    probs = policy(obs)
+    actor, value = load_agent(tmp_path)
+    obs = TensorDict(observation=torch.randn(7, 11, 8), batch_size=[7])
+    probs = actor.get_dist(obs).probs
     assert probs.shape == (7, 3 if scenario == "intersection" else 5)
     torch.testing.assert_close(probs.sum(-1), torch.ones(7))
-    assert value(obs).shape == (7,) and torch.isfinite(value(obs)).all()
+    state_value = value(obs)["state_value"]
+    assert state_value.shape == (7, 1) and torch.isfinite(state_value).all()
 
 
 @pytest.mark.parametrize("algo", ["sac", "ppo", "trpo"])
 def test_each_algorithm_trains_and_exports_ego_attention(algo, tmp_path):
     cfg = compose([f"algo={algo}", "env=intersection", *SMOKE, "algo.network=attention"])
     train(cfg, tmp_path)
-    policy, value = load_agent(tmp_path)
-    assert isinstance(policy.logits, EgoAttention)
-    obs = torch.zeros(4, 11, 8)
-    obs[..., 0, 0] = 1.0
-    assert policy(obs).shape == (4, 3) and torch.isfinite(value(obs)).all()
+    actor, value = load_agent(tmp_path)
+    assert isinstance(actor.module[0].module, EgoAttention)
+    obs = TensorDict(observation=torch.zeros(4, 11, 8), batch_size=[4])
+    obs["observation"][..., 0, 0] = 1.0
+    assert actor.get_dist(obs).probs.shape == (4, 3)
+    assert torch.isfinite(value(obs)["state_value"]).all()
 
 
 def greedy_return(run_dir: Path) -> float:

@@ -11,9 +11,10 @@ from typing import Any
 import gymnasium as gym
 from omegaconf import DictConfig, OmegaConf
 from torchrl.data import Unbounded
-from torchrl.envs import EnvBase, GymEnv, ParallelEnv
+from torchrl.envs import EnvBase, GymEnv, ParallelEnv, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
+from bida.envs.convert.transform import SceneState
 from bida.envs.core.config import ScenarioConfig, build_config
 from bida.envs.core.info import INFO_KEYS
 from bida.envs.core.registry import register_gym_ids, scenario_spec
@@ -55,31 +56,42 @@ def make_scenario(cfg: DictConfig) -> gym.Env:
     return gym.make(spec.gym_id, config=scenario_config(cfg.env, cfg.get("reward")))
 
 
-def make_gym_env(env_id: str, config: dict, seed: int | None = None) -> GymEnv:
-    """One scenario as a TorchRL ``GymEnv`` with the :data:`INFO_KEYS` read into the TensorDict."""
+def make_gym_env(
+    env_id: str, config: dict, seed: int | None = None, scene: bool = False
+) -> EnvBase:
+    """One scenario as a TorchRL ``GymEnv`` with the :data:`INFO_KEYS` read into the TensorDict
+    (and with `scene`, its scene's world state under ``"scene"``: :class:`SceneState`)."""
     register_gym_ids()  # inside worker processes too
     env = GymEnv(env_id, config=config)
     spec = {key: Unbounded(shape=(), dtype=dtype) for key, dtype in INFO_KEYS.items()}
     env.set_info_dict_reader(default_info_dict_reader(list(INFO_KEYS), spec=spec))
     if seed is not None:
         env.set_seed(seed)
-    return env
+    return TransformedEnv(env, SceneState()) if scene else env
 
 
 def make_env(
-    cfg: DictConfig, num_envs: int = 1, seed: int | None = None, device: str = "cpu"
+    cfg: DictConfig,
+    num_envs: int = 1,
+    seed: int | None = None,
+    device: str = "cpu",
+    scene: bool = False,
 ) -> EnvBase:
     """The TorchRL env of a composed config (``bida.config.compose``): ``cfg.env`` picks the
     scenario, ``cfg.reward`` its weights. With ``env.backend=highway_env``, ``num_envs > 1`` runs
-    them in ``ParallelEnv`` workers; with ``env.backend=torch`` it is the world's batch size."""
+    them in ``ParallelEnv`` workers; with ``env.backend=torch`` it is the world's batch size.
+    `scene` adds each scene's world state under ``"scene"`` on either backend (what
+    ``bida.search.module.SearchPolicy`` searches from)."""
     require(num_envs >= 1, "num_envs", f"must be >= 1, got {num_envs}")
     spec = scenario_spec(cfg.env.name)
     backend = cfg.env.get("backend", "highway_env")
     if backend == "torch":
-        return WorldEnv(scenario_params(cfg), batch=num_envs, device=device, seed=seed or 0)
+        params = scenario_params(cfg)
+        return WorldEnv(params, batch=num_envs, device=device, seed=seed or 0, scene=scene)
     if backend != "highway_env":
         raise ConfigError("env.backend", f"{backend!r} is not available for {spec.name}")
-    factory = partial(make_gym_env, spec.gym_id, scenario_config(cfg.env, cfg.get("reward")))
+    config = scenario_config(cfg.env, cfg.get("reward"))
+    factory = partial(make_gym_env, spec.gym_id, config, scene=scene)
     if num_envs == 1:
         return factory(seed=seed)
     env = ParallelEnv(num_envs, factory, mp_start_method="spawn")

@@ -289,7 +289,7 @@ def run_episode(env: gym.Env, decide: Decider, lower: LowerLevel, seed: int) -> 
         _, _, terminated, truncated, info = env.step(decide(env))
         done = terminated or truncated
     trace = lower.trace
-    trace.task_time = float(info["task_time"])
+    trace.task_time = float(info["task_time"]) if info["success"] else math.nan
     trace.outcome = (
         "collision"
         if info["crashed"]

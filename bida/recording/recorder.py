@@ -1,17 +1,21 @@
 """Rerun recordings of test episodes: one ``.rrd`` per episode, to watch in the viewer.
 
 On the time line ``sim_time`` (seconds, at the simulation rate once a :class:`LowerLevel` drives
-the ego) a :class:`Recorder` logs the road (``scene/lanes``), every road user as an oriented
-outline with its id and speed (``scene/vehicles``; ``Boxes2D`` cannot turn, and the T's turning
-vehicles must), pedestrians (``scene/pedestrians``), the planned trajectory (``scene/plan``), the
-MPC's predicted horizon (``scene/mpc``), tracking errors (``tracking/*``), controls
-(``controls/*``), the reward terms (``reward/*``) and, at each decision, the search tree laid
-out by depth and action (``tree/*``). The scene and tree data of each decision are also kept as
-:class:`~bida.recording.layout.DecisionSnapshot` for static figures (:mod:`bida.plot.decision`).
+the ego) a :class:`Recorder` logs the road (``scene/lanes``), every road user as its own entity
+with its history, ``scene/vehicles/<id>`` (the ego is id 0; an oriented outline with its id and
+speed: ``Boxes2D`` cannot turn, and the T's turning vehicles must) and ``scene/pedestrians/<id>``,
+cleared when it leaves, beside the ids present now (``scene/vehicles``, ``scene/pedestrians``),
+the planned trajectory (``scene/plan``), the MPC's predicted horizon (``scene/mpc``), tracking
+errors (``tracking/*``), controls (``controls/*``), the reward terms (``reward/*``) and, at each
+decision, the search tree laid out by depth and action (``tree/*``). The time series are kept
+through the episode and sent as columns (``rr.send_columns``) when it closes, one call per
+series instead of one log call per sample. The scene and tree data of each decision are also kept
+as :class:`~bida.recording.layout.DecisionSnapshot` for static figures (:mod:`bida.plot.decision`).
 """
 
 from __future__ import annotations
 
+from collections import defaultdict
 from dataclasses import replace
 from pathlib import Path
 
@@ -74,6 +78,18 @@ class _RecordingController:
 
 
 # --- the recorder --------------------------------------------------------------------------
+SERIES = {
+    "lateral_error": ("tracking/lateral_error", "lateral error [m]"),
+    "heading_error": ("tracking/heading_error", "heading error [rad]"),
+    "solve_ms": ("tracking/mpc_solve_ms", "MPC solve time [ms]"),
+    "acceleration": ("controls/acceleration", "acceleration [m/s²]"),
+    "steering": ("controls/steering", "steering [rad]"),
+}
+"""Per field of the lower level's ``StepRecord``: its entity and its own view's name (unit)."""
+REWARD = ("reward", "reward terms [-]")
+"""The reward terms' entity prefix and view: every term is unitless."""
+
+
 class Recorder:
     """Writes one episode to `path` (``.rrd``). Create it after the episode's reset (and after
     ``lower.attach``); given `lower`, it records every simulation step itself."""
@@ -84,7 +100,9 @@ class Recorder:
         self.env = env.unwrapped
         self.rec = rr.RecordingStream("bida", recording_id=self.path.stem)
         self.rec.save(self.path, default_blueprint=blueprint(self.env))
-        self.ids: dict[int, int] = {}
+        self.ids: dict[int, tuple[int, object]] = {}  # id() -> (road user id, the road user)
+        self.shown: set[str] = set()  # the scene's entities logged in the latest frame
+        self.series: dict[str, tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
         self.lanes = lane_lines(self.env.road)
         self.logged_steps = 0
         self.plan = None
@@ -92,6 +110,7 @@ class Recorder:
         self.rec.log(
             "scene/lanes", rr.LineStrips2D(self.lanes, colors=(160, 160, 160)), static=True
         )
+        self.users()  # ids by order at reset: the ego 0, then road.vehicles, then pedestrians
         if lower is not None:
             if not isinstance(lower.mpc, _KeepLastSolve):
                 lower.mpc = _KeepLastSolve(lower.mpc)
@@ -100,15 +119,23 @@ class Recorder:
     def _time(self, t: float) -> None:
         self.rec.set_time("sim_time", duration=float(t))
 
+    def _id(self, user: object) -> int:
+        """`user`'s id in this episode: its rank of first appearance. The user is held, so
+        that its ``id()`` cannot pass to a road user created after it has left."""
+        key = id(user)
+        if key not in self.ids:
+            self.ids[key] = (len(self.ids), user)
+        return self.ids[key][0]
+
     def users(self) -> RoadUsers:
+        """The road users now, ego first, each with its id in this episode."""
         env = self.env
         everyone = [env.vehicle, *env.road_users()]
-        ids = [self.ids.setdefault(id(u), len(self.ids)) for u in everyone]
         kinds = ["ego"] + [
             "pedestrian" if isinstance(u, Pedestrian) else "vehicle" for u in everyone[1:]
         ]
         return RoadUsers(
-            ids=np.array(ids),
+            ids=np.array([self._id(u) for u in everyone]),
             kinds=kinds,
             centres=np.array([u.position for u in everyone], dtype=float),
             outlines=np.stack(
@@ -125,44 +152,54 @@ class Recorder:
         if lower is not None:
             self._log_lower(lower)
         if info is not None:
-            self._time(float(info.get("sim_time", env.unwrapped.sim_time)))
+            t = float(info.get("sim_time", env.unwrapped.sim_time))
             for key, value in info.items():
                 if key.startswith("reward_"):
-                    self.rec.log(f"reward/{key[7:]}", rr.Scalars(float(value)))
+                    self._sample(f"{REWARD[0]}/{key[7:]}", t, float(value))
+
+    def _sample(self, entity: str, t: float, value: float) -> None:
+        times, values = self.series[entity]
+        times.append(t)
+        values.append(value)
+
+    def _send_series(self) -> None:
+        """Send every time series kept so far, one column each with its ``sim_time``."""
+        for entity, (times, values) in self.series.items():
+            self.rec.send_columns(
+                entity,
+                # a list: rerun rounds its seconds to ns as `set_time` does (an array's it cuts)
+                indexes=[rr.TimeColumn("sim_time", duration=times)],
+                columns=rr.Scalars.columns(scalars=values),
+            )
+        self.series.clear()
 
     def _log_users(self, users: RoadUsers) -> None:
-        vehicles = [i for i, k in enumerate(users.kinds) if k != "pedestrian"]
-        walkers = [i for i, k in enumerate(users.kinds) if k == "pedestrian"]
+        """Each road user on its own entity and the ids of each kind on its group's; the
+        entities of road users that have left are cleared."""
         colors, labels = users.colors(), users.labels
-        self.rec.log(
-            "scene/vehicles",
-            rr.LineStrips2D(
-                users.outlines[vehicles],
-                colors=[colors[i] for i in vehicles],
-                labels=[labels[i] for i in vehicles],
-            ),
-            rr.AnyValues(vehicle_id=users.ids[vehicles], speed=users.speeds[vehicles]),
-        )
-        half = np.full((len(walkers), 2), Pedestrian.LENGTH / 2)
-        self.rec.log(
-            "scene/pedestrians",
-            rr.Boxes2D(
-                centers=users.centres[walkers],
-                half_sizes=half,
-                colors=[colors[i] for i in walkers],
-                labels=[labels[i] for i in walkers],
-            ),
-            rr.AnyValues(pedestrian_id=users.ids[walkers], speed=users.speeds[walkers]),
-        )
+        half = [Pedestrian.LENGTH / 2] * 2
+        frame: dict[str, list] = {}
+        present: dict[str, list[int]] = {"scene/vehicles": [], "scene/pedestrians": []}
+        for i, (uid, kind) in enumerate(zip(users.ids, users.kinds, strict=True)):
+            style = {"colors": [colors[i]], "labels": [labels[i]]}
+            if kind == "pedestrian":
+                group = "scene/pedestrians"
+                shape = rr.Boxes2D(centers=[users.centres[i]], half_sizes=[half], **style)
+            else:
+                group, shape = "scene/vehicles", rr.LineStrips2D([users.outlines[i]], **style)
+            present[group].append(int(uid))
+            frame[f"{group}/{uid}"] = [shape, rr.AnyValues(speed=float(users.speeds[i]))]
+        frame.update({group: [rr.AnyValues(ids=ids)] for group, ids in present.items() if ids})
+        for path in sorted(self.shown - frame.keys()):
+            self.rec.log(path, rr.Clear(recursive=False))
+        for path, archetypes in frame.items():
+            self.rec.log(path, *archetypes)
+        self.shown = set(frame)
 
     def _log_lower(self, lower: LowerLevel) -> None:
         for record in lower.trace.steps[self.logged_steps :]:
-            self._time(record.t)
-            for name in ("lateral_error", "heading_error"):
-                self.rec.log(f"tracking/{name}", rr.Scalars(getattr(record, name)))
-            for name in ("acceleration", "steering"):
-                self.rec.log(f"controls/{name}", rr.Scalars(getattr(record, name)))
-            self.rec.log("tracking/mpc_solve_ms", rr.Scalars(record.solve_ms))
+            for name, (entity, _) in SERIES.items():
+                self._sample(entity, record.t, getattr(record, name))
         self.logged_steps = len(lower.trace.steps)
         if lower.plan is not self.plan:
             self.plan = lower.plan
@@ -205,24 +242,26 @@ class Recorder:
         self.rec.log("tree/chosen", rr.LineStrips2D(chosen, colors=CHOSEN, radii=0.05))
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Send the time series, flush and close the file."""
+        self._send_series()
         self.rec.flush()
         self.rec.disconnect()
 
 
 def blueprint(env: gym.Env) -> rrb.Blueprint:
-    """The viewer's layout: the scene (around the ego's route) over the time series, the
-    search tree beside them."""
+    """The viewer's layout: the scene (around the ego's route) over the time series, one view
+    per series of :data:`SERIES` and one for the reward terms, so that each view's axis has one
+    unit; the search tree beside them."""
     x0, x1, y0, y1 = env.unwrapped.view_window()
     bounds = rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1])
+    views = [*SERIES.values(), REWARD]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Spatial2DView(name="scene", origin="scene", visual_bounds=bounds),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="tracking", origin="tracking"),
-                    rrb.TimeSeriesView(name="controls", origin="controls"),
-                    rrb.TimeSeriesView(name="reward terms", origin="reward"),
+                rrb.Grid(
+                    *(rrb.TimeSeriesView(name=name, origin=entity) for entity, name in views),
+                    grid_columns=3,
                 ),
                 row_shares=[3, 2],
             ),

@@ -1,15 +1,22 @@
-"""What a trained run gives the search: plain torch modules, observation -> probabilities / value.
+"""What a trained run gives its users: a TorchRL actor and value operator.
 
 ``load_agent(run_dir)`` rebuilds them from ``checkpoints/`` (weights loaded with
-``weights_only=True``); nothing of the training stack is needed to use them.
+``weights_only=True``): an :class:`Agent` whose ``actor`` (``observation`` -> ``logits`` -> a
+one-hot ``action``, greedy under ``ExplorationType.DETERMINISTIC``) goes into ``env.rollout`` or
+a ``Collector`` as it is, and whose ``value`` writes ``state_value``. The checkpoint stores the
+plain networks below (:class:`PolicyNet`, the value nets), which every algorithm exports.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
+from tensordict.nn import TensorDictModule
 from torch import nn
+from torchrl.data import OneHot
+from torchrl.modules import OneHotCategorical, ProbabilisticActor, ValueOperator
 
 from bida.errors import require
 from bida.rl.checkpoint import read_checkpoint
@@ -21,6 +28,7 @@ class PolicyNet(nn.Module):
 
     def __init__(self, spec: NetworkSpec) -> None:
         super().__init__()
+        self.n_actions = spec.n_actions
         self.logits = observation_network(spec, spec.n_actions)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
@@ -28,14 +36,14 @@ class PolicyNet(nn.Module):
 
 
 class StateValueNet(nn.Module):
-    """V(s) fitted by the critic (PPO, TRPO): observation -> value ``[...]``."""
+    """V(s) fitted by the critic (PPO, TRPO): observation -> value ``[..., 1]``."""
 
     def __init__(self, spec: NetworkSpec) -> None:
         super().__init__()
         self.value = observation_network(spec, 1)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return self.value(observation).squeeze(-1)
+        return self.value(observation)
 
 
 class SoftValueNet(nn.Module):
@@ -51,7 +59,7 @@ class SoftValueNet(nn.Module):
         logits = self.policy.logits(observation)
         log_pi = torch.log_softmax(logits, dim=-1)
         q = torch.stack([net(observation) for net in self.q]).amin(0)
-        return (log_pi.exp() * (q - self.log_alpha.exp() * log_pi)).sum(-1)
+        return (log_pi.exp() * (q - self.log_alpha.exp() * log_pi)).sum(-1, keepdim=True)
 
 
 VALUE_KINDS = {"state_value": StateValueNet, "soft_value": SoftValueNet}
@@ -61,10 +69,33 @@ def build_exported(spec: NetworkSpec, value_kind: str) -> tuple[PolicyNet, nn.Mo
     return PolicyNet(spec), VALUE_KINDS[value_kind](spec)
 
 
+class Agent(NamedTuple):
+    """A trained run's networks as TorchRL modules (``actor, value = load_agent(run)``)."""
+
+    actor: ProbabilisticActor
+    """``observation`` -> ``logits`` -> one-hot ``action`` (sampled, or the mode under
+    ``ExplorationType.DETERMINISTIC``)"""
+    value: ValueOperator
+    """``observation`` -> ``state_value`` ``[..., 1]`` (SAC: the soft value of its Q-networks)"""
+
+    @classmethod
+    def from_networks(cls, policy: PolicyNet, value: nn.Module) -> Agent:
+        """The TorchRL modules around exported networks (their weights shared, not copied)."""
+        logits = TensorDictModule(policy.logits, in_keys=["observation"], out_keys=["logits"])
+        actor = ProbabilisticActor(
+            logits,
+            in_keys=["logits"],
+            out_keys=["action"],
+            spec=OneHot(policy.n_actions),
+            distribution_class=OneHotCategorical,
+        )
+        return cls(actor, ValueOperator(value, in_keys=["observation"]))
+
+
 def load_agent(
     run_dir: str | Path, device: str = "cpu", *, env: str | None = None, algo: str | None = None
-) -> tuple[PolicyNet, nn.Module]:
-    """The policy and value networks of a training run, in eval mode; a run trained on another
+) -> Agent:
+    """The actor and value operator of a training run, in eval mode; a run trained on another
     scenario than `env`, or by another algorithm than `algo` (where given), is a ConfigError."""
     ckpt = read_checkpoint(Path(run_dir) / "checkpoints", device=device)
     meta = ckpt["meta"]
@@ -78,4 +109,4 @@ def load_agent(
     policy, value = build_exported(spec, meta["value_kind"])
     policy.load_state_dict(ckpt["export"]["policy"])
     value.load_state_dict(ckpt["export"]["value"])
-    return policy.eval().to(device), value.eval().to(device)
+    return Agent.from_networks(policy.eval().to(device), value.eval().to(device))

@@ -10,7 +10,8 @@ from bida.search.models import (
     TransitionModel,
     make_model,
 )
-from bida.search.policies import Policy, make_policy
+from bida.search.module import SearchPolicy
+from bida.search.policies import Policy, make_policy, module_prior, module_value
 from bida.search.search import SearchResult, decide, search
 from bida.search.tree import Tree
 
@@ -20,6 +21,7 @@ __all__ = [
     "Policy",
     "Root",
     "SearchConfig",
+    "SearchPolicy",
     "SearchResult",
     "Step",
     "Tree",
@@ -27,5 +29,7 @@ __all__ = [
     "decide",
     "make_model",
     "make_policy",
+    "module_prior",
+    "module_value",
     "search",
 ]

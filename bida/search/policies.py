@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 import torch
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from bida.search.config import RootRule, SearchConfig
@@ -28,6 +29,21 @@ Prior = Callable[[Tensor], Tensor]
 """observation ``[B, W, ...]`` -> action probabilities ``[B, W, A]`` (the policy network)."""
 Value = Callable[[Tensor], Tensor]
 """observation ``[B, W, ...]`` -> state value ``[B, W]`` (the value network)."""
+
+
+def _observation(observation: Tensor) -> TensorDict:
+    return TensorDict(observation=observation, batch_size=observation.shape[:-2])
+
+
+def module_prior(actor: TensorDictModuleBase) -> Prior:
+    """A TorchRL actor (``observation`` -> a categorical distribution, ``get_dist``) as the
+    prior: its probabilities, nothing sampled."""
+    return lambda observation: actor.get_dist(_observation(observation)).probs
+
+
+def module_value(value: TensorDictModuleBase) -> Value:
+    """A TorchRL value operator (``observation`` -> ``state_value`` ``[..., 1]``) as V(s)."""
+    return lambda observation: value(_observation(observation))["state_value"].squeeze(-1)
 
 
 @dataclass(frozen=True)

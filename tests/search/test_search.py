@@ -17,7 +17,7 @@ from bida.envs.world import intersection as junction
 from bida.envs.world.highway import IDLE, LANE_LEFT, LANE_RIGHT, SLOWER, HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
 from bida.errors import ConfigError
-from bida.rl.agent import PolicyNet, StateValueNet
+from bida.rl.agent import Agent, PolicyNet, StateValueNet
 from bida.rl.networks import NetworkSpec
 from bida.search import (
     HighwayModel,
@@ -26,6 +26,8 @@ from bida.search import (
     SearchConfig,
     Step,
     make_policy,
+    module_prior,
+    module_value,
     search,
 )
 from bida.search.gumbel import halving_plan
@@ -368,11 +370,13 @@ def test_the_halving_plan_narrows_to_two_within_the_budget():
 
 # --- the scenario models -----------------------------------------------------------------------
 def nets(model, root: Root, seed: int = 0):
-    """Untrained policy and value networks of the default shape (real modules)."""
+    """Untrained policy and value networks of the default shape, as the TorchRL modules of
+    ``load_agent`` queried through the search's adapters."""
     torch.manual_seed(seed)
     obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
     spec = NetworkSpec(obs_shape, model.n_actions, (256, 256))
-    return PolicyNet(spec).eval(), StateValueNet(spec).eval()
+    agent = Agent.from_networks(PolicyNet(spec).eval(), StateValueNet(spec).eval())
+    return module_prior(agent.actor), module_value(agent.value)
 
 
 def moved_by_constant_velocity(world, t: float) -> None:

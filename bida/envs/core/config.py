@@ -3,6 +3,7 @@ the highway-env scenarios and the batched worlds; each default is set and docume
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum, auto
 from typing import Any
@@ -134,6 +135,12 @@ class ScenarioConfig:
     def speed_limit(self) -> float:
         return self.speed_limit_kmh * KMH
 
+    @property
+    def task_feature_bound(self) -> float:
+        """The largest magnitude the two task features of the observation's ego row reach (each
+        scenario defines its own features)."""
+        raise NotImplementedError
+
 
 def require_pair(values: list[float], key: str) -> tuple[float, float]:
     require(len(values) == 2, key, f"must have two values, got {list(values)}")
@@ -181,6 +188,12 @@ class HighwayConfig(ScenarioConfig):
             f"must satisfy 1 <= near <= far <= lanes - 1 ({self.lanes - 1})",
         )
         require(self.ego_start + behind >= 0, "ego_start", "spawn window starts before the road")
+
+    @property
+    def task_feature_bound(self) -> float:
+        """1: the task features are lateral offsets within the carriageway over (half) its
+        width; the ego's centre leaves it only at the step that ends the episode."""
+        return 1.0
 
 
 @dataclass
@@ -277,3 +290,17 @@ class IntersectionConfig(ScenarioConfig):
         )
         weights = [getattr(self.routes, k) for k in RouteWeights.__dataclass_fields__]
         require(min(weights) >= 0 and sum(weights) > 0, "routes", "weights must be >= 0, not all 0")
+
+    @property
+    def ego_route_length(self) -> float:
+        """The ego's route from the side road's far end to the exit point [m]: the side road, the
+        left turn (``TJunction``'s quarter circle of radius mouth + lane_width / 2, the mouths
+        lane_width + corner_radius from the junction centre), then exit_distance."""
+        mouth = self.lane_width + self.corner_radius
+        return self.side_length + math.pi / 2 * (mouth + self.lane_width / 2) + self.exit_distance
+
+    @property
+    def task_feature_bound(self) -> float:
+        """The ego's route length over the sensing range: both task features are distances along
+        that route (to the exit point, to the junction mouth) over the sensing range."""
+        return self.ego_route_length / self.sensing_range

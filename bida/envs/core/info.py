@@ -1,5 +1,11 @@
 """The per-step info fields every backend reports (``info`` of a highway-env step, ``next``
-entries of a TensorDict), with their dtypes."""
+entries of a TensorDict), with their dtypes.
+
+``task_time`` is the simulation time [s] at which the ego completed its task, and 0 until it has
+(a completion takes at least one simulation step, so 0 is never a completion time): a number
+that compares equal, so that two equal episodes report equal infos (gymnasium's determinism
+checks compare them; NaN would differ from itself). Read it where ``success`` is set.
+"""
 
 from __future__ import annotations
 

@@ -9,14 +9,50 @@ Shape ``[K + 1, 8]``, one row per road user, columns :data:`FEATURES`:
   range, nearest first: position and velocity relative to the ego, in the ego's frame, divided by
   the sensing range and the speed scale; heading relative to the ego; ``pedestrian`` 1 or 0.
   Missing rows are all zero (``presence=0``).
+
+Every entry has the range :func:`observation_bounds` gives, what both backends declare (the
+gymnasium ``Box``, the TorchRL ``Bounded`` spec) and what :func:`scenario_observation` clips to.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 from torch import Tensor
 
+from bida.envs.core.vehicle import MODEL
+
+if TYPE_CHECKING:
+    from bida.envs.core.config import ScenarioConfig
+
 FEATURES = ("presence", "x", "y", "vx", "vy", "cos_h", "sin_h", "pedestrian")
+
+
+def observation_bounds(p: ScenarioConfig) -> tuple[Tensor, Tensor]:
+    """(low, high), each ``[K + 1, 8]`` float64, of the observation under scenario config `p`:
+
+    * presence and pedestrian in [0, 1]; cos_h and sin_h in [-1, 1];
+    * the others' x and y in [-1, 1]: they are observed within the sensing range;
+    * the ego's task features within ``p.task_feature_bound`` (see each scenario's config);
+    * velocities: no road user is faster than ``max(MODEL.max_speed, p.speed_limit)`` (highway-env
+      lets no vehicle accelerate past its ``MAX_SPEED``, and none starts above the speed limit),
+      so the ego's components are within that over the speed scale and the others' (relative to
+      the ego) within twice that.
+
+    Only rare states exceed them (a speed overshooting ``MAX_SPEED`` within a simulation step,
+    the ego's centre past the road edge at the step it leaves the road), and
+    :func:`scenario_observation` clips those into them.
+    """
+    speed = max(MODEL.max_speed, p.speed_limit) / p.speed_limit
+    high = torch.ones(p.observed_objects + 1, len(FEATURES), dtype=torch.float64)
+    high[0, 1:3] = p.task_feature_bound
+    high[0, 3:5] = speed
+    high[1:, 3:5] = 2 * speed
+    low = -high
+    low[:, FEATURES.index("presence")] = 0.0
+    low[:, FEATURES.index("pedestrian")] = 0.0
+    return low, high
 
 
 def ego_row(task: Tensor, speed: Tensor, relative_heading: Tensor, speed_scale: float) -> Tensor:
@@ -91,9 +127,10 @@ def scenario_observation(
     p, ego: Tensor, others: Tensor, present: Tensor, task: Tensor, relative_heading: Tensor
 ) -> Tensor:
     """The observation under a scenario config `p` (its sensing range, ``observed_objects`` and
-    speed limit as the speed scale); `task` and `relative_heading` make the ego's row."""
+    speed limit as the speed scale), clipped to :func:`observation_bounds`; `task` and
+    `relative_heading` make the ego's row."""
     row = ego_row(task, ego[..., 3], relative_heading, p.speed_limit)
-    return kinematic_observation(
+    obs = kinematic_observation(
         ego,
         others,
         present,
@@ -102,3 +139,5 @@ def scenario_observation(
         count=p.observed_objects,
         speed_scale=p.speed_limit,
     )
+    low, high = (bound.to(obs) for bound in observation_bounds(p))
+    return obs.clamp(low, high)

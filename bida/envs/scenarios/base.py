@@ -13,29 +13,38 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+import pygame
 import torch
 from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.envs.common.graphics import EnvViewer
 from highway_env.envs.common.observation import ObservationType
 
 from bida.envs.core import collision, invasive
 from bida.envs.core.config import ScenarioConfig, build_config
 from bida.envs.core.metrics import box_clearance
-from bida.envs.core.observation import FEATURES, scenario_observation
+from bida.envs.core.observation import observation_bounds, scenario_observation
 from bida.envs.core.reward import TERMS, reward_terms, total_reward
-from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.pedestrians import Pedestrian, PedestrianGraphics
 from bida.envs.scenarios.traffic import MetaActions
 from bida.errors import ConfigError
 
 KMH = 1 / 3.6
 
+UNUSED_HIGHWAY_KEYS = ("observation", "action", "other_vehicles_type", "manual_control")
+"""highway-env's config keys a scenario has no use for (its observation, meta-actions, traffic
+and simulation loop are its own): not in its config, so setting one is an error, not a no-op."""
+
 
 class ScenarioObservation(ObservationType):
-    """The kinematic view of :mod:`bida.envs.observation`, read off the highway-env scene."""
+    """The kinematic view of :mod:`bida.envs.core.observation`, read off the highway-env scene."""
 
-    def space(self) -> spaces.Space:
-        shape = (self.env.params.observed_objects + 1, len(FEATURES))
-        return spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
+    def space(self) -> spaces.Box:
+        """A ``Box`` with the bounds the observation keeps (``observation_bounds``)."""
+        low, high = (
+            bound.to(torch.float32).numpy() for bound in observation_bounds(self.env.params)
+        )
+        return spaces.Box(low, high, dtype=np.float32)
 
     def observe(self) -> np.ndarray:
         env = self.env
@@ -51,8 +60,28 @@ class ScenarioObservation(ObservationType):
         return obs.to(torch.float32).numpy()
 
 
+class ScenarioViewer(EnvViewer):
+    """highway-env's viewer, which draws ``road.vehicles`` and ``road.objects``, with the
+    pedestrians (``road.pedestrians``, unknown to it) drawn on top."""
+
+    def display(self) -> None:
+        super().display()
+        if not self.enabled or not self.env.pedestrians:
+            return
+        for pedestrian in self.env.pedestrians:
+            PedestrianGraphics.display(pedestrian, self.sim_surface)
+        if not self.offscreen:  # highway-env has shown the frame: show it again, with them
+            self.screen.blit(self.sim_surface, (0, 0))
+            pygame.display.flip()
+
+
 class Scenario(AbstractEnv):
-    """Base of bida's scenarios. Subclasses build the scene and define the task."""
+    """Base of bida's scenarios. Subclasses build the scene and define the task.
+
+    ``config`` holds highway-env's rendering keys and the keys of the scenario's schema
+    (``params_class``); ``params`` is the validated schema. As in highway-env, a change to
+    ``env.config`` takes effect at the next ``reset``, validated as the constructor's config is.
+    """
 
     params_class: ClassVar[type[ScenarioConfig]] = ScenarioConfig
     lateral_actions: ClassVar[bool] = True
@@ -61,22 +90,47 @@ class Scenario(AbstractEnv):
     @classmethod
     def default_config(cls) -> dict:
         config = super().default_config()
+        for key in UNUSED_HIGHWAY_KEYS:
+            del config[key]
         config.update(dataclasses.asdict(cls.params_class()))
         return config
 
     def configure(self, config: dict | None) -> None:
-        if config:
-            known = self.default_config()
-            unknown = sorted(set(config) - set(known))
-            if unknown:
-                ours = ", ".join(f.name for f in dataclasses.fields(self.params_class))
-                raise ConfigError(
-                    unknown[0], f"unknown key for {type(self).__name__} (keys: {ours})"
-                )
+        """Merge `config` into ``self.config`` and validate all of it (:meth:`_apply_config`)."""
         super().configure(config)
+        self._apply_config()
+
+    def _apply_config(self) -> None:
+        """``params`` from ``self.config``: a key the scenario does not know, or a bad value,
+        raises a :class:`ConfigError` naming it; the config then holds the validated values."""
+        known = self.default_config()
         names = [f.name for f in dataclasses.fields(self.params_class)]
-        self.params = build_config(self.params_class, {k: self.config[k] for k in names})
+        unknown = sorted(set(self.config) - set(known))
+        if unknown:
+            theirs = ", ".join(k for k in known if k not in names)
+            why = "not used by" if unknown[0] in UNUSED_HIGHWAY_KEYS else "unknown key for"
+            raise ConfigError(
+                unknown[0],
+                f"{why} {type(self).__name__} (keys: {', '.join(names)}; highway-env's: {theirs})",
+            )
+        wanted = {k: self.config[k] for k in names}
+        if getattr(self, "params", None) is None or wanted != dataclasses.asdict(self.params):
+            self.params = build_config(self.params_class, wanted)
         self.config.update(dataclasses.asdict(self.params))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """highway-env's reset (which merges ``options={"config": {...}}`` into the config),
+        after applying the changes made to ``env.config`` since the last one."""
+        self._apply_config()
+        return super().reset(seed=seed, options=options)
+
+    def render(self) -> np.ndarray | None:
+        """highway-env's rendering, with the pedestrians drawn (:class:`ScenarioViewer`)."""
+        if self.render_mode is not None and self.viewer is None:
+            self.viewer = ScenarioViewer(self)
+        return super().render()
 
     # --- spaces --------------------------------------------------------------------------
     def define_spaces(self) -> None:
@@ -388,7 +442,7 @@ class EpisodeMetrics:
     crashed: bool = False
     success: bool = False
     no_feasible_plan: bool = False
-    task_time: float = float("nan")
+    task_time: float = 0.0  # 0 until success (bida.envs.core.info)
     invasive: tuple[int, ...] = (0,) * len(invasive.CATEGORIES)  # per category
     hard_braking_onsets: int = 0  # the diagnostic count (bida.envs.core.invasive)
     min_distance: float = float("inf")

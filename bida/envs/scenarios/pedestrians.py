@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pygame
+from highway_env.road.graphics import WorldSurface
 from highway_env.vehicle.objects import RoadObject
 
 from bida.envs.core.vehicle import DEVIATIONS
@@ -137,3 +139,23 @@ class Pedestrian(RoadObject):
         d = super().to_dict(origin_vehicle, observe_intentions)
         d["vx"], d["vy"] = self.velocity
         return d
+
+
+class PedestrianGraphics:
+    """A pedestrian on highway-env's ``WorldSurface`` (which draws none): a red disc at its
+    position in world coordinates, as wide as its box, or `MIN_RADIUS` pixels in radius where
+    that is larger (so it shows at any zoom)."""
+
+    COLOR = (220, 20, 60)
+    OUTLINE = (60, 60, 60)
+    MIN_RADIUS = 3
+    """[px]"""
+
+    @classmethod
+    def display(cls, pedestrian: Pedestrian, surface: WorldSurface) -> None:
+        if not surface.is_visible(pedestrian.position):
+            return
+        center = surface.vec2pix(pedestrian.position)
+        radius = max(surface.pix(pedestrian.LENGTH / 2), cls.MIN_RADIUS)
+        pygame.draw.circle(surface, cls.COLOR, center, radius)
+        pygame.draw.circle(surface, cls.OUTLINE, center, radius, 1)

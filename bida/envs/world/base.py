@@ -120,7 +120,7 @@ class World:
             "time": torch.zeros(batch, dtype=f, device=dev),
             "sim_time": torch.zeros(batch, dtype=f, device=dev),
             "success": torch.zeros(batch, dtype=torch.bool, device=dev),
-            "task_time": torch.full((batch,), float("nan"), dtype=f, device=dev),
+            "task_time": torch.zeros(batch, dtype=f, device=dev),  # 0 until success
             "invasive": torch.zeros(batch, len(invasive.CATEGORIES), dtype=torch.long, device=dev),
             "hard_braking_onsets": torch.zeros(batch, dtype=torch.long, device=dev),
             "collision": torch.zeros(batch, 3, dtype=torch.long, device=dev),  # with, role, phase

@@ -4,19 +4,37 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Categorical, Composite, OneHot, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, OneHot, Unbounded
 from torchrl.envs import EnvBase
 
 from bida.envs.core.config import ScenarioConfig
 from bida.envs.core.info import INFO_KEYS
-from bida.envs.core.observation import FEATURES
+from bida.envs.core.observation import FEATURES, observation_bounds
 from bida.envs.core.registry import make_world
+
+SCENE_KEY = "scene"
+"""Where an env that exposes its scenes puts each one's world state (what the search reads)."""
+
+
+def scene_spec(state: TensorDictBase) -> Composite:
+    """The spec of a world's state ``[B, ...]`` (every field unbounded, its dtype kept)."""
+    return Composite(
+        {
+            key: Unbounded(value.shape, dtype=value.dtype, device=value.device)
+            for key, value in state.items()
+        },
+        shape=state.batch_size,
+        device=state.device,
+    )
 
 
 class WorldEnv(EnvBase):
     """``B`` scenes of a batched world; the same observation, one-hot meta-actions, reward and
     info keys as the highway-env scenario wrapped by :func:`bida.envs.make.make_env`. Finished
-    scenes are redrawn by TorchRL's partial reset (``_reset`` mask)."""
+    scenes are redrawn by TorchRL's partial reset (``_reset`` mask). With ``scene=True`` each
+    output also holds the scenes' world state under ``"scene"`` (a state spec entry), for a
+    policy that searches from it (``bida.search.module.SearchPolicy``); training leaves it out
+    (a replay buffer would store it)."""
 
     batch_locked = True
 
@@ -27,13 +45,16 @@ class WorldEnv(EnvBase):
         device: str | torch.device = "cpu",
         dtype: torch.dtype = torch.float32,
         seed: int = 0,
+        scene: bool = False,
     ) -> None:
         super().__init__(batch_size=torch.Size([batch]), device=device)
         self.world = make_world(params, batch, device=device, dtype=dtype, seed=seed)
+        self.scene = scene
         actions = self.world.n_actions
         shape = (batch, params.observed_objects + 1, len(FEATURES))
+        low, high = (b.to(torch.float32).expand(shape) for b in observation_bounds(params))
         self.observation_spec = Composite(
-            observation=Unbounded(shape, device=device),
+            observation=Bounded(low, high, shape, device=device, dtype=torch.float32),
             **{
                 key: Unbounded((batch,), dtype=dtype_, device=device)
                 for key, dtype_ in INFO_KEYS.items()
@@ -41,6 +62,8 @@ class WorldEnv(EnvBase):
             shape=(batch,),
             device=device,
         )
+        if scene:
+            self.observation_spec[SCENE_KEY] = scene_spec(self.world.state)
         self.action_spec = OneHot(actions, shape=(batch, actions), device=device)
         self.reward_spec = Unbounded((batch, 1), device=device)
         flag = Categorical(2, shape=(batch, 1), dtype=torch.bool, device=device)
@@ -51,6 +74,9 @@ class WorldEnv(EnvBase):
             shape=(batch,),
             device=device,
         )
+
+    def _scene(self) -> dict:
+        return {SCENE_KEY: self.world.state.clone()} if self.scene else {}
 
     def _info_zeros(self) -> dict:
         b = self.batch_size[0]
@@ -64,7 +90,7 @@ class WorldEnv(EnvBase):
             mask = tensordict["_reset"].reshape(-1)
         self.world.reset(mask)
         return TensorDict(
-            {"observation": self.world.observe(), **self._info_zeros()},
+            {"observation": self.world.observe(), **self._info_zeros(), **self._scene()},
             batch_size=self.batch_size,
             device=self.device,
         )
@@ -82,6 +108,7 @@ class WorldEnv(EnvBase):
                 "truncated": truncated,
                 "done": terminated | truncated,
                 **fields,
+                **self._scene(),
             },
             batch_size=self.batch_size,
             device=self.device,
