@@ -1,0 +1,80 @@
+"""The networks shipped with the package: they load, drive episodes with no ``checkpoint``
+given, and a training run becomes one with ``python -m bida.rl.pretrained``."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from bida.config import compose
+from bida.errors import ConfigError
+from bida.evaluate import run_batched_episodes
+from bida.rl import load_agent, pretrained
+from bida.rl.checkpoint import read_checkpoint
+from tests.helpers import run_cli
+
+
+@pytest.mark.parametrize("env", ["highway", "intersection"])
+def test_the_shipped_networks_load_and_say_how_they_were_made(env):
+    run = pretrained.shipped_run(env)
+    meta = json.loads((run / "checkpoints" / "meta.json").read_text())
+    assert meta["env"] == env and meta["algo"] == "sac"
+    assert meta["command"].startswith("python -m bida.train algo=sac")
+    assert f"env={env}" in meta["command"]
+    actor, value = load_agent(run, env=env, algo="sac")
+    obs = TensorDict(observation=torch.zeros(2, *meta["obs_shape"]), batch_size=[2])
+    assert actor.get_dist(obs).probs.shape == (2, meta["n_actions"])
+    assert (run / "checkpoints" / "last.pt").stat().st_size < 4_000_000
+
+
+def test_the_shipped_networks_drive_batched_episodes_when_no_checkpoint_is_given():
+    over = ["env=highway", "env.backend=torch", "method=sac", "eval.episodes=4"]
+    rows = run_batched_episodes(compose([*over, "eval.progress=false", "env.duration=5"]))
+    assert len(rows) == 4 and all(not r.error and r.decisions > 0 for r in rows)
+
+
+def test_python_m_bida_evaluate_method_bida_runs_on_the_shipped_networks(tmp_path):
+    run = run_cli(
+        "bida.evaluate",
+        "method=bida",
+        "env=intersection",
+        "eval.episodes=1",
+        "env.duration=3",
+        "search.simulations=8",
+        f"hydra.run.dir={tmp_path}",
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr
+    with (tmp_path / "episodes.csv").open() as f:
+        (row,) = list(csv.DictReader(f))
+    assert row["method"] == "bida" and not row["error"] and int(row["decisions"]) > 0
+    shipped = pretrained.shipped_run("intersection") / "checkpoints" / "last.pt"
+    settings = json.loads((tmp_path / "evaluation.json").read_text())
+    assert hashlib.sha256(shipped.read_bytes()).hexdigest() in json.dumps(settings)
+
+
+def test_without_shipped_networks_a_missing_checkpoint_is_an_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(pretrained, "PRETRAINED", tmp_path)
+    with pytest.raises(ConfigError) as error:
+        compose(["method=bida", "env=intersection"])
+    assert error.value.key == "checkpoint"
+    compose(["method=rule", "env=intersection"])  # methods without networks need none
+
+
+def test_a_training_run_becomes_a_shipped_checkpoint_with_the_same_networks(smoke_run, tmp_path):
+    command = "python -m bida.train algo=sac env=intersection train=smoke"
+    folder = pretrained.write_pretrained(smoke_run, command, out=tmp_path / "shipped")
+    saved = read_checkpoint(folder)
+    assert "algo_state" not in saved and saved["meta"]["command"] == command
+    obs = TensorDict(observation=torch.randn(5, 11, 8), batch_size=[5])
+    (actor, value), (actor2, value2) = load_agent(smoke_run), load_agent(folder.parent)
+    assert torch.equal(actor.get_dist(obs).logits, actor2.get_dist(obs).logits)
+    assert torch.equal(value(obs.clone())["state_value"], value2(obs.clone())["state_value"])
+    assert (folder / "last.pt").stat().st_size < (
+        smoke_run / "checkpoints" / "last.pt"
+    ).stat().st_size
