@@ -135,6 +135,17 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
         log.info("resumed from %s at step %d", checkpoints, progress.step)
     if HydraConfig.initialized():  # the run dir is ours: record what runs in it
         record_run_config(cfg, run_dir)
+    metrics = MetricsLog(
+        run_dir / "metrics.csv",
+        EPISODE_COLUMNS + algo.loss_keys,
+        progress.step if cfg.train.resume else None,
+    )
+    remaining = cfg.train.steps - progress.step
+    if remaining <= 0:
+        log.info(
+            "%s is complete at step %d (train.steps=%d)", run_dir, progress.step, cfg.train.steps
+        )
+        return progress
     log.info(
         "training %s (%s) on %s (%s backend, %d scenes), seed %d, %d steps -> %s",
         cfg.algo.name,
@@ -146,14 +157,6 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
         cfg.train.steps,
         run_dir,
     )
-    metrics = MetricsLog(
-        run_dir / "metrics.csv",
-        EPISODE_COLUMNS + algo.loss_keys,
-        progress.step if cfg.train.resume else None,
-    )
-    remaining = cfg.train.steps - progress.step
-    if remaining <= 0:
-        return progress
     logger = make_logger(cfg, run_dir)
     random_frames = max(algo.random_frames - progress.step, 0)
     collector = Collector(

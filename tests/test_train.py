@@ -271,3 +271,38 @@ def test_trpo_step_stays_in_the_trust_region_and_improves_the_surrogate():
         assert stats["loss_objective"] < before
         best_prob.append(float(torch.softmax(new_logits, -1)[:, 0].mean()))
     assert best_prob == sorted(best_prob) and best_prob[-1] > best_prob[0] + 0.1
+
+
+def test_an_interrupted_sweep_run_again_retrains_nothing_finished_and_repeats_no_step(tmp_path):
+    """``+sweep=fig3`` on two seeds (highway-env: slow enough to be killed mid-run), killed
+    while the second run trains, then the same command again."""
+    args = [sys.executable, "-m", "bida.train", "-m", "+sweep=fig3", "hydra/launcher=basic"]
+    args += [f"hydra.sweep.dir={tmp_path}", "algo=ppo", "env=highway", "seed=0,1", "train=smoke"]
+    args += ["env.backend=highway_env", "env.vehicles_count=6", "train.steps=150"]
+    args += ["train.checkpoint_every=50", "logger.backend=none"]
+    first, second = (tmp_path / "ppo_highway" / f"seed{s}" for s in (0, 1))
+
+    def step(run: Path) -> int:
+        meta = run / "checkpoints" / "meta.json"
+        return int(load_meta(run)["step"]) if meta.exists() and meta.read_text() else 0
+
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not (step(first) == 150 and step(second) >= 50):
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = step(second)
+    assert step(first) == 150 and 50 <= killed_at < 150
+    finished = (first / "checkpoints" / "last.pt").stat().st_mtime_ns, rows(first)
+    again = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert ((first / "checkpoints" / "last.pt").stat().st_mtime_ns, rows(first)) == finished
+    assert "is complete at step 150" in (first / "train.log").read_text()
+    assert (
+        f"resumed from {second / 'checkpoints'} at step {killed_at}"
+        in (second / "train.log").read_text()
+    )
+    for run in (first, second):
+        steps = [int(r["step"]) for r in rows(run)]
+        assert steps == sorted(set(steps)) and steps[-1] == 150 == step(run)
