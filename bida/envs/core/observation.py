@@ -16,6 +16,7 @@ gymnasium ``Box``, the TorchRL ``Bounded`` spec) and what :func:`scenario_observ
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING
 
 import torch
@@ -44,9 +45,23 @@ def observation_bounds(p: ScenarioConfig) -> tuple[Tensor, Tensor]:
     the ego's centre past the road edge at the step it leaves the road), and
     :func:`scenario_observation` clips those into them.
     """
+    return tuple(bound.clone() for bound in _shared_bounds(p, torch.float64, "cpu"))
+
+
+def _shared_bounds(
+    p: ScenarioConfig, dtype: torch.dtype, device: torch.device | str
+) -> tuple[Tensor, Tensor]:
     speed = max(MODEL.max_speed, p.speed_limit) / p.speed_limit
-    high = torch.ones(p.observed_objects + 1, len(FEATURES), dtype=torch.float64)
-    high[0, 1:3] = p.task_feature_bound
+    return _bounds(p.observed_objects, p.task_feature_bound, speed, dtype, device)
+
+
+@functools.lru_cache(maxsize=64)
+def _bounds(
+    count: int, task: float, speed: float, dtype: torch.dtype, device: torch.device | str
+) -> tuple[Tensor, Tensor]:
+    """The bounds, built once per scenario, dtype and device (read-only: shared by callers)."""
+    high = torch.ones(count + 1, len(FEATURES), dtype=dtype, device=device)
+    high[0, 1:3] = task
     high[0, 3:5] = speed
     high[1:, 3:5] = 2 * speed
     low = -high
@@ -139,5 +154,5 @@ def scenario_observation(
         count=p.observed_objects,
         speed_scale=p.speed_limit,
     )
-    low, high = (bound.to(obs) for bound in observation_bounds(p))
+    low, high = _shared_bounds(p, obs.dtype, obs.device)
     return obs.clamp(low, high)
