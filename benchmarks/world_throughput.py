@@ -1,9 +1,11 @@
 """Decision steps/s of a batched torch world against highway-env, same scenario, one run.
 
 highway-env (``bida/highway-v0`` or ``bida/t-intersection-v0``, random meta-actions) is the
-peer; the batched world runs the same scenario and density at B = 1, 64, 1024 (and the cost
-growth with the number of vehicles at the largest B). Each figure is printed as a ratio to the
-peer measured in this run.
+peer; the batched world runs the same scenario and density at B = 1, 64, 1024, 4096, stepped
+directly (``world.step``) and through the path training and users take (``WorldEnv.rollout``,
+TorchRL's partial resets, random one-hot actions from the action spec), and the cost growth with
+the number of vehicles at the largest B. Each figure is printed as a ratio to the peer measured
+in this run.
 
     python benchmarks/world_throughput.py [--env highway|intersection] [--vehicles 20]
         [--reference-steps 200] [--device cpu]
@@ -20,6 +22,7 @@ import torch
 
 from bida.envs import SCENARIOS
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
+from bida.envs.world.env import WorldEnv
 from bida.envs.world.highway import HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
 
@@ -59,13 +62,26 @@ def world_rate(scenario: str, vehicles: int, batch: int, decisions: int, device:
     return batch * decisions / (time.perf_counter() - start)
 
 
+def env_rate(scenario: str, vehicles: int, batch: int, decisions: int, device: str) -> float:
+    """Decision steps/s of ``WorldEnv.rollout`` (random actions), partial resets included."""
+    env = WorldEnv(WORLDS[scenario][0](vehicles_count=vehicles), batch, device=device)
+    env.rollout(1, break_when_any_done=False)
+    if device != "cpu":
+        torch.cuda.synchronize()
+    start = time.perf_counter()
+    env.rollout(decisions, break_when_any_done=False)
+    if device != "cpu":
+        torch.cuda.synchronize()
+    return batch * decisions / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--env", choices=sorted(WORLDS), default="highway")
     parser.add_argument("--vehicles", type=int, default=None, help="default: the middle density")
     parser.add_argument("--reference-steps", type=int, default=200)
     parser.add_argument("--decisions", type=int, default=10)
-    parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024])
+    parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024, 4096])
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
     torch.set_num_threads(max(torch.get_num_threads(), 1))
@@ -73,12 +89,13 @@ def main() -> None:
     vehicles = args.vehicles or densities[1]
     peer = highway_env_rate(args.env, vehicles, args.reference_steps)
     print(f"highway-env {args.env}, {vehicles} SVs: {peer:.1f} decision steps/s (peer)")
-    best = 0.0
+    best = {"world.step": 0.0, "WorldEnv.rollout": 0.0}
     for batch in args.batches:
-        rate = world_rate(args.env, vehicles, batch, args.decisions, args.device)
-        best = max(best, rate / peer)
-        print(f"batched world B={batch:5d}: {rate:9.1f} steps/s = {rate / peer:7.1f}x highway-env")
-    print(f"best: {best:.1f}x")
+        for path, measure in (("world.step", world_rate), ("WorldEnv.rollout", env_rate)):
+            rate = measure(args.env, vehicles, batch, args.decisions, args.device)
+            best[path] = max(best[path], rate / peer)
+            print(f"{path:>16} B={batch:5d}: {rate:9.1f} steps/s = {rate / peer:7.1f}x highway-env")
+    print("best: " + ", ".join(f"{path} {ratio:.1f}x" for path, ratio in best.items()))
     largest = max(args.batches)
     for count in densities:
         rate = world_rate(args.env, count, largest, args.decisions, args.device)
