@@ -21,7 +21,7 @@ def scene(args: argparse.Namespace) -> None:
     for _ in range(args.steps):
         env.step(driver(env))
     u = env.unwrapped
-    x0, x1, y0, y1 = window = u.view_window(ahead=210.0)
+    x0, x1, y0, y1 = window = u.view_window()
     size = (14.0, max(3.0, 14.0 * (y1 - y0) / (x1 - x0)))
     save_scene(u, args.out, window=window, title=u.caption(), size=size)
     print(f"wrote {args.out}")

@@ -249,9 +249,9 @@ class Recorder:
 
 
 def blueprint(env: gym.Env) -> rrb.Blueprint:
-    """The viewer's layout: the scene (around the ego's route) over the time series, one view
-    per series of :data:`SERIES` and one for the reward terms, so that each view's axis has one
-    unit; the search tree beside them."""
+    """The viewer's layout: the scene (the junction, or the first 210 m of the highway drive)
+    over the time series, one view per series of :data:`SERIES` and one for the reward terms, so
+    that each view's axis has one unit; the search tree beside them."""
     x0, x1, y0, y1 = env.unwrapped.view_window()
     bounds = rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1])
     views = [*SERIES.values(), REWARD]

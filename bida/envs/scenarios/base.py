@@ -180,9 +180,10 @@ class Scenario(AbstractEnv):
         lower level may plan lateral offsets from it."""
         raise NotImplementedError
 
-    def view_window(self, ahead: float | None = None) -> tuple[float, float, float, float]:
+    def view_window(self, ahead: float = 210.0) -> tuple[float, float, float, float]:
         """The part of the road worth showing, (x min, x max, y min, y max) [m]: where the
-        episode plays, or only `ahead` metres in front of the ego where the road is long."""
+        episode plays, or up to `ahead` metres in front of the ego where the road is long (a
+        whole highway drive is too thin a strip to read)."""
         raise NotImplementedError
 
     def caption(self) -> str:

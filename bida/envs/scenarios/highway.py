@@ -66,12 +66,10 @@ class HighwayScenario(Scenario):
         """The target lane's centreline, with lateral offsets."""
         return [self.vehicle.target_lane_index], True
 
-    def view_window(self, ahead: float | None = None) -> tuple[float, float, float, float]:
-        """From 60 m behind the ego to `ahead` in front of it (default: as far as it can
-        drive in the episode)."""
+    def view_window(self, ahead: float = 210.0) -> tuple[float, float, float, float]:
+        """From 60 m behind the ego to `ahead` in front of it."""
         x0, p = float(self.vehicle.position[0]), self.params
-        reach = p.duration * p.speed_limit if ahead is None else ahead
-        return x0 - 60, x0 + reach, -10.0, 10 + p.lanes * p.lane_width
+        return x0 - 60, x0 + ahead, -10.0, 10 + p.lanes * p.lane_width
 
     def caption(self) -> str:
         p = self.params

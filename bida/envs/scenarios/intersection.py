@@ -139,7 +139,7 @@ class IntersectionScenario(Scenario):
         """The ego's route through the junction, without lateral offsets."""
         return list(self.junction.ego_route), False
 
-    def view_window(self, ahead: float | None = None) -> tuple[float, float, float, float]:
+    def view_window(self, ahead: float = 210.0) -> tuple[float, float, float, float]:
         """The junction, the side road and both crosswalks."""
         return -60.0, 60.0, -30.0, 50.0
 
