@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+import logging
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -27,6 +28,7 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
+from hydra.types import RunMode
 from omegaconf import MISSING, DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -40,7 +42,10 @@ from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR
 from bida.rl.configs import LoggerConfig, PPOConfig, SACConfig, TrainConfig, TRPOConfig
 from bida.rl.pretrained import shipped_run
+from bida.runtime import RuntimeConfig, apply_threads, resolve_threads, usable_cores
 from bida.search.config import SearchConfig
+
+log = logging.getLogger(__name__)
 
 
 class Method(StrEnum):
@@ -160,6 +165,8 @@ class Config:
     """the tree search of method=bida / mcts"""
     motion: MotionConfig = field(default_factory=MotionConfig)
     """the lower level: lattice planner and MPC"""
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+    """this process's compute threads"""
 
 
 SCHEMAS = {
@@ -191,19 +198,9 @@ register_schemas()
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
     _reject_unknown_keys(cfg, "")
-    for key in (
-        "env",
-        "algo",
-        "reward",
-        "eval",
-        "record",
-        "rule",
-        "train",
-        "logger",
-        "search",
-        "motion",
-    ):
-        _check(cfg[key], key)
+    for key, node in cfg.items_ex(resolve=False):  # every group: env, algo, ..., runtime
+        if isinstance(node, DictConfig):
+            _check(node, str(key))
     require(cfg.seed >= 0, "seed", f"must be >= 0, got {cfg.seed}")
     require(
         not cfg.record.enabled or cfg.env.backend == Backend.highway_env,
@@ -333,6 +330,18 @@ def _check_run_dir(key: str, value: str) -> None:
             break
 
 
+def concurrent_jobs() -> int:
+    """How many jobs of this Hydra run compute at once: a joblib launcher's ``n_jobs`` inside a
+    multirun (negative as joblib reads it: -1 all cores), else 1 (one run; the basic launcher
+    runs its jobs one after another; Slurm gives each job its own cores)."""
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return 1
+    n_jobs = HydraConfig.get().launcher.get("n_jobs")
+    if n_jobs is None:
+        return 1
+    return n_jobs if n_jobs > 0 else max(1, usable_cores() + 1 + n_jobs)
+
+
 def hydra_main(config_name: str = "config") -> Callable:
     """``@hydra.main`` that first rejects bad input with one line (``error: key: message``)."""
 
@@ -340,7 +349,12 @@ def hydra_main(config_name: str = "config") -> Callable:
         @functools.wraps(task)
         def run_task(cfg: DictConfig) -> Any:
             try:
-                return task(validate(cfg))
+                cfg = validate(cfg)
+                jobs = concurrent_jobs()
+                threads = resolve_threads(cfg.runtime.threads, jobs)
+                apply_threads(threads)
+                log.info("compute threads: %d (%d concurrent jobs)", threads, jobs)
+                return task(cfg)
             except InputError as error:  # at start, or an input the task found unfit
                 fail(str(error))
 

@@ -121,7 +121,6 @@ def train(cfg: DictConfig, run_dir: Path) -> Progress:
     )
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.train.torch_threads)
     check_memory(cfg)
     env = TransformedEnv(make_env(cfg, num_envs=env_count(cfg), seed=cfg.seed), RewardSum())
     spec = network_spec(env, cfg)

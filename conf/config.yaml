@@ -22,4 +22,4 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [train.progress, train.resume, hydra.launcher.n_jobs]
+        exclude_keys: [train.progress, train.resume, hydra.launcher.n_jobs, runtime.threads]

@@ -21,6 +21,7 @@ LAYERS: list[tuple[str, ...]] = [
         "bida.cli",
         "bida.files",
         "bida.memory",
+        "bida.runtime",
         "bida.results_dir",
     ),
     ("bida.envs.core",),

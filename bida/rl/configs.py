@@ -178,12 +178,9 @@ class TrainConfig:
     """true: continue from the run dir's last checkpoint"""
     progress: bool = True
     """progress bar with steps/s and recent episode reward"""
-    torch_threads: int = 1
-    """small networks: one thread per run, so seeds can run side by side"""
 
     def __post_init__(self) -> None:
         require(self.steps > 0, "steps", f"must be > 0, got {self.steps}")
-        require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
         require(self.num_envs is None or self.num_envs >= 1, "num_envs", "must be >= 1 or null")
         require(self.world_batch >= 1, "world_batch", "must be >= 1")
         require(self.checkpoint_every > 0, "checkpoint_every", "must be > 0")
