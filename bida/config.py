@@ -110,7 +110,8 @@ class EvalConfig:
     seed: int = 0
     """seed of the first episode (episode i uses seed + i)"""
     closed_loop: bool = True
-    """highway_env: the ego is driven by the planner + MPC (false: highway-env's controllers)"""
+    """the ego is driven by the planner + MPC (false: by highway-env's controllers on
+    highway_env, the decision level on the batched world, which requires it)"""
     resume: bool = True
     """keep the episodes a killed run in the same run dir finished (highway_env)"""
     progress: bool = True

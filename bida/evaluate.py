@@ -2,8 +2,9 @@
 
 Episode ``i`` is seeded ``eval.seed + i`` for every method, so comparisons are paired. On
 ``env.backend=highway_env`` each episode is a highway-env scenario reset with that seed; on
-``env.backend=torch`` all episodes run at once as the scenes of one batched world seeded with
-``eval.seed`` (scene ``i`` is episode ``eval.seed + i``). Writes ``episodes.csv`` (one row per
+``env.backend=torch eval.closed_loop=false`` all episodes run at once, at the decision level, as
+the scenes of one batched world seeded with ``eval.seed`` (scene ``i`` is episode
+``eval.seed + i``). Writes ``episodes.csv`` (one row per
 episode) and ``results.json`` (one summary per scenario, density and method) into the run
 directory, and prints the summary.
 """
@@ -25,12 +26,12 @@ from omegaconf import DictConfig, OmegaConf
 from torch import Tensor
 from tqdm import tqdm
 
-from bida.config import NEEDS_CHECKPOINT, hydra_main, record_run_config
+from bida.config import NEEDS_CHECKPOINT, Backend, hydra_main, record_run_config
 from bida.deciders import make_batched_decider, make_decider
 from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario, scenario_params
-from bida.errors import InputError
+from bida.errors import InputError, require
 from bida.memory import require_memory, row_bytes
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
@@ -312,6 +313,12 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     """Run ``cfg.eval.episodes`` episodes of ``cfg.method`` on ``cfg.env``; write the results
     beside those of other methods, densities and seeds already in `out_dir`
     (:mod:`bida.results_dir`)."""
+    require(
+        cfg.env.backend == Backend.highway_env or not cfg.eval.closed_loop,
+        "eval.closed_loop",
+        "the batched world runs the decisions only (no planner + MPC): add eval.closed_loop=false "
+        "for the decision level, or env.backend=highway_env for the closed loop",
+    )
     if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
         cfg.checkpoint = str(shipped_run(cfg.env.name))
         log.info("method=%s on the shipped networks %s", cfg.method, cfg.checkpoint)

@@ -51,6 +51,7 @@ CASES = [
     ("evaluate", ["eval.closed_loop=maybe"], "eval.closed_loop"),
     ("evaluate", ["record.episodes=-1"], "record.episodes"),
     ("evaluate", ["record.enabled=true", "env.backend=torch"], "record.enabled"),
+    ("evaluate", ["method=rule", "env.backend=torch"], "eval.closed_loop"),
     ("evaluate", ["env.backend=gpu"], "env.backend"),
     ("evaluate", ["env=intersection", "env.lanes=3"], "env.lanes"),
     ("evaluate", ["env=intersection", "env.spawn_gap=-1"], "env.spawn_gap"),
@@ -72,7 +73,12 @@ CASES = [
     ("evaluate", ["hydra.run.dir={file}/below"], "is a file"),
     (
         "evaluate",
-        ["env.backend=torch", "method=random", "eval.episodes=2000000000"],
+        [
+            "env.backend=torch",
+            "eval.closed_loop=false",
+            "method=random",
+            "eval.episodes=2000000000",
+        ],
         "eval.episodes",
     ),
     # bida.evaluate: checkpoints

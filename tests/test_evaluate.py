@@ -42,6 +42,7 @@ def test_every_collision_in_episodes_csv_says_with_whom_and_when(tmp_path):
         "method=random",
         "env=highway",
         "env.backend=torch",
+        "eval.closed_loop=false",
         "env.vehicles_count=30",
         "eval.episodes=12",
         f"hydra.run.dir={tmp_path}",
@@ -92,6 +93,7 @@ def test_networks_of_another_scenario_stop_the_run_with_one_line(method, env, sm
         f"env={env}",
         "eval.episodes=1",
         "env.backend=torch",
+        "eval.closed_loop=false",
         f"hydra.run.dir={tmp_path}",
         timeout=300,
     )
@@ -127,7 +129,13 @@ def test_batched_evaluation_runs_every_method(scenario, smoke_run):
     from bida.config import compose
     from bida.evaluate import run_batched_episodes
 
-    base = [f"env={scenario}", "env.backend=torch", "eval.episodes=4", "eval.seed=7"]
+    base = [
+        f"env={scenario}",
+        "env.backend=torch",
+        "eval.closed_loop=false",
+        "eval.episodes=4",
+        "eval.seed=7",
+    ]
     base += ["env.vehicles_count=6", "search.simulations=32", "search.model=cv"]
     methods = ["mcts", "rule", "random"]
     if scenario == "intersection":  # the smoke networks are the T's (3 actions)

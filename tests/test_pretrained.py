@@ -33,7 +33,13 @@ def test_the_shipped_networks_load_and_say_how_they_were_made(env):
 
 
 def test_the_shipped_networks_drive_batched_episodes_when_no_checkpoint_is_given():
-    over = ["env=highway", "env.backend=torch", "method=sac", "eval.episodes=4"]
+    over = [
+        "env=highway",
+        "env.backend=torch",
+        "eval.closed_loop=false",
+        "method=sac",
+        "eval.episodes=4",
+    ]
     rows = run_batched_episodes(compose([*over, "eval.progress=false", "env.duration=5"]))
     assert len(rows) == 4 and all(not r.error and r.decisions > 0 for r in rows)
 

@@ -41,7 +41,9 @@ def test_a_rerun_with_other_settings_stops_naming_the_keys(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("error: reward.safety:"), changed.stderr
     assert "0.2 there, 0.5 now" in lines[0]
     assert (tmp_path / "episodes.csv").read_bytes() == before
-    other_backend = evaluate(tmp_path, "method=rule", "eval.episodes=2", "env.backend=torch")
+    other_backend = evaluate(
+        tmp_path, "method=rule", "eval.episodes=2", "env.backend=torch", "eval.closed_loop=false"
+    )
     assert other_backend.returncode == 2 and "env.backend" in other_backend.stderr
 
 

@@ -69,7 +69,13 @@ def greedy_return(run_dir: Path) -> float:
     disjoint from every evaluation's)."""
     from bida.evaluate import run_batched_episodes
 
-    over = ["env=intersection", "env.backend=torch", "method=sac", "eval.episodes=64"]
+    over = [
+        "env=intersection",
+        "env.backend=torch",
+        "eval.closed_loop=false",
+        "method=sac",
+        "eval.episodes=64",
+    ]
     over += ["eval.seed=900000", "eval.progress=false", f"checkpoint={run_dir}"]
     rows = run_batched_episodes(compose(over))
     return sum(r.episode_return for r in rows) / len(rows)

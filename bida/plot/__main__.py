@@ -1,4 +1,5 @@
-"""``python -m bida.plot scene --out x.png [overrides]`` / ``python -m bida.plot curves DIR``."""
+"""``python -m bida.plot scene --out x.png [overrides]`` / ``python -m bida.plot curves DIR``
+(Fig. 3, the final greedy returns of its runs and the networks the rule picks)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from bida.cli import Parser, count, one_line_errors
 from bida.config import compose
 from bida.envs.make import make_scenario
 from bida.plot.curves import plot_curves
+from bida.plot.final_returns import FINAL_SEED, final_returns, markdown_table, write_final_returns
 from bida.plot.scene import save_scene
 
 
@@ -36,6 +38,12 @@ def curves(args: argparse.Namespace) -> None:
     for scenario, algo, seeds in groups:
         print(f"{scenario} {algo}: {seeds} seeds")
     print(f"wrote {png} and {png.with_suffix('.csv')}")
+    if args.final_scenes:
+        finals = final_returns(root, args.final_scenes, args.final_seed)
+        table = png.with_name("final_returns.csv")
+        write_final_returns(finals, table)
+        print(markdown_table(finals))
+        print(f"wrote {table}")
 
 
 @one_line_errors
@@ -52,6 +60,13 @@ def main() -> None:
     c.add_argument("run_dir")
     c.add_argument("--out", help="PNG path (default: <run_dir>/curves.png); the CSV goes beside it")
     c.add_argument("--bins", type=count(1), default=50)
+    c.add_argument(
+        "--final-scenes",
+        type=count(0),
+        default=100,
+        help="scenes of the final greedy-return table and the networks' rule (0: none)",
+    )
+    c.add_argument("--final-seed", type=count(0), default=FINAL_SEED)
     c.set_defaults(run=curves)
     args = parser.parse_args()
     args.run(args)

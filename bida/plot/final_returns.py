@@ -1,0 +1,147 @@
+"""The final greedy return of every training run of a sweep, and the networks chosen by rule.
+
+Each run's exported policy drives `scenes` scenes of the batched world, greedily, at the
+decision level, seeded from `seed` (default 300 000: disjoint from the reported test seeds
+0-199 of Tables II-IV and from the development seeds 100 000-): the run's final return is the
+mean over the scenes of each scene's first episode return. Per scenario and algorithm the
+table gives the mean over seeds and a 95 % bootstrap interval.
+
+The rule that picks BIDA's networks (issue 18): in each scenario, the algorithm with the
+highest mean final return wins; of its runs, the one whose final return is the median (the
+lower middle one of an even count) is chosen, so that the networks are typical of the
+algorithm, neither its luckiest seed nor its worst.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from bida.envs.core.registry import make_world
+from bida.envs.make import scenario_params
+from bida.errors import InputError
+from bida.rl import load_agent
+from bida.stats import bootstrap_mean
+
+FINAL_SEED = 300_000
+"""First scene seed of the final-return evaluation (disjoint from test and development seeds)."""
+
+
+def training_runs(root: Path) -> list[Path]:
+    """Every run dir below `root` with a checkpoint and its ``.hydra/config.yaml``."""
+    return sorted(
+        ckpt.parent.parent
+        for ckpt in root.rglob("checkpoints/last.pt")
+        if (ckpt.parent.parent / ".hydra" / "config.yaml").exists()
+    )
+
+
+def greedy_return(run: Path, scenes: int, seed: int = FINAL_SEED) -> float:
+    """Mean first-episode return of `run`'s greedy policy over `scenes` batched-world scenes."""
+    cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+    actor = load_agent(run, env=cfg.env.name).actor
+    world = make_world(scenario_params(cfg), scenes, seed=seed)
+    running = torch.ones(scenes, dtype=torch.bool)
+    returns = torch.zeros(scenes, dtype=torch.float64)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        while running.any():
+            observation = TensorDict(observation=world.observe(), batch_size=[scenes])
+            action = actor(observation)["action"].argmax(-1)
+            out = world.step(action)
+            returns += out["reward"].double() * running
+            running &= ~(out["terminated"] | out["truncated"])
+    return float(returns.mean())
+
+
+def final_returns(root: Path, scenes: int, seed: int = FINAL_SEED) -> list[dict]:
+    """One row (scenario, algo, seed, step, final_return, run) per training run below `root`."""
+    rows = []
+    for run in training_runs(root):
+        cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+        meta = json.loads((run / "checkpoints" / "meta.json").read_text())
+        rows.append(
+            {
+                "scenario": cfg.env.name,
+                "algo": cfg.algo.name,
+                "seed": int(cfg.seed),
+                "step": int(meta["step"]),
+                "final_return": greedy_return(run, scenes, seed),
+                "run": str(run),
+            }
+        )
+    if not rows:
+        raise InputError(f"no training runs (checkpoints/last.pt, .hydra/config.yaml) under {root}")
+    return rows
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Per scenario and algorithm: seeds, mean final return and its 95 % bootstrap interval."""
+    groups: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for row in rows:
+        groups[(row["scenario"], row["algo"])].append(row["final_return"])
+    table = []
+    for (scenario, algo), values in sorted(groups.items()):
+        low, high = bootstrap_mean(np.array(values))
+        table.append(
+            {
+                "scenario": scenario,
+                "algo": algo,
+                "seeds": len(values),
+                "mean": float(np.mean(values)),
+                "low": float(low),
+                "high": float(high),
+            }
+        )
+    return table
+
+
+def choose(rows: list[dict]) -> dict[str, dict]:
+    """Per scenario, the run the rule picks (see the module's docstring)."""
+    chosen = {}
+    for entry in summarise(rows):
+        best = chosen.get(entry["scenario"])
+        if best is None or entry["mean"] > best["mean"]:
+            chosen[entry["scenario"]] = entry
+    picks = {}
+    for scenario, entry in chosen.items():
+        runs = sorted(
+            (r for r in rows if r["scenario"] == scenario and r["algo"] == entry["algo"]),
+            key=lambda r: (r["final_return"], r["seed"]),
+        )
+        picks[scenario] = runs[(len(runs) - 1) // 2]
+    return picks
+
+
+def write_final_returns(rows: list[dict], out_csv: Path) -> None:
+    with out_csv.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The final-return table and the rule's choice, as Markdown."""
+    lines = [
+        "| scenario | algorithm | seeds | final greedy return, mean [95 % CI] |",
+        "|---|---|---|---|",
+    ]
+    for e in summarise(rows):
+        lines.append(
+            f"| {e['scenario']} | {e['algo'].upper()} | {e['seeds']} | "
+            f"{e['mean']:.2f} [{e['low']:.2f}, {e['high']:.2f}] |"
+        )
+    lines.append("")
+    for scenario, pick in sorted(choose(rows).items()):
+        lines.append(
+            f"chosen for {scenario}: {pick['algo'].upper()} seed {pick['seed']} "
+            f"(final return {pick['final_return']:.2f}, {pick['run']})"
+        )
+    return "\n".join(lines)
