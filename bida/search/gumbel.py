@@ -114,6 +114,8 @@ class GumbelRoot:
         count = self.considered.sum(-1)
         plans = {int(k): halving_plan(int(k), simulations) for k in count.unique().tolist()}
         self.plan = torch.tensor([plans[int(k)] for k in count.tolist()], device=prior.device)
+        self.sizes = max(len(set(plan)) for plan in plans.values())
+        """the most standing-set sizes a root's plan has (passes of :meth:`select`)"""
 
     def scores(self, q: Tensor, visits: Tensor, prior: Tensor, raw_value: Tensor) -> Tensor:
         """``g + logits + sigma(completed Q)`` of the root actions ``[B, A]``."""
@@ -128,32 +130,59 @@ class GumbelRoot:
         the considered), the least visited, ties by score; never an `unexpanded` ``[B, A]`` one
         an earlier walker of the wave took (when none is left, the wave ends early there).
         Counting visits instead of following mctx's exact visit sequence keeps the halving on
-        course when a walker drops out below the root."""
-        visits, taken = visits.clone(), torch.zeros_like(unexpanded)
-        rows = torch.arange(visits.shape[0], device=visits.device)
+        course when a walker drops out below the root.
+
+        The walkers' sequential rule computed at once: while the standing set stays the same,
+        walker after walker takes the next of the (action, virtual visit) slots ordered by
+        (visits + virtual visits, rank by score); the standing set only shrinks as visits add
+        up, so one such pass per size it takes in the wave (a walker that finds no slot leaves
+        none to those after it)."""
+        b, actions = visits.shape
+        device = visits.device
+        place = self._places(score)
+        walker = torch.arange(width, device=device)
+        plan_step = (visits.sum(-1).long()[:, None] + walker).clamp(max=self.plan.shape[1] - 1)
+        standing = self.plan.gather(1, plan_step)  # [B, W], walker k's if all before it went
+        virtual = torch.arange(width, dtype=torch.float64, device=device)
+        counts = visits.to(torch.float64)
+        taken = torch.zeros_like(unexpanded)
+        chosen = torch.zeros(b, width, dtype=torch.long, device=device)
+        found = torch.zeros(b, width, dtype=torch.bool, device=device)
+        start = torch.zeros(b, 1, dtype=torch.long, device=device)
+        for _ in range(self.sizes):
+            size = standing.gather(1, start.clamp(max=width - 1))
+            turn = walker - start  # each walker's turn in this pass
+            length = ((standing == size) & (turn >= 0)).sum(-1, keepdim=True)
+            allowed = self.considered & (place < size) & ~(unexpanded & taken)
+            open_ = allowed[..., None] & (~unexpanded[..., None] | (virtual == 0))
+            key = (counts[..., None] + virtual) * actions + place[..., None]
+            key = torch.where(open_, key, torch.inf).flatten(1)  # [B, A * W]: slot a * W + j
+            ordered = key.sort(-1).indices[:, :width]
+            mine = (turn >= 0) & (turn < length)
+            slot = ordered.gather(1, turn.clamp(0, width - 1))
+            went = mine & (key.gather(1, slot) < torch.inf)
+            action = torch.where(went, slot // width, 0)
+            chosen = torch.where(mine, action, chosen)
+            found = found | went
+            added = torch.zeros_like(counts).scatter_add_(1, action, went.to(counts.dtype))
+            counts = counts + added
+            taken = taken | (added > 0)
+            start = start + length
+        return chosen, found
+
+    def _places(self, score: Tensor) -> Tensor:
+        """Each root action's rank by `score` among the considered ones ``[B, A]`` (0: the
+        best; ties to the lower action; the others after them)."""
         low = torch.full_like(score, float("-inf"))
-        ranked = torch.where(self.considered, score, low).argsort(-1, descending=True)
-        place = ranked.argsort(-1)  # each action's rank by score
-        chosen, found = [], []
-        for _ in range(width):
-            standing = self.considered & (place < self._standing(visits))
-            eligible = standing & ~(unexpanded & taken)
-            fewest = torch.where(eligible, visits, torch.full_like(visits, float("inf")))
-            least = eligible & (fewest == fewest.amin(-1, keepdim=True))
-            action = torch.where(least, score, low).argmax(-1)
-            ok = eligible.any(-1)
-            visits[rows, action] += ok.to(visits.dtype)
-            taken[rows, action] |= ok
-            chosen.append(action)
-            found.append(ok)
-        return torch.stack(chosen, -1), torch.stack(found, -1)
+        ranked = torch.where(self.considered, score, low).argsort(
+            dim=-1, descending=True, stable=True
+        )
+        return ranked.argsort(-1)
 
     def exhausted(self, score: Tensor, visits: Tensor, solved: Tensor) -> Tensor:
         """Roots ``[B]`` whose every action standing now is `solved` ``[B, A]``: more visits
         could not add a node there (the standing set only shrinks)."""
-        low = torch.full_like(score, float("-inf"))
-        place = torch.where(self.considered, score, low).argsort(-1, descending=True).argsort(-1)
-        standing = self.considered & (place < self._standing(visits))
+        standing = self.considered & (self._places(score) < self._standing(visits))
         return (~standing | solved).all(-1)
 
     def _standing(self, visits: Tensor) -> Tensor:

@@ -30,7 +30,7 @@ from bida.search import (
     module_value,
     search,
 )
-from bida.search.gumbel import halving_plan
+from bida.search.gumbel import GumbelRoot, GumbelSettings, halving_plan
 
 
 class TableMDP:
@@ -366,6 +366,51 @@ def test_the_halving_plan_narrows_to_two_within_the_budget():
     assert len(plan) == 100 and plan[0] == 4 and plan[-1] == 2
     assert plan == sorted(plan, reverse=True)
     assert halving_plan(1, 5) == [1] * 5
+
+
+def walkers_one_by_one(root: GumbelRoot, score, visits, unexpanded, width: int):
+    """The Gumbel root's rule for a wave's walkers as its definition reads: walker after walker,
+    the least visited of the actions standing after the visits so far, ties by score."""
+    visits, taken = visits.clone(), torch.zeros_like(unexpanded)
+    rows = torch.arange(visits.shape[0])
+    low = torch.full_like(score, float("-inf"))
+    ranked = torch.where(root.considered, score, low).argsort(dim=-1, descending=True, stable=True)
+    place = ranked.argsort(-1)
+    chosen, found = [], []
+    for _ in range(width):
+        eligible = root.considered & (place < root._standing(visits)) & ~(unexpanded & taken)
+        fewest = torch.where(eligible, visits, torch.full_like(visits, float("inf")))
+        least = eligible & (fewest == fewest.amin(-1, keepdim=True))
+        action = torch.where(least, score, low).argmax(-1)
+        ok = eligible.any(-1)
+        visits[rows, action] += ok.to(visits.dtype)
+        taken[rows, action] |= ok
+        chosen.append(torch.where(ok, action, 0))
+        found.append(ok)
+    return torch.stack(chosen, -1), torch.stack(found, -1)
+
+
+@pytest.mark.parametrize("actions", [3, 5, 16])
+def test_the_gumbel_roots_wave_equals_its_walkers_one_by_one(actions):
+    """Waves that cross phases of the halving plan, run out of unexpanded actions, and tie."""
+    g = torch.Generator().manual_seed(actions)
+    b, width, simulations = 400, 16, 100
+    prior = torch.rand(b, actions, generator=g, dtype=torch.float64).softmax(-1)
+    legal = torch.rand(b, actions, generator=g) < 0.8
+    legal[:, 0] = True
+    settings = GumbelSettings(16, 1.0, 50.0, 0.1)
+    root = GumbelRoot(settings, torch.arange(b), prior, legal, simulations)
+    unexpanded = torch.rand(b, actions, generator=g) < 0.5
+    visits = torch.randint(0, 25, (b, actions), generator=g).to(torch.float64)
+    visits = torch.where(unexpanded, 0.0, visits)
+    score = torch.randint(0, 4, (b, actions), generator=g).to(torch.float64)  # ties
+    chosen, found = root.select(score, visits, unexpanded, width)
+    expected, expected_found = walkers_one_by_one(root, score, visits, unexpanded, width)
+    assert torch.equal(found, expected_found) and torch.equal(chosen, expected)
+    step = (visits.sum(-1).long()[:, None] + torch.arange(width)).clamp(max=simulations - 1)
+    sizes = root.plan.gather(1, step)
+    assert (sizes[:, 0] != sizes[:, -1]).sum() > 20  # waves that cross a phase of the plan
+    assert (~found).any(-1).sum() > 20 and found.all(-1).sum() > 20
 
 
 # --- the scenario models -----------------------------------------------------------------------

@@ -20,7 +20,7 @@ NEIGHBOUR_MARGIN = 1.0  # highway-env's Road.neighbour_vehicles: on a lane withi
 
 def not_zero(x: Tensor, eps: float = 1e-2) -> Tensor:
     """highway-env's ``utils.not_zero``: keep |x| >= eps, with x's sign (0 -> +eps)."""
-    return torch.where(x.abs() > eps, x, torch.where(x >= 0, torch.full_like(x, eps), -eps))
+    return torch.where(x >= 0, x.clamp(min=eps), x.clamp(max=-eps))
 
 
 def wrap_to_pi(x: Tensor) -> Tensor:

@@ -134,21 +134,20 @@ class ConstantVelocityModel:
     def legal(self, state: TensorDict) -> Tensor:
         """Actions ``[B, W, A]`` whose meta-action sets the ego's targets otherwise than IDLE
         does (a lane change off the road, FASTER at the top target speed: IDLE again), and
-        IDLE."""
-        ego = dict(state.items())
-        targets = []
-        for a in range(self.n_actions):
-            after = dict(ego)
-            action = torch.full_like(ego["speed_index"], a)
-            self._speed_action(after, action)
-            self._meta_action(after, action)
-            targets.append(
-                torch.stack([after[k].to(self.dtype) for k in ACTION_TARGETS if k in after], -1)
-            )
-        idle = targets[self.idle]
-        legal = [(t != idle).any(-1) for t in targets]
-        legal[self.idle] = torch.ones_like(legal[self.idle])
-        return torch.stack(legal, -1)
+        IDLE: every action applied at once, along a last dimension."""
+        after = {key: value[..., None] for key, value in state.items() if value.dim() == 2}
+        actions = torch.arange(self.n_actions, device=self.device)
+        self._speed_action(after, actions)
+        self._meta_action(after, actions)
+        targets = torch.stack(
+            [
+                after[k].to(self.dtype).expand(*state.batch_size, self.n_actions)
+                for k in ACTION_TARGETS
+                if k in after
+            ],
+            -1,
+        )
+        return (targets != targets[..., self.idle, None, :]).any(-1) | (actions == self.idle)
 
     def step(self, context: TensorDict, state: TensorDict, action: Tensor) -> Step:
         p = self.p
