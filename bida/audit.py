@@ -26,7 +26,7 @@ from torch import Tensor
 from bida.cli import Parser, count, one_line_errors
 from bida.envs.core.config import build_config
 from bida.envs.core.registry import SCENARIOS, make_world, scenario_spec
-from bida.rl import load_agent
+from bida.rl import load_agent, training_gamma
 from bida.search import (
     Root,
     SearchConfig,
@@ -72,7 +72,7 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     world.reset()
     actor, value = load_agent(args.checkpoint)
     prior = module_prior(actor)
-    config = SearchConfig(model=args.model, root=args.root)
+    config = SearchConfig(model=args.model, root=args.root, gamma=training_gamma(args.checkpoint))
     model = make_model(world, config.model_dt, config.model)
     rule = make_policy(args.method, config, prior, module_value(value))
     decisions = round(args.horizon * params.policy_frequency)

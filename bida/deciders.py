@@ -18,6 +18,7 @@ On highway-env a decider maps ``(env, observation) -> int``; on the batched worl
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -32,7 +33,7 @@ from bida.envs.make import make_scenario
 from bida.envs.scenarios.traffic import SurroundingVehicle
 from bida.envs.world.base import World
 from bida.errors import ConfigError
-from bida.rl import load_agent
+from bida.rl import load_agent, training_gamma
 from bida.rl.pretrained import networks_run
 from bida.search import (
     SearchConfig,
@@ -122,8 +123,11 @@ def make_search_policy(cfg: DictConfig, world: World) -> SearchPolicy:
     config = SearchConfig(**OmegaConf.to_container(cfg.search))
     networks = ()
     if cfg.method == "bida":
-        actor, value = load_agent(networks_run(cfg.checkpoint, cfg.env.name), env=cfg.env.name)
+        run = networks_run(cfg.checkpoint, cfg.env.name)
+        actor, value = load_agent(run, env=cfg.env.name)
         networks = (module_prior(actor), module_value(value))
+        if config.gamma is None:
+            config = replace(config, gamma=training_gamma(run))
     policy = make_policy(cfg.method, config, *networks)
     model = make_model(world, config.model_dt, config.model)
     return SearchPolicy(model, config, policy, seed=int(cfg.eval.seed) * 1000)

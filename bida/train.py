@@ -243,6 +243,7 @@ def save(
         "step": progress.step,
         **spec.meta(),
         "value_kind": algo.value_kind,
+        "gamma": float(cfg.algo.gamma),
     }
     write_checkpoint(folder, payload, meta)
 

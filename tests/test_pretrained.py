@@ -6,12 +6,16 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import shutil
 
 import pytest
 import torch
 from tensordict import TensorDict
 
 from bida.config import compose
+from bida.deciders import make_search_policy
+from bida.envs.core.registry import make_world
+from bida.envs.make import scenario_params
 from bida.errors import ConfigError
 from bida.evaluate import run_batched_episodes
 from bida.rl import load_agent, pretrained
@@ -84,3 +88,24 @@ def test_a_training_run_becomes_a_shipped_checkpoint_with_the_same_networks(smok
     assert (folder / "last.pt").stat().st_size < (
         smoke_run / "checkpoints" / "last.pt"
     ).stat().st_size
+
+
+def test_bida_backs_up_with_the_discount_its_value_network_was_trained_with(tmp_path):
+    """search.gamma null (the default): the checkpoint's gamma; set: the one given; a
+    checkpoint older than the record: 0.95."""
+    run = tmp_path / "run"
+    shutil.copytree(pretrained.shipped_run("highway"), run)
+    meta_path = run / "checkpoints" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "gamma": 0.9}))
+
+    def discount(*overrides: str) -> float:
+        cfg = compose(["method=bida", "env=highway", "env.vehicles_count=4", *overrides])
+        return make_search_policy(cfg, make_world(scenario_params(cfg), 1)).config.discount
+
+    assert discount() == 0.95  # the shipped networks: SAC's
+    assert discount(f"checkpoint={run}") == 0.9
+    assert discount(f"checkpoint={run}", "search.gamma=0.5") == 0.5
+    del meta["gamma"]
+    meta_path.write_text(json.dumps(meta))
+    assert discount(f"checkpoint={run}") == 0.95

@@ -19,7 +19,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from bida.config import compose
 from bida.errors import ConfigError
-from bida.rl import load_agent
+from bida.rl import load_agent, training_gamma
 from bida.rl.checkpoint import CheckpointError
 from bida.rl.configs import TRPOConfig
 from bida.rl.networks import EgoAttention, NetworkSpec
@@ -50,6 +50,7 @@ def test_each_algorithm_trains_and_writes_a_loadable_checkpoint(algo, scenario, 
     torch.testing.assert_close(probs.sum(-1), torch.ones(7))
     state_value = value(obs)["state_value"]
     assert state_value.shape == (7, 1) and torch.isfinite(state_value).all()
+    assert training_gamma(tmp_path) == cfg.algo.gamma == (0.95 if algo == "sac" else 0.99)
 
 
 @pytest.mark.parametrize("algo", ["sac", "ppo", "trpo"])

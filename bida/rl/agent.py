@@ -19,7 +19,7 @@ from torchrl.data import OneHot
 from torchrl.modules import OneHotCategorical, ProbabilisticActor, ValueOperator
 
 from bida.errors import require
-from bida.rl.checkpoint import read_checkpoint
+from bida.rl.checkpoint import read_checkpoint, read_meta
 from bida.rl.networks import NetworkSpec, observation_network
 
 
@@ -110,3 +110,10 @@ def load_agent(
     policy.load_state_dict(ckpt["export"]["policy"])
     value.load_state_dict(ckpt["export"]["value"])
     return Agent.from_networks(policy.eval().to(device), value.eval().to(device))
+
+
+def training_gamma(run_dir: str | Path) -> float | None:
+    """The discount the run's value network was trained with (None: its checkpoint is older
+    than the record)."""
+    gamma = read_meta(Path(run_dir) / "checkpoints").get("gamma")
+    return None if gamma is None else float(gamma)

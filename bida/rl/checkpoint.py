@@ -66,6 +66,17 @@ def write_checkpoint(folder: Path, payload: dict[str, Any], meta: dict[str, Any]
     atomic_write(folder / META, lambda f: f.write(json.dumps(meta, indent=2)))
 
 
+def read_meta(folder: Path) -> dict[str, Any]:
+    """``folder/meta.json`` alone: how the networks were trained, without reading weights."""
+    try:
+        meta = json.loads((folder / META).read_text())
+    except (OSError, ValueError) as error:
+        raise CheckpointError(f"{folder / META} is unreadable: {error}") from error
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{folder / META} is not a bida checkpoint's meta")
+    return meta
+
+
 def read_checkpoint(folder: Path, device: str = "cpu") -> dict[str, Any]:
     """The payload of ``folder/last.pt`` with its ``meta``; a clear error if it is unusable."""
     path = folder / CHECKPOINT

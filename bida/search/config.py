@@ -7,6 +7,9 @@ from enum import StrEnum, auto
 
 from bida.errors import choice, require
 
+DEFAULT_GAMMA = 0.95
+"""the discount without networks that say theirs (SAC's default, the shipped networks')"""
+
 MAX_SIMULATIONS = 10_000
 """the largest budget per decision: a tree of this many nodes per scene is allocated up front"""
 
@@ -56,8 +59,9 @@ class SearchConfig:
     """eq. 10: weight of the prior-scaled exploration term (bida)"""
     ucb_c: float = 1.414
     """UCB1's exploration constant (mcts)"""
-    gamma: float = 0.95
-    """discount; match the value network's training gamma (SAC's 0.95)"""
+    gamma: float | None = None
+    """discount; null: the one the value network was trained with (its checkpoint's
+    ``gamma``: PPO / TRPO 0.99, SAC 0.95), else DEFAULT_GAMMA (mcts, older checkpoints)"""
     rollout_horizon: int = 4
     """mcts: random-action decisions simulated after a new leaf (no bootstrap)"""
     normalize_q: bool = True
@@ -102,10 +106,19 @@ class SearchConfig:
         require(self.max_depth >= 1, "max_depth", f"must be >= 1, got {self.max_depth}")
         require(self.c >= 0, "c", f"must be >= 0, got {self.c}")
         require(self.ucb_c >= 0, "ucb_c", f"must be >= 0, got {self.ucb_c}")
-        require(0 <= self.gamma <= 1, "gamma", f"must be in [0, 1], got {self.gamma}")
+        require(
+            self.gamma is None or 0 <= self.gamma <= 1,
+            "gamma",
+            f"must be in [0, 1] or null, got {self.gamma}",
+        )
         require(
             self.rollout_horizon >= 0,
             "rollout_horizon",
             f"must be >= 0, got {self.rollout_horizon}",
         )
         require(self.model_dt > 0, "model_dt", f"must be > 0, got {self.model_dt}")
+
+    @property
+    def discount(self) -> float:
+        """The discount the search backs up with (see ``gamma``)."""
+        return DEFAULT_GAMMA if self.gamma is None else self.gamma

@@ -108,7 +108,7 @@ def bida_policy(config: SearchConfig, prior: Prior, value: Value) -> Policy:
 
 def mcts_policy(config: SearchConfig) -> Policy:
     """Plain MCTS: UCB1, a uniform prior, random rollouts at the leaves."""
-    evaluate = rollout_value(config.rollout_horizon, config.gamma)
+    evaluate = rollout_value(config.rollout_horizon, config.discount)
     return Policy("mcts", ucb1_scores, config.ucb_c, None, evaluate, first_play=False)
 
 

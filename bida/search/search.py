@@ -128,7 +128,7 @@ class _Run:
         self.rows = torch.arange(self.tree.batch_size[0], device=device)[:, None]
         depth = torch.arange(self.config.max_depth, device=device)
         lag = (depth[None, :] - depth[:, None]).to(self.t["child_q"].dtype)
-        self.discounts = torch.where(lag >= 0, self.config.gamma**lag, torch.zeros_like(lag))
+        self.discounts = torch.where(lag >= 0, self.config.discount**lag, torch.zeros_like(lag))
         self.walkers = torch.arange(self.config.parallel, device=device)
         self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
 
@@ -336,7 +336,7 @@ class _Run:
         below = torch.where(position == last, leaf[..., None], below)
         rewards = t["reward"].gather(1, below.flatten(1)).view_as(below) * on_path
         returns = rewards @ self.discounts[:depth, :depth].T
-        bootstrap = self.config.gamma ** (last + 1 - position).clamp(min=0).to(returns.dtype)
+        bootstrap = self.config.discount ** (last + 1 - position).clamp(min=0).to(returns.dtype)
         weight = on_path.to(returns.dtype).flatten(1)
         returns = (returns + bootstrap * leaf_value[..., None]).flatten(1) * weight
         edge = (nodes * t["child_q"].shape[-1] + actions).flatten(1)
@@ -354,7 +354,7 @@ class _Run:
         """Mark what the new nodes settle (see the module): edges into solved children take
         their exact Q, and a node whose every edge leads to a solved child is solved with the
         best of them, up the tree; a tree is at most ``max_depth`` deep, so as many passes."""
-        t, rows, gamma = self.t, self.rows, self.config.gamma
+        t, rows, gamma = self.t, self.rows, self.config.discount
         children, q = t["children"], t["child_q"]
         for _ in range(self.config.max_depth):
             child = children.clamp(min=0)
