@@ -89,13 +89,14 @@ def steering_speed(speed: Tensor) -> Tensor:
 
 def lane_keeping_steering(lateral: Tensor, heading_error: Tensor, speed: Tensor) -> Tensor:
     """highway-env's ``steering_control`` on a straight lane: `lateral` offset from the target
-    lane's centre, `heading_error` = heading - lane heading; at :func:`steering_speed`."""
+    lane's centre, `heading_error` = heading - lane heading; at :func:`steering_speed` (at least
+    3 m/s, so highway-env's ``not_zero`` on the speed is the identity here)."""
     speed = steering_speed(speed)
     lateral_speed = -MODEL.kp_lateral * lateral
-    heading_command = torch.arcsin((lateral_speed / not_zero(speed)).clamp(-1, 1))
+    heading_command = torch.arcsin((lateral_speed / speed).clamp(-1, 1))
     heading_ref = heading_command.clamp(-math.pi / 4, math.pi / 4)
     heading_rate = MODEL.kp_heading * wrap_to_pi(heading_ref - heading_error)
-    slip = torch.arcsin((MODEL.length / 2 / not_zero(speed) * heading_rate).clamp(-1, 1))
+    slip = torch.arcsin((MODEL.length / 2 / speed * heading_rate).clamp(-1, 1))
     steering = torch.atan(2 * torch.tan(slip))
     return steering.clamp(-MODEL.max_steering, MODEL.max_steering)
 
