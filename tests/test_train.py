@@ -22,7 +22,7 @@ from bida.errors import ConfigError
 from bida.rl import load_agent, training_gamma
 from bida.rl.checkpoint import CheckpointError
 from bida.rl.configs import TRPOConfig
-from bida.rl.networks import EgoAttention, NetworkSpec
+from bida.rl.networks import EgoAttention, NetworkSpec, make_action_value
 from bida.rl.trpo import TRPO, categorical_kl
 from bida.train import train
 
@@ -252,6 +252,46 @@ def test_bytes_changed_inside_the_weights_are_caught(tmp_path):
     path.write_bytes(bytes(raw))
     with pytest.raises(CheckpointError, match="corrupt"):
         load_agent(tmp_path)
+
+
+def test_the_shared_q_sac_loss_equals_torchrls_discrete_sac_loss():
+    """The same losses and gradients as ``DiscreteSACLoss`` on a batch of real transitions
+    (terminations included), from the same parameters."""
+    from torchrl.objectives import DiscreteSACLoss
+
+    from bida.envs import make_env
+    from bida.rl.algorithms import make_algorithm
+    from bida.rl.sac import loss_settings
+    from bida.train import network_spec
+
+    torch.manual_seed(0)
+    cfg = compose(["algo=sac", "env=highway", "env.vehicles_count=12"], "training")
+    env = make_env(cfg, num_envs=32, seed=3)
+    spec = network_spec(env, cfg)
+    sac = make_algorithm(cfg.algo, spec, env.action_spec_unbatched)
+    batch = env.rollout(40, break_when_any_done=False).reshape(-1)
+    assert batch["next", "terminated"].any()
+    reference = DiscreteSACLoss(
+        sac.policy,
+        make_action_value(spec),
+        **loss_settings(cfg.algo, spec, env.action_spec_unbatched),
+    )
+    reference.make_value_estimator(gamma=cfg.algo.gamma)
+    reference.load_state_dict(sac.loss.state_dict())
+    grads = []
+    for loss in (sac.loss, reference):
+        loss.zero_grad()
+        out = loss(batch.clone())
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        grads.append({k: p.grad.clone() for k, p in loss.named_parameters() if p.grad is not None})
+        grads.append({k: out[k].detach() for k in sac.loss_keys})
+    shared, shared_out, torchrl, torchrl_out = grads
+    assert shared.keys() == torchrl.keys() and len(shared) >= 10
+    for key in shared:
+        torch.testing.assert_close(shared[key], torchrl[key], rtol=1e-6, atol=1e-8)
+    for key in sac.loss_keys:
+        torch.testing.assert_close(shared_out[key], torchrl_out[key], rtol=1e-6, atol=1e-8)
+    assert shared_out["loss_qvalue"] > 0 and shared_out["loss_actor"] != 0
 
 
 def test_trpo_step_stays_in_the_trust_region_and_improves_the_surrogate():

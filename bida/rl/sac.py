@@ -5,14 +5,57 @@ from __future__ import annotations
 import copy
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.objectives import DiscreteSACLoss, SoftUpdate
+from torchrl.objectives.utils import distance_loss
 
 from bida.rl.agent import PolicyNet, SoftValueNet
 from bida.rl.configs import SACConfig
 from bida.rl.networks import NetworkSpec, make_action_value, make_actor
+
+
+class SharedQDiscreteSACLoss(DiscreteSACLoss):
+    """TorchRL's ``DiscreteSACLoss`` with the twin Q-networks evaluated once on the batch's
+    observations: the critic's loss takes them as they are, the actor's detached (TorchRL
+    evaluates them a second time with detached parameters, the same values). The same losses
+    and gradients (``tests/test_train.py`` compares them), one of the three Q-ensemble passes
+    fewer. No priorities are written back (the replay buffer here is uniform)."""
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        weights = self._maybe_get_priority_weight(tensordict)
+        target = self._compute_target(tensordict)
+        observed = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+        q = self._vmap_qnetworkN0(observed, self.qvalue_network_params)
+        q = q.get(self.tensor_keys.action_value)  # [nets, B, A]
+        action = tensordict.get(self.tensor_keys.action)
+        action = action.expand(q.shape[0], *action.shape)
+        if self.action_space == "categorical":
+            chosen = q.gather(-1, action.unsqueeze(-1) if action.shape != q.shape else action)
+            chosen = chosen.squeeze(-1)
+        else:
+            chosen = (q * action.to(torch.float)).sum(-1)
+        loss_qvalue = distance_loss(
+            chosen, target.expand_as(chosen), loss_function=self.loss_function
+        ).sum(0)
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            dist = self.actor_network.get_dist(tensordict.clone(False))
+        prob, log_prob = dist.probs, dist.logits
+        alpha = self._alpha
+        loss_actor = (prob * (alpha * log_prob - q.detach().min(0)[0])).sum(-1)
+        negative_entropy = (log_prob * prob).sum(-1).detach()
+        reduce = lambda loss: self._reduce_loss(loss, tensordict=tensordict, weights=weights)  # noqa: E731
+        return TensorDict(
+            {
+                "loss_actor": reduce(loss_actor),
+                "loss_qvalue": reduce(loss_qvalue),
+                "loss_alpha": reduce(self._alpha_loss(log_prob=negative_entropy)),
+                "alpha": self._alpha,
+                "entropy": -negative_entropy.mean(),
+            },
+            batch_size=[],
+        )
 
 
 class SAC:
@@ -29,16 +72,8 @@ class SAC:
     def __init__(self, cfg: SACConfig, spec: NetworkSpec, action_spec: TensorSpec) -> None:
         self.cfg, self.spec = cfg, spec
         self.policy = make_actor(spec, action_spec)
-        self.loss = DiscreteSACLoss(
-            self.policy,
-            make_action_value(spec),
-            action_space=action_spec,
-            num_actions=spec.n_actions,
-            num_qvalue_nets=2,
-            loss_function="l2",
-            target_entropy_weight=cfg.target_entropy_weight,
-            alpha_init=cfg.alpha_init,
-            delay_qvalue=True,
+        self.loss = SharedQDiscreteSACLoss(
+            self.policy, make_action_value(spec), **loss_settings(cfg, spec, action_spec)
         )
         self.loss.make_value_estimator(gamma=cfg.gamma)
         self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
@@ -109,6 +144,19 @@ class SAC:
             net.load_state_dict(params.detach().to_dict())
         value.log_alpha.copy_(self.loss.log_alpha.detach())
         return {"policy": policy, "value": value}
+
+
+def loss_settings(cfg: SACConfig, spec: NetworkSpec, action_spec: TensorSpec) -> dict:
+    """The discrete SAC loss's settings besides its networks."""
+    return {
+        "action_space": action_spec,
+        "num_actions": spec.n_actions,
+        "num_qvalue_nets": 2,
+        "loss_function": "l2",
+        "target_entropy_weight": cfg.target_entropy_weight,
+        "alpha_init": cfg.alpha_init,
+        "delay_qvalue": True,
+    }
 
 
 def _filled_part(buffer_state: dict) -> dict:
