@@ -15,7 +15,6 @@ algorithm, neither its luckiest seed nor its worst.
 from __future__ import annotations
 
 import csv
-import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from bida.envs.core.registry import make_world
 from bida.envs.make import scenario_params
 from bida.errors import InputError
 from bida.rl import load_agent
+from bida.rl.checkpoint import read_meta
 from bida.stats import bootstrap_mean
 
 FINAL_SEED = 300_000
@@ -66,7 +66,7 @@ def final_returns(root: Path, scenes: int, seed: int = FINAL_SEED) -> list[dict]
     rows = []
     for run in training_runs(root):
         cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
-        meta = json.loads((run / "checkpoints" / "meta.json").read_text())
+        meta = read_meta(run / "checkpoints")
         rows.append(
             {
                 "scenario": cfg.env.name,
