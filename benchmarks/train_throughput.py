@@ -5,8 +5,8 @@ them: the peer figure. Then times each algorithm's update on those frames (SAC: 
 on its replay buffer, one per frame; PPO / TRPO: their whole update of the batch) and prints the
 update's cost per environment step as a ratio of the environment's own cost per step, and the
 training throughput both together allow (environment steps/s of a run that collects and learns).
-For SAC also its loss against TorchRL's ``DiscreteSACLoss`` (the code before it), loss and
-backward per gradient step, alternating in the same run.
+For SAC also its gradient step against the one it made before (TorchRL's ``DiscreteSACLoss``,
+three for-loop Adam optimisers), alternating in the same run.
 
     python benchmarks/train_throughput.py --env highway --frames 512
 """
@@ -19,41 +19,66 @@ import time
 import torch
 from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.objectives import DiscreteSACLoss
+from torchrl.objectives import DiscreteSACLoss, SoftUpdate
 
 from bida.config import compose
 from bida.envs import make_env
 from bida.rl.algorithms import make_algorithm
-from bida.rl.networks import make_action_value
+from bida.rl.networks import make_action_value, make_actor
 from bida.rl.sac import loss_settings
 from bida.train import network_spec
 
 
-def compare_sac_losses(algo, cfg, spec, action_spec, repeats: int) -> None:
-    """Gradient steps/s of SAC's loss (``SharedQDiscreteSACLoss``) against TorchRL's
-    ``DiscreteSACLoss`` (what SAC used before it; the same losses and gradients) on the same
-    networks and replay buffer, the two alternating so that load hits both."""
-    reference = DiscreteSACLoss(
-        algo.policy, make_action_value(spec), **loss_settings(cfg.algo, spec, action_spec)
-    )
-    reference.make_value_estimator(gamma=cfg.algo.gamma)
-    reference.load_state_dict(algo.loss.state_dict())
-    losses = {"shared Q (SAC's)": algo.loss, "TorchRL's DiscreteSACLoss": reference}
-    seconds = dict.fromkeys(losses, 0.0)
-    steps = 20
+def reference_sac_step(algo, cfg, spec, action_spec):
+    """The gradient step SAC made before ``SharedQDiscreteSACLoss`` and fused Adam: TorchRL's
+    ``DiscreteSACLoss``, three Adam optimisers (for-loop), the soft target update; from SAC's
+    current parameters."""
+    networks = make_actor(spec, action_spec), make_action_value(spec)
+    loss = DiscreteSACLoss(*networks, **loss_settings(cfg, spec, action_spec))
+    loss.make_value_estimator(gamma=cfg.gamma)
+    loss.load_state_dict(algo.loss.state_dict())
+    target_update = SoftUpdate(loss, tau=cfg.tau)
+    optimizers = [
+        torch.optim.Adam(list(params.flatten_keys().values()), lr=cfg.lr)
+        for params in (loss.actor_network_params, loss.qvalue_network_params)
+    ] + [torch.optim.Adam([loss.log_alpha], lr=cfg.lr)]
+
+    def step(sample):
+        out = loss(sample)
+        for optimizer in optimizers:
+            optimizer.zero_grad()
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        for optimizer in optimizers:
+            optimizer.step()
+        target_update.step()
+        return out
+
+    return step
+
+
+def compare_sac_steps(algo, cfg, spec, action_spec, repeats: int) -> None:
+    """Gradient steps/s of SAC (``SharedQDiscreteSACLoss``, fused Adam) against the step it made
+    before (``reference_sac_step``: the same losses and gradients), each sampling its batch from
+    the same replay buffer, the two alternating so that load hits both."""
+    steps = {
+        "SAC's gradient step": algo.gradient_step,
+        "before (TorchRL's DiscreteSACLoss, for-loop Adam)": reference_sac_step(
+            algo, cfg, spec, action_spec
+        ),
+    }
+    seconds = dict.fromkeys(steps, 0.0)
+    rounds = 20
     for _ in range(repeats):
-        for name, loss in losses.items():
+        for name, step in steps.items():
             start = time.perf_counter()
-            for _ in range(steps):
-                out = loss(algo.buffer.sample())
-                loss.zero_grad()
-                (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+            for _ in range(rounds):
+                step(algo.buffer.sample())
             seconds[name] += time.perf_counter() - start
-    rates = {name: repeats * steps / s for name, s in seconds.items()}
+    rates = {name: repeats * rounds / s for name, s in seconds.items()}
     for name, rate in rates.items():
-        print(f"    {name}: {rate:.1f} loss + backward steps/s")
-    shared, torchrl = rates.values()
-    print(f"    shared Q / TorchRL's: {shared / torchrl:.2f}x")
+        print(f"    {name}: {rate:.1f} gradient steps/s")
+    now, before = rates.values()
+    print(f"    SAC's / before: {now / before:.2f}x")
 
 
 def main() -> None:
@@ -61,7 +86,7 @@ def main() -> None:
     parser.add_argument("--env", default="highway")
     parser.add_argument("--frames", type=int, default=512)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--repeats", type=int, default=5, help="SAC loss comparison rounds")
+    parser.add_argument("--repeats", type=int, default=5, help="SAC step comparison rounds")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -98,7 +123,7 @@ def main() -> None:
             f"environment alone{updates}"
         )
         if name == "sac":
-            compare_sac_losses(algo, algo_cfg, spec, env.action_spec_unbatched, args.repeats)
+            compare_sac_steps(algo, algo_cfg.algo, spec, env.action_spec_unbatched, args.repeats)
 
 
 if __name__ == "__main__":

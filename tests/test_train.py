@@ -256,7 +256,8 @@ def test_bytes_changed_inside_the_weights_are_caught(tmp_path):
 
 def test_the_shared_q_sac_loss_equals_torchrls_discrete_sac_loss():
     """The same losses and gradients as ``DiscreteSACLoss`` on a batch of real transitions
-    (terminations included), from the same parameters."""
+    (terminations included), from the same parameters (target critics apart from the online
+    ones)."""
     from torchrl.objectives import DiscreteSACLoss
 
     from bida.envs import make_env
@@ -271,6 +272,9 @@ def test_the_shared_q_sac_loss_equals_torchrls_discrete_sac_loss():
     sac = make_algorithm(cfg.algo, spec, env.action_spec_unbatched)
     batch = env.rollout(40, break_when_any_done=False).reshape(-1)
     assert batch["next", "terminated"].any()
+    with torch.no_grad():  # target critics that differ from the online ones, as in training
+        for target in sac.loss.target_qvalue_network_params.values(True, True):
+            target.add_(0.05 * torch.randn_like(target))
     reference = DiscreteSACLoss(
         sac.policy,
         make_action_value(spec),

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import copy
+import functools
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
+from torch.func import functional_call
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.objectives import DiscreteSACLoss, SoftUpdate
 from torchrl.objectives.utils import distance_loss
+from torchrl.objectives.value.functional import td0_return_estimate
 
 from bida.rl.agent import PolicyNet, SoftValueNet
 from bida.rl.configs import SACConfig
@@ -17,45 +20,67 @@ from bida.rl.networks import NetworkSpec, make_action_value, make_actor
 
 
 class SharedQDiscreteSACLoss(DiscreteSACLoss):
-    """TorchRL's ``DiscreteSACLoss`` with the twin Q-networks evaluated once on the batch's
-    observations: the critic's loss takes them as they are, the actor's detached (TorchRL
-    evaluates them a second time with detached parameters, the same values). The same losses
-    and gradients (``tests/test_train.py`` compares them), one of the three Q-ensemble passes
-    fewer. No priorities are written back (the replay buffer here is uniform)."""
+    """TorchRL's ``DiscreteSACLoss`` with each network evaluated once per input: Q(s) shared by
+    the critic's loss and the actor's (detached there; TorchRL evaluates it a second time with
+    detached parameters, the same values), the targets' Q(s') and the actor on s and s'; on
+    tensors, the twin critics called one by one (a CPU's matrix products are faster than the
+    batched ones vmap makes). The same losses and gradients (``tests/test_train.py`` compares
+    them on real transitions), for the settings SAC uses here: one-hot actions, TD(0) targets
+    (``make_value_estimator``'s default), mean reduction, no priorities written back (the
+    replay buffer is uniform)."""
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        weights = self._maybe_get_priority_weight(tensordict)
-        target = self._compute_target(tensordict)
-        observed = tensordict.select(*self.qvalue_network.in_keys, strict=False)
-        q = self._vmap_qnetworkN0(observed, self.qvalue_network_params)
-        q = q.get(self.tensor_keys.action_value)  # [nets, B, A]
-        action = tensordict.get(self.tensor_keys.action)
-        action = action.expand(q.shape[0], *action.shape)
-        if self.action_space == "categorical":
-            chosen = q.gather(-1, action.unsqueeze(-1) if action.shape != q.shape else action)
-            chosen = chosen.squeeze(-1)
-        else:
-            chosen = (q * action.to(torch.float)).sum(-1)
+        key = self.qvalue_network.in_keys[0]
+        observation, next_observation = tensordict.get(key), tensordict.get(("next", key))
+        actor = self.actor_network.module[0].module
+        actor_params = _torso_params(self.actor_network_params["module", "0", "module"])
+        q = self._each_critic(self.qvalue_network_params, observation)
+        log_prob = functional_call(actor, actor_params, (observation,)).log_softmax(-1)
+        alpha = self._alpha
+        with torch.no_grad():
+            next_q = self._each_critic(self.target_qvalue_network_params, next_observation)
+            next_prob = functional_call(actor, actor_params, (next_observation,)).softmax(-1)
+            next_log_prob = torch.log(torch.where(next_prob == 0, 1e-8, next_prob))
+            next_value = next_prob * (next_q.min(0)[0] - alpha * next_log_prob)
+            target = td0_return_estimate(
+                self.value_estimator.gamma,
+                next_value.sum(-1, keepdim=True),
+                tensordict.get(("next", self.tensor_keys.reward)),
+                terminated=tensordict.get(("next", self.tensor_keys.terminated)),
+            ).squeeze(-1)
+        chosen = (q * tensordict.get(self.tensor_keys.action).to(q.dtype)).sum(-1)
         loss_qvalue = distance_loss(
             chosen, target.expand_as(chosen), loss_function=self.loss_function
         ).sum(0)
-        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
-            dist = self.actor_network.get_dist(tensordict.clone(False))
-        prob, log_prob = dist.probs, dist.logits
-        alpha = self._alpha
+        prob = log_prob.softmax(-1)
         loss_actor = (prob * (alpha * log_prob - q.detach().min(0)[0])).sum(-1)
         negative_entropy = (log_prob * prob).sum(-1).detach()
-        reduce = lambda loss: self._reduce_loss(loss, tensordict=tensordict, weights=weights)  # noqa: E731
         return TensorDict(
             {
-                "loss_actor": reduce(loss_actor),
-                "loss_qvalue": reduce(loss_qvalue),
-                "loss_alpha": reduce(self._alpha_loss(log_prob=negative_entropy)),
-                "alpha": self._alpha,
+                "loss_actor": loss_actor.mean(),
+                "loss_qvalue": loss_qvalue.mean(),
+                "loss_alpha": self._alpha_loss(log_prob=negative_entropy).mean(),
+                "alpha": alpha,
                 "entropy": -negative_entropy.mean(),
             },
             batch_size=[],
         )
+
+    def _each_critic(self, params: TensorDictBase, observation: torch.Tensor) -> torch.Tensor:
+        """Q(s, .) of every critic in the stacked `params`, ``[nets, B, A]``: one call per
+        critic (matrix products are faster than the batched ones vmap makes on a CPU)."""
+        torso, stacked = self.qvalue_network.module, _torso_params(params["module"])
+        return torch.stack(
+            [
+                functional_call(torso, {name: p[i] for name, p in stacked.items()}, (observation,))
+                for i in range(self.num_qvalue_nets)
+            ]
+        )
+
+
+def _torso_params(params: TensorDictBase) -> dict[str, torch.Tensor]:
+    """A network's parameters by the names ``functional_call`` takes."""
+    return dict(params.flatten_keys(".").items())
 
 
 class SAC:
@@ -77,14 +102,11 @@ class SAC:
         )
         self.loss.make_value_estimator(gamma=cfg.gamma)
         self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
+        adam = functools.partial(torch.optim.Adam, lr=cfg.lr, fused=True)  # one kernel a step
         self.optimizers = {
-            "actor": torch.optim.Adam(
-                list(self.loss.actor_network_params.flatten_keys().values()), lr=cfg.lr
-            ),
-            "critic": torch.optim.Adam(
-                list(self.loss.qvalue_network_params.flatten_keys().values()), lr=cfg.lr
-            ),
-            "alpha": torch.optim.Adam([self.loss.log_alpha], lr=cfg.lr),
+            "actor": adam(list(self.loss.actor_network_params.flatten_keys().values())),
+            "critic": adam(list(self.loss.qvalue_network_params.flatten_keys().values())),
+            "alpha": adam([self.loss.log_alpha]),
         }
         self.buffer = TensorDictReplayBuffer(
             storage=LazyTensorStorage(cfg.buffer_size), batch_size=cfg.batch_size
@@ -105,16 +127,22 @@ class SAC:
         sums: dict[str, float] = {}
         n = max(1, round(self.cfg.updates_per_frame * batch.numel()))
         for _ in range(n):
-            out = self.loss(self.buffer.sample())
-            for optimizer in self.optimizers.values():
-                optimizer.zero_grad()
-            (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
-            for optimizer in self.optimizers.values():
-                optimizer.step()
-            self.target_update.step()
+            out = self.gradient_step(self.buffer.sample())
             for key in self.loss_keys:
                 sums[key] = sums.get(key, 0.0) + float(out[key].detach())
         return {key: value / n for key, value in sums.items()}
+
+    def gradient_step(self, sample: TensorDictBase) -> TensorDictBase:
+        """One step of the actor, the critics and the temperature on `sample`, then the soft
+        update of the target critics; the losses."""
+        out = self.loss(sample)
+        for optimizer in self.optimizers.values():
+            optimizer.zero_grad()
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        for optimizer in self.optimizers.values():
+            optimizer.step()
+        self.target_update.step()
+        return out
 
     def state_dict(self) -> dict:
         """Networks, optimisers and the replay buffer (its storage, tensors only): a resumed
