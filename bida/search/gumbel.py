@@ -74,10 +74,18 @@ def completed_q(
     return scale * rescaled
 
 
+def improved_policy(
+    q: Tensor, visits: Tensor, prior: Tensor, raw_value: Tensor, settings: GumbelSettings
+) -> Tensor:
+    """``softmax(logits + sigma(completed Q))`` of edge rows ``[..., A]``: the interior rule's
+    Q transform."""
+    return torch.softmax(logits_of(prior) + completed_q(q, visits, prior, raw_value, settings), -1)
+
+
 def interior_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tensor) -> Tensor:
-    """Gumbel MuZero's deterministic interior score; `q` is sigma(completed Q) (`c` unused)."""
-    probs = torch.softmax(logits_of(prior) + q, -1)
-    return probs - visits / (1.0 + total)
+    """Gumbel MuZero's deterministic interior score; `q` is the :func:`improved_policy`
+    (`prior` and `c` unused)."""
+    return q - visits / (1.0 + total)
 
 
 def gumbel_noise(seeds: Tensor, actions: int, scale: float, dtype: torch.dtype) -> Tensor:

@@ -21,14 +21,18 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from bida.search.config import RootRule, SearchConfig
-from bida.search.gumbel import GumbelSettings, interior_scores
+from bida.search.gumbel import GumbelSettings, improved_policy, interior_scores
 from bida.search.models import Step, TransitionModel
-from bida.search.selection import Score, puct_scores, ucb1_scores
+from bida.search.selection import Score, first_play_q, puct_scores, ucb1_scores
 
 Prior = Callable[[Tensor], Tensor]
 """observation ``[B, W, ...]`` -> action probabilities ``[B, W, A]`` (the policy network)."""
 Value = Callable[[Tensor], Tensor]
 """observation ``[B, W, ...]`` -> state value ``[B, W]`` (the value network)."""
+QTransform = Callable[[Tensor, Tensor, Tensor, Tensor, Tensor | None, Tensor | None], Tensor]
+"""(edge Q, visits, prior ``[B, N, A]``, node values ``[B, N]``, the tree's min-max offset and
+scale ``[B, 1, 1]`` or None) -> what `score` ranks edges on, for every node of the trees at once
+(mctx's Q transform)."""
 
 
 def _observation(observation: Tensor) -> TensorDict:
@@ -46,12 +50,17 @@ def module_value(value: TensorDictModuleBase) -> Value:
     return lambda observation: value(_observation(observation))["state_value"].squeeze(-1)
 
 
+def first_play_q_transform(q, visits, prior, value, offset, scale) -> Tensor:
+    """PUCT's and UCB1's Q: :func:`~bida.search.selection.first_play_q` (`prior` unused)."""
+    return first_play_q(q, visits, value, offset, scale)
+
+
 @dataclass(frozen=True)
 class Policy:
-    """A search method: `score` ranks a node's edges (exploration constant `c`); `prior` gives a
-    node's edge prior from its observation (None: uniform); `evaluate` values new leaves from
-    their :class:`~bida.search.models.Step` (model, root context, step, root seeds, simulation
-    index)."""
+    """A search method: `score` ranks a node's edges (exploration constant `c`) on their
+    `q_transform`; `prior` gives a node's edge prior from its observation (None: uniform);
+    `evaluate` values new leaves from their :class:`~bida.search.models.Step` (model, root
+    context, step, root seeds, simulation index)."""
 
     name: str
     score: Score
@@ -60,6 +69,7 @@ class Policy:
     evaluate: Callable[[TransitionModel, TensorDict, Step, Tensor, Tensor], Tensor]
     first_play: bool
     """unvisited edges take their node's evaluation as Q (so the root is evaluated too)"""
+    q_transform: QTransform = first_play_q_transform
     gumbel: GumbelSettings | None = None
     """Gumbel MuZero's root and completed Q (None: the paper's PUCT / plain UCB1 everywhere)"""
 
@@ -118,7 +128,13 @@ def with_gumbel_root(policy: Policy, config: SearchConfig) -> Policy:
     settings = GumbelSettings(
         config.considered, config.gumbel_scale, config.maxvisit_init, config.value_scale
     )
-    return replace(policy, score=interior_scores, first_play=True, gumbel=settings)
+
+    def q_transform(q, visits, prior, value, offset, scale) -> Tensor:
+        return improved_policy(q, visits, prior, value, settings)
+
+    return replace(
+        policy, score=interior_scores, first_play=True, q_transform=q_transform, gumbel=settings
+    )
 
 
 def make_policy(

@@ -45,7 +45,7 @@ from tensordict import TensorDict
 from torch import Tensor
 
 from bida.search.config import Decision, SearchConfig
-from bida.search.gumbel import GumbelRoot, completed_q
+from bida.search.gumbel import GumbelRoot
 from bida.search.models import Root, Step, TransitionModel
 from bida.search.policies import Policy
 from bida.search.selection import select
@@ -245,7 +245,11 @@ class _Run:
         t, rows, config, policy = self.t, self.rows, self.config, self.policy
         q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
         value, solved, legal = t["value"], t["solved"], t["legal"]
-        offset, scale = self._normalisation()
+        # what selection needs of every node, once per wave: the transformed Q, and the edges
+        # open to walkers (legal, not into a solved subtree)
+        edge_q = policy.q_transform(q, visits, prior, value, *self._normalisation())
+        unexpanded = children == NONE
+        open_edges = legal & (unexpanded | ~solved[rows[..., None], children.clamp(min=0)])
         root_scores = None if self.gumbel is None else self._root_scores()
         revisit = torch.zeros(rows.shape[0], width, dtype=torch.bool, device=rows.device)
         # roots that are done sit the wave out: solved, budget spent, or (Gumbel) every
@@ -266,16 +270,7 @@ class _Run:
         # the deepest node after k waves is at depth <= k: a bound known without a sync
         for depth in range(min(config.max_depth, wave + 1)):
             at = node[:, :1] if depth == 0 else node  # depth 0: all at the root, one row each
-            n, edge_q, p = visits[rows, at], q[rows, at], prior[rows, at]
-            child = children[rows, at]
-            unexpanded = child == NONE
-            allowed = legal[rows, at] & (unexpanded | ~solved[rows[..., None], child.clamp(min=0)])
-            if policy.gumbel is not None:
-                edge_q = completed_q(edge_q, n, p, value[rows, at], policy.gumbel)
-            else:
-                edge_q = torch.where(n > 0, edge_q, value[rows, at][..., None])
-                if scale is not None:
-                    edge_q = ((edge_q - offset) * scale).clamp(0.0, 1.0)
+            n, p, at_unexpanded = visits[rows, at], prior[rows, at], unexpanded[rows, at]
             if depth == 0:
                 rank, count, slots = self.walkers[:width].expand(*first.shape, width), first, width
             else:
@@ -283,10 +278,19 @@ class _Run:
                 rank, count = (together & earlier).sum(-1)[..., None], together.sum(-1)
                 slots = _most(count, width)
             if depth == 0 and root_scores is not None:
-                chosen, found = self.gumbel.select(root_scores, n[:, 0], unexpanded[:, 0], width)
+                chosen, found = self.gumbel.select(root_scores, n[:, 0], at_unexpanded[:, 0], width)
             else:
                 chosen, found = select(
-                    policy.score, edge_q, n, p, policy.c, rank, count, slots, allowed, unexpanded
+                    policy.score,
+                    edge_q[rows, at],
+                    n,
+                    p,
+                    policy.c,
+                    rank,
+                    count,
+                    slots,
+                    open_edges[rows, at],
+                    at_unexpanded,
                 )
             chosen, found = chosen.view_as(action), found.view_as(active)
             action = torch.where(active, chosen, action)

@@ -37,6 +37,15 @@ def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tenso
     return torch.where(visits > 0, q + bonus, torch.full_like(q, float("inf")))
 
 
+def first_play_q(
+    q: Tensor, visits: Tensor, value: Tensor, offset: Tensor | None, scale: Tensor | None
+) -> Tensor:
+    """Edge rows' Q ``[..., A]`` with unvisited edges at their node's `value` ``[...]``
+    (first-play value), min-max normalised by `offset` and `scale` where given."""
+    q = torch.where(visits > 0, q, value[..., None])
+    return q if scale is None else ((q - offset) * scale).clamp(0.0, 1.0)
+
+
 Score = Callable[[Tensor, Tensor, Tensor, float, Tensor], Tensor]
 """(q, visits, prior, c, total visits) -> edge scores; `q` and `prior` ``[..., 1, A]`` broadcast
 over the virtual-visit slots of `visits` ``[..., S, A]``."""
