@@ -5,8 +5,8 @@ them: the peer figure. Then times each algorithm's update on those frames (SAC: 
 on its replay buffer, one per frame; PPO / TRPO: their whole update of the batch) and prints the
 update's cost per environment step as a ratio of the environment's own cost per step, and the
 training throughput both together allow (environment steps/s of a run that collects and learns).
-For SAC also its gradient step against the one it made before (TorchRL's ``DiscreteSACLoss``,
-three for-loop Adam optimisers), alternating in the same run.
+For SAC also its update against the one it made before (TorchRL's ``DiscreteSACLoss``, three
+for-loop Adam optimisers, a replay-buffer draw per gradient step), alternating in the same run.
 
     python benchmarks/train_throughput.py --env highway --frames 512
 """
@@ -56,29 +56,31 @@ def reference_sac_step(algo, cfg, spec, action_spec):
     return step
 
 
-def compare_sac_steps(algo, cfg, spec, action_spec, repeats: int) -> None:
-    """Gradient steps/s of SAC (``SharedQDiscreteSACLoss``, fused Adam) against the step it made
-    before (``reference_sac_step``: the same losses and gradients), each sampling its batch from
-    the same replay buffer, the two alternating so that load hits both."""
-    steps = {
-        "SAC's gradient step": algo.gradient_step,
-        "before (TorchRL's DiscreteSACLoss, for-loop Adam)": reference_sac_step(
-            algo, cfg, spec, action_spec
-        ),
-    }
-    seconds = dict.fromkeys(steps, 0.0)
-    rounds = 20
+def compare_sac_updates(algo, cfg, spec, action_spec, batch, repeats: int) -> None:
+    """Gradient steps/s of SAC's update of a collected `batch` (``SharedQDiscreteSACLoss``,
+    fused Adam, the round's batches in one draw) against the update it made before (a draw
+    and a ``reference_sac_step`` per gradient step: the same losses and gradients), on the same
+    replay buffer, the two alternating so that load hits both."""
+    reference = reference_sac_step(algo, cfg, spec, action_spec)
+    steps = max(1, round(cfg.updates_per_frame * batch.numel()))
+
+    def before(batch):
+        algo.buffer.extend(batch.reshape(-1))
+        for _ in range(steps):
+            reference(algo.buffer.sample())
+
+    updates = {"SAC's update": algo.update, "before (TorchRL's DiscreteSACLoss)": before}
+    seconds = dict.fromkeys(updates, 0.0)
     for _ in range(repeats):
-        for name, step in steps.items():
+        for name, update in updates.items():
             start = time.perf_counter()
-            for _ in range(rounds):
-                step(algo.buffer.sample())
+            update(batch.clone())
             seconds[name] += time.perf_counter() - start
-    rates = {name: repeats * rounds / s for name, s in seconds.items()}
+    rates = {name: repeats * steps / s for name, s in seconds.items()}
     for name, rate in rates.items():
         print(f"    {name}: {rate:.1f} gradient steps/s")
-    now, before = rates.values()
-    print(f"    SAC's / before: {now / before:.2f}x")
+    now, then = rates.values()
+    print(f"    SAC's / before: {now / then:.2f}x")
 
 
 def main() -> None:
@@ -86,7 +88,7 @@ def main() -> None:
     parser.add_argument("--env", default="highway")
     parser.add_argument("--frames", type=int, default=512)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--repeats", type=int, default=5, help="SAC step comparison rounds")
+    parser.add_argument("--repeats", type=int, default=5, help="SAC update comparison rounds")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -123,7 +125,9 @@ def main() -> None:
             f"environment alone{updates}"
         )
         if name == "sac":
-            compare_sac_steps(algo, algo_cfg.algo, spec, env.action_spec_unbatched, args.repeats)
+            compare_sac_updates(
+                algo, algo_cfg.algo, spec, env.action_spec_unbatched, batch, args.repeats
+            )
 
 
 if __name__ == "__main__":

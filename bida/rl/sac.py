@@ -70,10 +70,11 @@ class SharedQDiscreteSACLoss(DiscreteSACLoss):
         """Q(s, .) of every critic in the stacked `params`, ``[nets, B, A]``: one call per
         critic (matrix products are faster than the batched ones vmap makes on a CPU)."""
         torso, stacked = self.qvalue_network.module, _torso_params(params["module"])
+        nets = zip(*(p.unbind(0) for p in stacked.values()), strict=True)  # one grad node each
         return torch.stack(
             [
-                functional_call(torso, {name: p[i] for name, p in stacked.items()}, (observation,))
-                for i in range(self.num_qvalue_nets)
+                functional_call(torso, dict(zip(stacked, net, strict=True)), (observation,))
+                for net in nets
             ]
         )
 
@@ -126,8 +127,11 @@ class SAC:
             return {}
         sums: dict[str, float] = {}
         n = max(1, round(self.cfg.updates_per_frame * batch.numel()))
-        for _ in range(n):
-            out = self.gradient_step(self.buffer.sample())
+        # the round's n batches in one draw (uniform with replacement, as n draws would be:
+        # the buffer does not change during the round), one storage gather instead of n
+        samples = self.buffer.sample(n * self.cfg.batch_size).split(self.cfg.batch_size)
+        for sample in samples:
+            out = self.gradient_step(sample)
             for key in self.loss_keys:
                 sums[key] = sums.get(key, 0.0) + float(out[key].detach())
         return {key: value / n for key, value in sums.items()}
