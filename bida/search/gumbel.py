@@ -131,14 +131,15 @@ class GumbelRoot:
         return self.noise + self.logits + sigma
 
     def select(
-        self, score: Tensor, visits: Tensor, unexpanded: Tensor, width: int
+        self, score: Tensor, visits: Tensor, capacity: Tensor, width: int
     ) -> tuple[Tensor, Tensor]:
         """Root actions ``[B, width]`` for the walkers of a wave, one after another (a virtual
         visit each): of the actions standing at this point of the plan (the best by `score` of
-        the considered), the least visited, ties by score; never an `unexpanded` ``[B, A]`` one
-        an earlier walker of the wave took (when none is left, the wave ends early there).
-        Counting visits instead of following mctx's exact visit sequence keeps the halving on
-        course when a walker drops out below the root.
+        the considered), the least visited, ties by score; never one whose `capacity` ``[B, A]``
+        (the walkers its subtree can take in the wave) earlier walkers have filled (when none is
+        left, the wave ends early there). Counting visits instead of following mctx's exact
+        visit sequence keeps the halving on course when an action's subtree is full and its
+        walkers go to the next one.
 
         The walkers' sequential rule computed at once: while the standing set stays the same,
         walker after walker takes the next of the (action, virtual visit) slots ordered by
@@ -153,7 +154,7 @@ class GumbelRoot:
         standing = self.plan.gather(1, plan_step)  # [B, W], walker k's if all before it went
         virtual = torch.arange(width, dtype=torch.float64, device=device)
         counts = visits.to(torch.float64)
-        taken = torch.zeros_like(unexpanded)
+        added = torch.zeros_like(counts)  # walkers of this wave per action so far
         chosen = torch.zeros(b, width, dtype=torch.long, device=device)
         found = torch.zeros(b, width, dtype=torch.bool, device=device)
         start = torch.zeros(b, 1, dtype=torch.long, device=device)
@@ -161,8 +162,8 @@ class GumbelRoot:
             size = standing.gather(1, start.clamp(max=width - 1))
             turn = walker - start  # each walker's turn in this pass
             length = ((standing == size) & (turn >= 0)).sum(-1, keepdim=True)
-            allowed = self.considered & (place < size) & ~(unexpanded & taken)
-            open_ = allowed[..., None] & (~unexpanded[..., None] | (virtual == 0))
+            allowed = self.considered & (place < size)
+            open_ = allowed[..., None] & (added[..., None] + virtual < capacity[..., None])
             key = (counts[..., None] + virtual) * actions + place[..., None]
             key = torch.where(open_, key, torch.inf).flatten(1)  # [B, A * W]: slot a * W + j
             ordered = key.sort(-1).indices[:, :width]
@@ -172,9 +173,8 @@ class GumbelRoot:
             action = torch.where(went, slot // width, 0)
             chosen = torch.where(mine, action, chosen)
             found = found | went
-            added = torch.zeros_like(counts).scatter_add_(1, action, went.to(counts.dtype))
-            counts = counts + added
-            taken = taken | (added > 0)
+            now = torch.zeros_like(counts).scatter_add_(1, action, went.to(counts.dtype))
+            counts, added = counts + now, added + now
             start = start + length
         return chosen, found
 

@@ -8,8 +8,10 @@ the walked paths. What is BIDA's and what is plain MCTS's (edge score, prior, le
 the :class:`~bida.search.policies.Policy`; this module is generic.
 
 Budget: ``simulations`` is the number of new nodes a search adds, and each costs exactly one
-model call (one state stepped): two walkers never expand the same edge, a walker that finds no
-edge left at its node drops out of its wave, and walkers of a root past its budget do nothing.
+model call (one state stepped): two walkers never expand the same edge, walkers are sent into a
+subtree only as many as it has open unexpanded edges (the rest spill over to the next best
+edges; a walker drops out of its wave only when its root's whole tree is taken), and walkers of
+a root past its budget do nothing.
 A search ends early when its root is solved. ``parallel = 1`` is the sequential algorithm.
 
 Rules beyond the paper, chosen here:
@@ -48,7 +50,7 @@ from bida.search.config import Decision, SearchConfig
 from bida.search.gumbel import GumbelRoot
 from bida.search.models import Root, Step, TransitionModel
 from bida.search.policies import Policy
-from bida.search.selection import select
+from bida.search.selection import edge_capacity, select
 from bida.search.tree import NONE, Tree
 
 
@@ -240,8 +242,8 @@ class _Run:
     def _select(self, wave: int, width: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         """Walk `width` walkers down each tree: the paths' nodes and actions ``[B, W, D]``,
         their lengths ``[B, W]`` (entries past a length repeat its stop), whether each stopped
-        at an edge to expand (else it found no open edge and drops out), and whether the root
-        rule sent it to a solved root action (a visit, no node)."""
+        at an edge to expand (else its root had no room left and it drops out), and whether the
+        root rule sent it to a solved root action (a visit, no node)."""
         t, rows, config, policy = self.t, self.rows, self.config, self.policy
         q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
         value, solved, legal = t["value"], t["solved"], t["legal"]
@@ -250,15 +252,18 @@ class _Run:
         edge_q = policy.q_transform(q, visits, prior, value, *self._normalisation())
         unexpanded = children == NONE
         open_edges = legal & (unexpanded | ~solved[rows[..., None], children.clamp(min=0)])
+        depth_bound = min(config.max_depth, wave + 1)  # after k waves no node is deeper than k
+        capacity = edge_capacity(open_edges, unexpanded, children, depth_bound, width)
         root_scores = None if self.gumbel is None else self._root_scores()
         revisit = torch.zeros(rows.shape[0], width, dtype=torch.bool, device=rows.device)
         # roots that are done sit the wave out: solved, budget spent, or (Gumbel) every
         # standing action solved
         done = solved[:, 0] | (t["n_nodes"] > config.simulations)
         if root_scores is not None:
-            done = done | self.gumbel.exhausted(
-                root_scores, visits[:, 0], root_edges_solved(self.tree)
-            )
+            solved_root = root_edges_solved(self.tree)
+            done = done | self.gumbel.exhausted(root_scores, visits[:, 0], solved_root)
+            # the schedule may visit a solved root action (a visit, no node): any walker of it
+            root_room = torch.where(solved_root, width, capacity[:, 0])
         earlier = self.earlier[:width, :width]
         first = torch.full_like(rows, width)  # walkers at each root at depth 0
         node = torch.zeros(rows.shape[0], width, dtype=torch.long, device=rows.device)
@@ -268,9 +273,9 @@ class _Run:
         length = torch.ones_like(node)
         path_nodes, path_actions = [], []
         # the deepest node after k waves is at depth <= k: a bound known without a sync
-        for depth in range(min(config.max_depth, wave + 1)):
+        for depth in range(depth_bound):
             at = node[:, :1] if depth == 0 else node  # depth 0: all at the root, one row each
-            n, p, at_unexpanded = visits[rows, at], prior[rows, at], unexpanded[rows, at]
+            n, p, room = visits[rows, at], prior[rows, at], capacity[rows, at]
             if depth == 0:
                 rank, count, slots = self.walkers[:width].expand(*first.shape, width), first, width
             else:
@@ -278,7 +283,7 @@ class _Run:
                 rank, count = (together & earlier).sum(-1)[..., None], together.sum(-1)
                 slots = _most(count, width)
             if depth == 0 and root_scores is not None:
-                chosen, found = self.gumbel.select(root_scores, n[:, 0], at_unexpanded[:, 0], width)
+                chosen, found = self.gumbel.select(root_scores, n[:, 0], root_room, width)
             else:
                 chosen, found = select(
                     policy.score,
@@ -289,8 +294,7 @@ class _Run:
                     rank,
                     count,
                     slots,
-                    open_edges[rows, at],
-                    at_unexpanded,
+                    room,
                 )
             chosen, found = chosen.view_as(action), found.view_as(active)
             action = torch.where(active, chosen, action)

@@ -8,8 +8,11 @@ depend on the reward scale).
 Virtual visits (WU-UCT's "unobserved samples", Liu et al. 2020): the ``k`` walkers of a wave at
 one node are ranked by walker index; an edge that ``j`` earlier walkers took counts ``j`` more
 visits in the exploration term, its Q unchanged, and the walker of rank ``r`` takes the ``r``-th
-best (j, edge) slot of the node. This is the sequential rule computed at once, with every walker
-seeing the node's visit total the last of them would (its visits + k - 1). A virtual *loss*
+best (j, edge) slot of the node; an edge has no more slots than walkers its subtree can take in
+the wave (one per open unexpanded edge in it), so walkers spill over to the next best edges
+rather than crowd into a fresh node and stop there. This is the sequential rule computed at
+once, with every walker seeing the node's visit total the last of them would (its visits + k -
+1). A virtual *loss*
 (pending visits returning the lowest value) was rejected: it drives the walkers off the best
 edges, whose Q it lowers most, and the visit counts then no longer follow the values. One walker
 per wave is plain PUCT / UCB1. An edge not expanded yet takes one walker at most (the node it
@@ -37,6 +40,24 @@ def ucb1_scores(q: Tensor, visits: Tensor, prior: Tensor, c: float, total: Tenso
     return torch.where(visits > 0, q + bonus, torch.full_like(q, float("inf")))
 
 
+def edge_capacity(
+    open_edges: Tensor, unexpanded: Tensor, children: Tensor, depth: int, most: int
+) -> Tensor:
+    """How many walkers of a wave each edge ``[B, N, A]`` can take: an open (`open_edges`)
+    `unexpanded` one takes one (the walker that expands it), an open expanded one as many as its
+    child's subtree (its open unexpanded edges, and so on down; at most `most`), a closed one
+    none. The trees are at most `depth` deep."""
+    rows = torch.arange(children.shape[0], device=children.device)[:, None, None]
+    fresh = (open_edges & unexpanded).to(torch.long)
+    through = open_edges & ~unexpanded
+    child = children.clamp(min=0)
+    capacity = fresh
+    for _ in range(depth):
+        below = capacity.sum(-1).clamp(max=most)[rows, child]  # each child's subtree
+        capacity = torch.where(through, below, fresh)
+    return capacity
+
+
 def first_play_q(
     q: Tensor, visits: Tensor, value: Tensor, offset: Tensor | None, scale: Tensor | None
 ) -> Tensor:
@@ -60,22 +81,22 @@ def select(
     rank: Tensor,
     count: Tensor,
     slots: int,
-    allowed: Tensor,
-    unexpanded: Tensor,
+    capacity: Tensor,
 ) -> tuple[Tensor, Tensor]:
     """The actions ``[..., R]`` of walkers at nodes with edge rows `q`, `visits`, `prior`
     ``[..., A]``, and whether each walker found one: the slots of ranks `rank` ``[..., R]``
     among the ``slots x A`` (virtual visits, edge) slots (`slots` at least the walkers at the
-    node, `count` ``[...]``). Edges not `allowed` (into solved subtrees) have no slot; an
-    `unexpanded` edge has one (virtual visits 0): two walkers never expand the same edge, and a
-    walker whose rank finds no slot left stops. Ties go to the larger prior, then fewer virtual
-    visits, then the lower action (deterministic: a search is reproducible, batched equals
-    single-root)."""
+    node, `count` ``[...]``). An edge has as many slots as its `capacity` ``[..., A]``, the
+    walkers its subtree can take in this wave (:func:`edge_capacity`): none into a solved
+    subtree, one for an unexpanded edge (two walkers never expand the same edge), so a walker
+    only stops for want of a slot where the node's whole subtree is taken. Ties go to the
+    larger prior, then fewer virtual visits, then the lower action (deterministic: a search is
+    reproducible, batched equals single-root)."""
     j = torch.arange(slots, dtype=q.dtype, device=q.device)[:, None]
     n = visits[..., None, :] + j
     total = (visits.sum(-1) + count - 1)[..., None, None]
     scores = score(q[..., None, :], n, prior[..., None, :], c, total)  # broadcast over slots
-    open_slot = allowed[..., None, :] & (~unexpanded[..., None, :] | (j == 0))
+    open_slot = j < capacity[..., None, :]
     scores = torch.where(open_slot, scores, -torch.inf).flatten(-2)
     ties = prior[..., None, :].expand_as(n).flatten(-2)
     order = ties.sort(dim=-1, descending=True, stable=True).indices

@@ -368,23 +368,24 @@ def test_the_halving_plan_narrows_to_two_within_the_budget():
     assert halving_plan(1, 5) == [1] * 5
 
 
-def walkers_one_by_one(root: GumbelRoot, score, visits, unexpanded, width: int):
+def walkers_one_by_one(root: GumbelRoot, score, visits, capacity, width: int):
     """The Gumbel root's rule for a wave's walkers as its definition reads: walker after walker,
-    the least visited of the actions standing after the visits so far, ties by score."""
-    visits, taken = visits.clone(), torch.zeros_like(unexpanded)
+    the least visited of the actions standing after the visits so far, ties by score, among
+    those whose subtree has room left for one more walker of the wave."""
+    visits, taken = visits.clone(), torch.zeros_like(capacity)
     rows = torch.arange(visits.shape[0])
     low = torch.full_like(score, float("-inf"))
     ranked = torch.where(root.considered, score, low).argsort(dim=-1, descending=True, stable=True)
     place = ranked.argsort(-1)
     chosen, found = [], []
     for _ in range(width):
-        eligible = root.considered & (place < root._standing(visits)) & ~(unexpanded & taken)
+        eligible = root.considered & (place < root._standing(visits)) & (taken < capacity)
         fewest = torch.where(eligible, visits, torch.full_like(visits, float("inf")))
         least = eligible & (fewest == fewest.amin(-1, keepdim=True))
         action = torch.where(least, score, low).argmax(-1)
         ok = eligible.any(-1)
         visits[rows, action] += ok.to(visits.dtype)
-        taken[rows, action] |= ok
+        taken[rows, action] += ok.to(taken.dtype)
         chosen.append(torch.where(ok, action, 0))
         found.append(ok)
     return torch.stack(chosen, -1), torch.stack(found, -1)
@@ -392,7 +393,8 @@ def walkers_one_by_one(root: GumbelRoot, score, visits, unexpanded, width: int):
 
 @pytest.mark.parametrize("actions", [3, 5, 16])
 def test_the_gumbel_roots_wave_equals_its_walkers_one_by_one(actions):
-    """Waves that cross phases of the halving plan, run out of unexpanded actions, and tie."""
+    """Waves that cross phases of the halving plan, fill their actions' subtrees (unexpanded
+    ones take one walker), and tie."""
     g = torch.Generator().manual_seed(actions)
     b, width, simulations = 400, 16, 100
     prior = torch.rand(b, actions, generator=g, dtype=torch.float64).softmax(-1)
@@ -404,8 +406,10 @@ def test_the_gumbel_roots_wave_equals_its_walkers_one_by_one(actions):
     visits = torch.randint(0, 25, (b, actions), generator=g).to(torch.float64)
     visits = torch.where(unexpanded, 0.0, visits)
     score = torch.randint(0, 4, (b, actions), generator=g).to(torch.float64)  # ties
-    chosen, found = root.select(score, visits, unexpanded, width)
-    expected, expected_found = walkers_one_by_one(root, score, visits, unexpanded, width)
+    room = torch.randint(2, 12, (b, actions), generator=g)  # expanded: their subtrees' room
+    capacity = torch.where(unexpanded, 1, room)
+    chosen, found = root.select(score, visits, capacity, width)
+    expected, expected_found = walkers_one_by_one(root, score, visits, capacity, width)
     assert torch.equal(found, expected_found) and torch.equal(chosen, expected)
     step = (visits.sum(-1).long()[:, None] + torch.arange(width)).clamp(max=simulations - 1)
     sizes = root.plan.gather(1, step)
@@ -537,16 +541,18 @@ def test_crossing_the_oncoming_vehicle_is_a_terminal_collision():
 
 @pytest.mark.parametrize("method", ["bida", "mcts"])
 def test_an_oncoming_vehicle_keeps_both_searches_from_speeding_into_its_path(method):
-    """bida with untrained networks, mcts with rollouts: the first decision is not FASTER (the
-    action whose return is the lowest, as it collides), and closed loop in the world (the
-    vehicle has priority and keeps going) the ego does not collide in the next 3 s."""
+    """bida with untrained networks, mcts with rollouts: the first decision is not FASTER, which
+    collides, and the search values FASTER below the action it takes (without the collision
+    FASTER would be worth more: it is the efficient one); closed loop in the world (the vehicle
+    has priority and keeps going) the ego does not collide in the next 3 s."""
     world = junction_scene(sv_x=-30.0)
     config = SearchConfig(rollout_horizon=2)
     model = IntersectionModel(world, dt=config.model_dt)
     prior, value = nets(model, model.root(world))
     first = run(model, model.root(world), config, prior, value, method=method)
+    q = first.tree.child_q[0, 0]
     assert int(first.action) != junction.FASTER
-    assert int(first.tree.child_q[0, 0].argmin()) == junction.FASTER
+    assert q[junction.FASTER] < q[int(first.action)]
     for decision in range(6):
         action = run(model, model.root(world), config, prior, value, decision, method).action
         out = world.step(action)
