@@ -10,7 +10,7 @@ import torch
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
 from bida.envs.world.highway import IDLE, LANE_RIGHT, HighwayWorld
-from bida.envs.world.intersection import IntersectionWorld
+from bida.envs.world.intersection import SLOWER, IntersectionWorld
 from bida.search import make_model
 from bida.search.config import Prediction
 
@@ -96,6 +96,30 @@ def test_a_priority_vehicle_is_predicted_along_its_turn():
     cx = cv["x"][0, 1] + 8.0 * math.cos(float(cv["heading"][0, 1]))
     cy = cv["y"][0, 1] + 8.0 * math.sin(float(cv["heading"][0, 1]))
     assert abs(float(lanes.local_coordinates(lane, cx, cy)[1])) > 1.0
+
+
+def test_a_vehicle_before_the_fork_is_also_predicted_on_its_turn():
+    """A westbound vehicle on the lane its straight route and its left turn into the side road
+    share (which it takes is not observed; the world draws it): the ego standing in the side
+    road's mouth is in the turn's path, and the interactive model predicts the contact through
+    the vehicle's ghost on the turn; without the ghost (straight on only) it predicts none."""
+    world = junction(vehicles_count=1, pedestrians_per_crosswalk=0)
+    s = world.state
+    s["y"][0, 0], s["speed"][0, 0] = 6.0, 0.0
+    place(world, 1, ("E", "Ej", 0), s=185.0, speed=10.0)  # 15 m before the fork
+    world.positions_changed()
+    model = make_model(world, 0.125, Prediction.interactive)
+    root = model.root(world)
+    assert bool(root.context["r_ghost"][0, 0])
+    with_ghost = [bool(step.terminal) for step in roll(model, root, [SLOWER] * 6)]
+    root.context["r_ghost"][:] = False
+    straight_only = [bool(step.terminal) for step in roll(model, root, [SLOWER] * 6)]
+    assert any(with_ghost) and not any(straight_only)
+    # past the fork, on the straight lane, there is no other route: no ghost
+    place(world, 1, ("Ej", "Wj", 0), s=2.0, speed=10.0)
+    world.positions_changed()
+    past = make_model(world, 0.125, Prediction.interactive).root(world)
+    assert not bool(past.context["r_ghost"][0, 0])
 
 
 def test_a_pedestrian_on_the_crosswalk_is_predicted_to_cross_and_a_standing_one_to_stand():

@@ -47,7 +47,7 @@ from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import braking_caused
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
-from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
+from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration, wrap_to_pi
 from bida.envs.world.pedestrians import entering_carriageway, steps_blocked
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
 
@@ -165,17 +165,19 @@ class IntersectionReaction:
         self.cw_start, self.cw_dir, self.cw_length = world.cw_start, world.cw_dir, world.cw_length
         self.cw_from, self.cw_to = world.cw_from, world.cw_to
         self.times = world.times
-        self.rest = self._rest_of_route(world)
+        self.rest = self._rest_of_route(world, 0)
+        self.turn = self._rest_of_route(world, 1)
         self.ego_route = world.ego_route
         self.ego_starts = _starts(self.lanes, world.ego_route)
 
-    def _rest_of_route(self, world: IntersectionWorld) -> Tensor:
-        """``[L, ROUTE]``: from each lane, the rest of the first SV route through it (the lane
-        repeated past the route's end, or alone where no route passes)."""
+    def _rest_of_route(self, world: IntersectionWorld, nth: int) -> Tensor:
+        """``[L, ROUTE]``: from each lane, the rest of the `nth` SV route through it (the first
+        where fewer pass; the lane repeated past the route's end, or alone where none passes)."""
         rows = []
         routes = world.routes.tolist()
         for lane in range(self.lanes.count):
-            route = next((r for r in routes if lane in r), [lane])
+            through = [r for r in routes if lane in r] or [[lane]]
+            route = through[nth] if nth < len(through) else through[0]
             rest = route[route.index(lane) :]
             rows.append(rest + [rest[-1]] * (ROUTE - len(rest)))
         return torch.tensor(rows, dtype=torch.long, device=world.device)
@@ -188,7 +190,7 @@ class IntersectionReaction:
         present, lane = state["present"][:, 1:], state["lane"][:, 1:]
         rest = self.rest[lane]  # [B, M, ROUTE]
         starts = _starts(lanes, rest)
-        along, _ = lanes.local_coordinates(lane, x, y)
+        along, lateral = lanes.local_coordinates(lane, x, y)
         # j's coordinate on i's route: where j's lane appears in it
         match = rest[:, :, None, :] == lane[:, None, :, None]  # [B, i, j, k]
         k = match.long().argmax(-1)
@@ -198,9 +200,19 @@ class IntersectionReaction:
         leader = _ahead_of(j_on_i - along[:, :, None], same)
         offset = gather(j_on_i - along[:, None, :], leader[..., None])[..., 0]
         walking = state["walk_v"] > 0
+        turn = self.turn[lane]
         fixed = {
             "rest": rest,
             "starts": starts,
+            # the other route from a lane two routes share (no indicator is observed): a ghost
+            # of the vehicle takes it, for the ego's contacts only
+            "turn": turn,
+            "turn_starts": _starts(lanes, turn),
+            "ghost": present & (turn != rest).any(-1),
+            # where a vehicle drives beside its lane's centre (the world's steering lags on the
+            # arcs, wide of them): held along the route
+            "lateral": lateral,
+            "heading_offset": wrap_to_pi(state["heading"][:, 1:] - lanes.heading_at(lane, along)),
             "desired": lanes.speed_limit[lane],
             "leader": leader,
             "offset": offset,
@@ -224,7 +236,8 @@ class IntersectionReaction:
         (``yield_to`` 0: to the ego)."""
         lanes, times = self.lanes, self.times
         s, v = moving["s"], moving["speed"]
-        x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times)
+        # on the lane centres, as the world's rule predicts them
+        x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times, False)
         ego_s, ego_lane = self._ego_on_route(ego)
         ego_pose = _route_pose(
             lanes,
@@ -322,11 +335,26 @@ class IntersectionReaction:
             for v, w in zip(vehicles, walkers, strict=True)
         )
 
-    def _vehicle_pose(self, fixed: Fields, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """Poses of the vehicles at route coordinates `s` ``[..., M]`` or ``[..., M, T]``."""
+    def ghost_poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor]:
+        """(x, y, heading) ``[..., M]`` of the vehicles' ghosts: where each would be had it
+        taken the other route from its lane (present where `fixed["ghost"]`)."""
+        return self._vehicle_pose(fixed, moving["s"], route="turn")
+
+    def _vehicle_pose(
+        self, fixed: Fields, s: Tensor, observed_offset: bool = True, route: str = "rest"
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Poses of the vehicles at coordinates `s` ``[..., M]`` or ``[..., M, T]`` along their
+        `route` (``rest``, or the ghosts' ``turn``): at the lateral and heading offsets from the
+        lane they were observed at, or on the lane centres (not `observed_offset`)."""
         extra = s.dim() - fixed["rest"].dim() + 1
         shape = lambda t: t.reshape(*t.shape[:-1], *([1] * extra), t.shape[-1])  # noqa: E731
-        return _route_pose(self.lanes, shape(fixed["rest"]), shape(fixed["starts"]), s)
+        per_vehicle = lambda t: t.reshape(*t.shape, *([1] * extra))  # noqa: E731
+        rest = shape(fixed[route])
+        starts = shape(fixed["starts" if route == "rest" else f"{route}_starts"])
+        if not observed_offset:
+            return _route_pose(self.lanes, rest, starts, s)
+        x, y, heading = _route_pose(self.lanes, rest, starts, s, per_vehicle(fixed["lateral"]))
+        return x, y, heading + per_vehicle(fixed["heading_offset"])
 
     def _ego_on_route(self, ego: Fields) -> tuple[Tensor, Tensor]:
         """The ego's coordinate along its route and its lane there."""
@@ -353,10 +381,11 @@ def _segment(starts: Tensor, s: Tensor) -> Tensor:
 
 
 def _route_pose(
-    lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor
+    lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor, lateral: Tensor | float = 0.0
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """(x, y, heading) at coordinates `s` along routes `rest` (lane centres): on the last lane
-    whose start `s` has passed (`starts` increase; elementwise, no gather on `s`'s shape)."""
+    """(x, y, heading) at coordinates `s` along routes `rest`, `lateral` off the lane centres:
+    on the last lane whose start `s` has passed (`starts` increase; elementwise, no gather on
+    `s`'s shape)."""
     lane, start = rest[..., 0], starts[..., 0]
     for k in range(1, ROUTE):
         past = s >= starts[..., k]
@@ -364,7 +393,7 @@ def _route_pose(
             torch.where(past, rest[..., k], lane),
             torch.where(past, starts[..., k], start),
         )
-    return lanes.pose(lane, s - start)
+    return lanes.pose(lane, s - start, lateral)
 
 
 __all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_sum"]

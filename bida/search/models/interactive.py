@@ -68,7 +68,28 @@ class Reactive:
         braking = self.reaction.step(fixed, moving, pose, self.dt)
         self._store(ego, moving)
         x, y, heading, _ = self.reaction.poses(fixed, moving)
+        if "ghost" in fixed:  # the ego's contacts include the ghosts, after the others
+            ghosts = self.reaction.ghost_poses(fixed, moving)
+            x, y, heading = (
+                torch.cat([a, g], -1) for a, g in zip((x, y, heading), ghosts, strict=True)
+            )
         return x, y, heading, braking
+
+    def _contacts(
+        self, context: Fields, pose: Fields, others: tuple[Tensor, Tensor, Tensor]
+    ) -> tuple[Tensor, Tensor]:
+        if FIXED + "ghost" in context:  # the ghosts: vehicle boxes where a vehicle has one
+            ghost = context[FIXED + "ghost"]
+            vehicles = ghost.shape[-1]
+            context = {
+                **context,
+                "present": torch.cat([context["present"], ghost], -1),
+                **{
+                    key: torch.cat([context[key], context[key][..., :vehicles]], -1)
+                    for key in ("length", "width")
+                },
+            }
+        return super()._contacts(context, pose, others)  # type: ignore[misc]
 
     def _others_on_path(
         self, context: Fields, times: Tensor, reactions: list
