@@ -88,6 +88,13 @@ class SearchConfig:
     """gumbel: sigma(q) = (maxvisit_init + max N) * value_scale * q, q min-max rescaled"""
     value_scale: float = 0.1
     """gumbel: see maxvisit_init"""
+    prior_mix: float = 0.05
+    """gumbel: the root's logits are those of (1 - prior_mix) prior + prior_mix uniform over
+    the legal actions, so that no prior is more certain than Q can overrule: the largest logit
+    gap, ln((1 - e + e / A) / (e / A)), 4.1 for 3 actions and 4.6 for 5 at 0.05, stays below
+    sigma's range (maxvisit_init + N) * value_scale >= 5. With the raw prior the search took a
+    root action it had valued as a collision (Q -9.8 against 4.2) because the policy gave the
+    safe one 1.7e-4 (8.4 nats below); 0 keeps the raw prior"""
 
     def __post_init__(self) -> None:
         self.decision = choice(Decision, self.decision, "decision")
@@ -96,6 +103,8 @@ class SearchConfig:
         require(self.considered >= 1, "considered", f"must be >= 1, got {self.considered}")
         require(self.gumbel_scale >= 0, "gumbel_scale", "must be >= 0")
         require(self.maxvisit_init >= 0 and self.value_scale > 0, "value_scale", "must be > 0")
+        mix = self.prior_mix
+        require(0.0 <= mix < 1.0, "prior_mix", f"must be in [0, 1), got {mix}")
         require(
             1 <= self.simulations <= MAX_SIMULATIONS,
             "simulations",

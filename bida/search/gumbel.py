@@ -32,6 +32,7 @@ class GumbelSettings:
     scale: float
     maxvisit_init: float
     value_scale: float
+    prior_mix: float = 0.0
 
 
 def halving_plan(considered: int, simulations: int) -> list[int]:
@@ -114,7 +115,9 @@ class GumbelRoot:
         b, actions = prior.shape
         self.settings = settings
         self.noise = gumbel_noise(seeds, actions, settings.scale, prior.dtype)
-        self.logits = logits_of(prior)
+        uniform = legal / legal.sum(-1, keepdim=True).clamp(min=1)
+        mix = settings.prior_mix
+        self.logits = logits_of((1 - mix) * prior + mix * uniform.to(prior.dtype))
         m = min(settings.considered, actions)
         low = torch.full_like(self.logits, float("-inf"))
         top = torch.where(legal, self.noise + self.logits, low).topk(m, dim=-1).indices

@@ -126,7 +126,11 @@ def with_gumbel_root(policy: Policy, config: SearchConfig) -> Policy:
     """`policy` with Gumbel MuZero's root (Gumbel-top-k, sequential halving) and its
     deterministic interior selection on completed Q; the prior and leaf evaluation stay."""
     settings = GumbelSettings(
-        config.considered, config.gumbel_scale, config.maxvisit_init, config.value_scale
+        config.considered,
+        config.gumbel_scale,
+        config.maxvisit_init,
+        config.value_scale,
+        config.prior_mix,
     )
 
     def q_transform(q, visits, prior, value, offset, scale) -> Tensor:

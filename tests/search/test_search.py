@@ -288,6 +288,31 @@ def test_the_gumbel_root_overrules_a_wrong_prior_where_puct_follows_it(parallel)
         assert actions.count(0) == trap_taken, rule
 
 
+def certain_of_the_trap(observation: torch.Tensor) -> torch.Tensor:
+    """1 - 2e-5 on action 0 at the root (11.5 nats above the others), uniform elsewhere."""
+    prior = torch.full((*observation.shape[:-1], 3), 1 / 3, dtype=observation.dtype)
+    at_root = observation[..., 0] == 1
+    prior[at_root] = torch.tensor([1 - 2e-5, 1e-5, 1e-5], dtype=observation.dtype)
+    return prior
+
+
+def test_the_gumbel_root_overrules_even_a_near_certain_prior_through_its_mix():
+    """A prior 11.5 nats sure of the trap: sigma(completed Q) spans at most (maxvisit_init +
+    max N) * value_scale = 5 + 0.1 max N nats, so on the raw prior (prior_mix 0) the root takes
+    the trap on most seeds though its simulations value it lowest; mixed with 5 % uniform (the
+    default), never (20 seeds)."""
+    mdp = trap_mdp()
+    taken = {}
+    for mix in (0.0, SearchConfig().prior_mix):
+        config = SearchConfig(simulations=100, parallel=16, max_depth=7, prior_mix=mix)
+        actions = [
+            int(run(mdp, mdp.root([0]), config, certain_of_the_trap, zero_value, seed).action)
+            for seed in range(20)
+        ]
+        taken[mix] = actions.count(0)
+    assert taken[0.0] >= 10 and taken[SearchConfig().prior_mix] == 0, taken
+
+
 @pytest.mark.parametrize("root_rule", ["puct", "gumbel"])
 @pytest.mark.parametrize("method", ["bida", "mcts"])
 def test_actions_that_are_not_legal_get_no_node_and_are_never_chosen(method, root_rule):
