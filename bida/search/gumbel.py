@@ -32,7 +32,7 @@ class GumbelSettings:
     scale: float
     maxvisit_init: float
     value_scale: float
-    prior_mix: float = 0.0
+    prior_mix: float
 
 
 def halving_plan(considered: int, simulations: int) -> list[int]:

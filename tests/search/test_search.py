@@ -425,7 +425,7 @@ def test_the_gumbel_roots_wave_equals_its_walkers_one_by_one(actions):
     prior = torch.rand(b, actions, generator=g, dtype=torch.float64).softmax(-1)
     legal = torch.rand(b, actions, generator=g) < 0.8
     legal[:, 0] = True
-    settings = GumbelSettings(16, 1.0, 50.0, 0.1)
+    settings = GumbelSettings(16, 1.0, 50.0, 0.1, 0.05)
     root = GumbelRoot(settings, torch.arange(b), prior, legal, simulations)
     unexpanded = torch.rand(b, actions, generator=g) < 0.5
     visits = torch.randint(0, 25, (b, actions), generator=g).to(torch.float64)
