@@ -19,9 +19,9 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
 * at the T a vehicle keeps the first route through its lane in ``TJunction.routes``' order
   (straight on before turning: no indicator is observed), at the lateral and heading offsets
   from its lane it was observed at (the world's steering runs wide of the arcs); where two
-  routes share its lane, a ghost of it takes the other one, for the ego's contacts only (not
-  in the observation, the priority rule or anyone's IDM), so that the ego does not stand in the
-  path of a turn it cannot rule out; and the priority rule
+  routes share its lane, a ghost of it takes the other one, for the ego's contacts and
+  clearance only (not in the observation, the priority rule or anyone's IDM), so that the ego
+  does not stand in the path of a turn it cannot rule out; and the priority rule
   (:func:`~bida.envs.world.regulation.priority_yields`, the world's) runs once per decision over
   the ego and the vehicles, the ego a road user that never yields;
 * a pedestrian walks its crosswalk at its speed in the direction it faces and stands at the far
