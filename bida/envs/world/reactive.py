@@ -17,8 +17,7 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   anew at every step; its leader among the others is the one ahead on its lane (its route at
   the T) when the prediction starts, for the whole prediction (IDM does not overtake);
 * at the T a vehicle keeps the first route through its lane in ``TJunction.routes``' order
-  (straight on before turning: no indicator is observed), at the lateral and heading offsets
-  from its lane it was observed at (the world's steering runs wide of the arcs); where two
+  (straight on before turning: no indicator is observed), on its lanes' centres; where two
   routes share its lane, a ghost of it takes the other one, for the ego's contacts and
   clearance only (not in the observation, the priority rule or anyone's IDM), so that the ego
   does not stand in the path of a turn it cannot rule out; and the priority rule
@@ -51,7 +50,7 @@ from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import braking_caused
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
-from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration, wrap_to_pi
+from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
 from bida.envs.world.pedestrians import entering_carriageway, steps_blocked
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
 
@@ -194,7 +193,7 @@ class IntersectionReaction:
         present, lane = state["present"][:, 1:], state["lane"][:, 1:]
         rest = self.rest[lane]  # [B, M, ROUTE]
         starts = _starts(lanes, rest)
-        along, lateral = lanes.local_coordinates(lane, x, y)
+        along, _ = lanes.local_coordinates(lane, x, y)
         # j's coordinate on i's route: where j's lane appears in it
         match = rest[:, :, None, :] == lane[:, None, :, None]  # [B, i, j, k]
         k = match.long().argmax(-1)
@@ -213,10 +212,6 @@ class IntersectionReaction:
             "turn": turn,
             "turn_starts": _starts(lanes, turn),
             "ghost": present & (turn != rest).any(-1),
-            # where a vehicle drives beside its lane's centre (the world's steering lags on the
-            # arcs, wide of them): held along the route
-            "lateral": lateral,
-            "heading_offset": wrap_to_pi(state["heading"][:, 1:] - lanes.heading_at(lane, along)),
             "desired": lanes.speed_limit[lane],
             "leader": leader,
             "offset": offset,
@@ -240,8 +235,7 @@ class IntersectionReaction:
         (``yield_to`` 0: to the ego)."""
         lanes, times = self.lanes, self.times
         s, v = moving["s"], moving["speed"]
-        # on the lane centres, as the world's rule predicts them
-        x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times, False)
+        x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times)
         ego_s, ego_lane = self._ego_on_route(ego)
         ego_pose = _route_pose(
             lanes,
@@ -345,20 +339,14 @@ class IntersectionReaction:
         return self._vehicle_pose(fixed, moving["s"], route="turn")
 
     def _vehicle_pose(
-        self, fixed: Fields, s: Tensor, observed_offset: bool = True, route: str = "rest"
+        self, fixed: Fields, s: Tensor, route: str = "rest"
     ) -> tuple[Tensor, Tensor, Tensor]:
         """Poses of the vehicles at coordinates `s` ``[..., M]`` or ``[..., M, T]`` along their
-        `route` (``rest``, or the ghosts' ``turn``): at the lateral and heading offsets from the
-        lane they were observed at, or on the lane centres (not `observed_offset`)."""
+        `route` (``rest``, or the ghosts' ``turn``)."""
         extra = s.dim() - fixed["rest"].dim() + 1
         shape = lambda t: t.reshape(*t.shape[:-1], *([1] * extra), t.shape[-1])  # noqa: E731
-        per_vehicle = lambda t: t.reshape(*t.shape, *([1] * extra))  # noqa: E731
-        rest = shape(fixed[route])
-        starts = shape(fixed["starts" if route == "rest" else f"{route}_starts"])
-        if not observed_offset:
-            return _route_pose(self.lanes, rest, starts, s)
-        x, y, heading = _route_pose(self.lanes, rest, starts, s, per_vehicle(fixed["lateral"]))
-        return x, y, heading + per_vehicle(fixed["heading_offset"])
+        starts = fixed["starts" if route == "rest" else f"{route}_starts"]
+        return _route_pose(self.lanes, shape(fixed[route]), shape(starts), s)
 
     def _ego_on_route(self, ego: Fields) -> tuple[Tensor, Tensor]:
         """The ego's coordinate along its route and its lane there."""
@@ -385,11 +373,10 @@ def _segment(starts: Tensor, s: Tensor) -> Tensor:
 
 
 def _route_pose(
-    lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor, lateral: Tensor | float = 0.0
+    lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """(x, y, heading) at coordinates `s` along routes `rest`, `lateral` off the lane centres:
-    on the last lane whose start `s` has passed (`starts` increase; elementwise, no gather on
-    `s`'s shape)."""
+    """(x, y, heading) at coordinates `s` along routes `rest` (lane centres): on the last lane
+    whose start `s` has passed (`starts` increase; elementwise, no gather on `s`'s shape)."""
     lane, start = rest[..., 0], starts[..., 0]
     for k in range(1, ROUTE):
         past = s >= starts[..., k]
@@ -397,7 +384,7 @@ def _route_pose(
             torch.where(past, rest[..., k], lane),
             torch.where(past, starts[..., k], start),
         )
-    return lanes.pose(lane, s - start, lateral)
+    return lanes.pose(lane, s - start)
 
 
 __all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_sum"]
