@@ -137,6 +137,7 @@ class LowerLevel:
             stop=self._stop_line(lines, start_state.s + ego.LENGTH / 2, ego.target_speed),
             lane_offset=self._lane_offset(ego, path),
             prediction=prediction,
+            continuing=self._continuing(env.sim_time),
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
         self.trace.plan_tiers[result.tier] += 1
@@ -146,6 +147,13 @@ class LowerLevel:
             self.trace.plans.append(result.trajectory)
         else:
             env.report_no_feasible_plan()
+
+    def _continuing(self, now: float) -> float | None:
+        """What is left [s] of the regular plan's manoeuvre under way (None: none is)."""
+        last = self.last_plan
+        if last is None or last.tier != "regular" or last.end_time <= now:
+            return None
+        return last.end_time - now
 
     @staticmethod
     def _stop_line(lines: np.ndarray, front: float, target_speed: float) -> float | None:

@@ -153,6 +153,8 @@ class PlanResult:
     candidates: int
     rejected: dict[str, int] = field(default_factory=dict)
     tier: str = "regular"
+    end_time: float = float("nan")
+    """when the chosen candidate's lateral manoeuvre ends [s, on the plan's clock]"""
 
     @property
     def feasible(self) -> bool:
@@ -295,6 +297,7 @@ class LatticePlanner:
         stop: float | None = None,
         lane_offset: float | None = None,
         prediction: Prediction | None = None,
+        continuing: float | None = None,
     ) -> PlanResult:
         """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
         `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
@@ -305,7 +308,12 @@ class LatticePlanner:
         candidate crossing it is rejected. `users` are predicted by `prediction` (constant
         velocity when None). When no candidate passes, the plan is the fallback (see the
         module): lane keeping to `target_offset` or to `lane_offset` (the centre of the lane
-        the ego is on, where it differs), the line disregarded."""
+        the ego is on, where it differs), the line disregarded.
+
+        `continuing` [s] is what is left of the manoeuvre under way (the previous plan's
+        ``end_time`` minus `time`): sampled beside ``end_times``, so that a replan can finish
+        it on time instead of starting it over (receding-horizon replanning is then time
+        consistent: the previous plan's remainder is a candidate)."""
         cfg = self.cfg
         prediction = users.constant_velocity(self.t) if prediction is None else prediction
         offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
@@ -314,8 +322,13 @@ class LatticePlanner:
         end_times = np.asarray(cfg.end_times, dtype=float)
         # the quickest stop, v0 (1 - t / T)^2, never reverses: a stopped ego stays put
         a0 = max(start.s_ddot, -2.0 * v0 / end_times.min())
+        sampled = end_times
+        if continuing is not None and continuing >= cfg.dt - 1e-9:
+            remaining = round(continuing / cfg.dt) * cfg.dt
+            if np.abs(end_times - remaining).min() > 1e-9:
+                sampled = np.append(end_times, remaining)
         speeds = np.unique(np.clip(goal + np.asarray(cfg.speed_offsets), 0.0, cfg.max_speed))
-        T, v1 = (a.ravel() for a in np.meshgrid(end_times, speeds, indexing="ij"))
+        T, v1 = (a.ravel() for a in np.meshgrid(sampled, speeds, indexing="ij"))
         reach = np.asarray(cfg.accel_limits) * cfg.speed_reach
         v1 = np.clip(v1, v0 + reach[0] * T, v0 + reach[1] * T)
         longitudinal = [(quartic(start.s, v0, a0, v1, T), T, v1)]
@@ -323,7 +336,7 @@ class LatticePlanner:
         if stop is not None:
             limit = stop - ego_size[0] / 2
             before = cfg.stop_margin + np.asarray(cfg.stop_offsets)
-            T, s1 = (a.ravel() for a in np.meshgrid(end_times, limit - before, indexing="ij"))
+            T, s1 = (a.ravel() for a in np.meshgrid(sampled, limit - before, indexing="ij"))
             s1 = np.maximum(s1, start.s)
             longitudinal.append((quintic(start.s, v0, a0, s1, T), T, np.zeros_like(T)))
         regular = _Candidates.paired(
@@ -377,7 +390,13 @@ class LatticePlanner:
             gap = np.maximum(limit - cfg.stop_margin - paths.s[:, -1], 0.0)
             cost = cost + cfg.w_stop_gap * gap**2
         k = int(np.argmin(np.where(ok, cost, np.inf)))
-        return PlanResult(paths.trajectory(k, scene.time), float(cost[k]), len(c), rejected)
+        return PlanResult(
+            paths.trajectory(k, scene.time),
+            float(cost[k]),
+            len(c),
+            rejected,
+            end_time=scene.time + float(c.lateral_time[k]),
+        )
 
     def _fallback(self, c: _Candidates, scene: _Scene) -> PlanResult:
         """The fallback among `c` within the kinematic limits: the latest first contact with
