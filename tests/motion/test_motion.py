@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from highway_env.road.lane import StraightLane
@@ -405,12 +407,23 @@ def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(predic
         assert tiers["regular"] == 8
 
 
-def test_the_planned_lane_change_is_slower_than_highway_envs(capsys):
+def manoeuvre_figures(command: str, capsys) -> list[tuple[float, float]]:
+    """(seconds, peak lateral acceleration) per lower level from ``python -m bida.motion
+    <command>``: highway-env's controllers first, planner + MPC second."""
     from bida.motion.__main__ import main
 
-    main(["lane-change"])
-    direct, planned = (
-        float(line.split("within ")[1].split(" s")[0])
-        for line in capsys.readouterr().out.splitlines()
-    )
-    assert direct < planned  # highway-env crosses the lane line sooner than a comfortable plan
+    main([command])
+    lines = capsys.readouterr().out.splitlines()
+    seconds = [float(re.search(r"([\d.]+) s\b", line).group(1)) for line in lines]
+    peaks = [float(re.search(r"acceleration ([\d.]+)", line).group(1)) for line in lines]
+    return list(zip(seconds, peaks, strict=True))
+
+
+@pytest.mark.parametrize("command", ["lane-change", "left-turn"])
+def test_the_planned_manoeuvres_are_slower_than_highway_envs_within_the_limits(command, capsys):
+    """highway-env's controllers cross the lane line sooner and turn sooner, far beyond the
+    lateral acceleration the planner keeps to."""
+    (direct, direct_peak), (planned, planned_peak) = manoeuvre_figures(command, capsys)
+    limit = load_motion_config().lattice.max_lateral_accel
+    assert direct < planned
+    assert planned_peak <= limit + 0.5 < direct_peak
