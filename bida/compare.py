@@ -5,8 +5,10 @@ keeps every run apart (e.g. one per search variant) and labels it by its directo
 ``--root`` (default: the runs' common parent). Each row: successes, collisions and timeouts out
 of its episodes with 95 % Wilson intervals, mean invasive actions per episode and mean task time
 with bootstrap intervals, and the mean tree size for the searches. ``--paired A B`` (labels)
-compares two runs on the seeds both ran: the seeds where only one collided (an exact two-sided
-sign test on them, McNemar's) and the paired mean difference of invasive actions.
+compares two runs on the seeds both ran: the seeds where only one succeeded and the paired
+difference in successes (percentage points, bootstrap interval), the seeds where only one
+collided (an exact two-sided sign test on them, McNemar's) and the paired mean difference of
+invasive actions.
 
     python -m bida.compare multirun/issue12/highway_20/* [--paired bida_cv_gumbel sac]
 """
@@ -88,11 +90,18 @@ def paired(runs: dict[str, dict[int, dict]], a: str, b: str) -> list[str]:
     seeds = sorted(set(runs[a]) & set(runs[b]))
     crash = {k: np.array([runs[k][s]["outcome"] == "collision" for s in seeds]) for k in (a, b)}
     only_a, only_b = int((crash[a] & ~crash[b]).sum()), int((crash[b] & ~crash[a]).sum())
+    done = {k: np.array([runs[k][s]["outcome"] == "success" for s in seeds]) for k in (a, b)}
+    won, lost = int((done[a] & ~done[b]).sum()), int((done[b] & ~done[a]).sum())
+    gained = 100.0 * (done[a].astype(float) - done[b])
+    success_low, success_high = bootstrap_mean(gained)
     invasive = {k: np.array([float(runs[k][s]["invasive_actions"]) for s in seeds]) for k in (a, b)}
     difference = invasive[a] - invasive[b]
     low, high = bootstrap_mean(difference)
     return [
-        f"paired on {len(seeds)} seeds, {a} vs {b}: collisions {int(crash[a].sum())} vs "
+        f"paired on {len(seeds)} seeds, {a} vs {b}: successes {int(done[a].sum())} vs "
+        f"{int(done[b].sum())}; only {a} succeeded on {won} seeds, only {b} on {lost}, paired "
+        f"difference {gained.mean():+.1f} points [{float(success_low):+.1f}, "
+        f"{float(success_high):+.1f}]; collisions {int(crash[a].sum())} vs "
         f"{int(crash[b].sum())}; only {a} collided on {only_a} seeds, only {b} on {only_b} "
         f"(sign test p = {sign_test(only_a, only_b):.3g}); invasive actions per episode "
         f"{invasive[a].mean():.2f} vs {invasive[b].mean():.2f}, paired difference "
