@@ -36,6 +36,7 @@ from bida.errors import ConfigError
 from bida.rl import load_agent, training_gamma
 from bida.rl.pretrained import networks_run
 from bida.search import (
+    ROOT_SEED_KEY,
     SearchConfig,
     SearchPolicy,
     SearchResult,
@@ -46,6 +47,9 @@ from bida.search import (
 )
 
 Decider = Callable[[gym.Env, np.ndarray], int]
+EPISODE_DECISIONS = 100_003
+"""A scene search's root seeds run from the episode's seed x this, one per decision (more than
+any episode has)."""
 BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
 
 
@@ -150,7 +154,9 @@ class WorldSearch:
 
 class SceneSearch:
     """``bida`` / ``mcts`` in a highway-env scenario: its scene is read into a one-scene world,
-    whose state the search policy decides from."""
+    whose state the search policy decides from. Each root's seed is the episode's seed and the
+    decision's index in it, so an episode's decisions are the same whether it runs alone, after
+    other episodes or in a resumed evaluation."""
 
     def __init__(self, cfg: DictConfig) -> None:
         self.cfg = cfg
@@ -166,5 +172,10 @@ class SceneSearch:
             self.world = make_world(env.unwrapped.params, 1)
             self.module = make_search_policy(self.cfg, self.world)
         load_scene(self.world, env)
-        scene = TensorDict(observation=torch.as_tensor(obs), scene=self.world.state[0])
+        u = env.unwrapped
+        decision = round(u.time * u.config["policy_frequency"])
+        seed = torch.tensor(u.np_random_seed * EPISODE_DECISIONS + decision)
+        scene = TensorDict(
+            {"observation": torch.as_tensor(obs), "scene": self.world.state[0], ROOT_SEED_KEY: seed}
+        )
         return int(self.module(scene)["action"].argmax(-1))

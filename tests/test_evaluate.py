@@ -241,3 +241,29 @@ def test_paired_seeds_give_every_method_the_same_initial_scenes():
         worlds.append(world.observe())
     assert all(np.array_equal(firsts[0], obs) for obs in firsts[1:])
     assert all(torch.equal(worlds[0], obs) for obs in worlds[1:])
+
+
+def test_an_episodes_search_decisions_do_not_depend_on_the_episodes_before_it():
+    """A scene search seeds each root by the episode's seed and decision index: the same
+    episode gives the same decisions and root visits alone and after another episode (as in
+    a run, or a resumed one); seeded by the decisions made so far, they differed."""
+    from bida.config import compose
+    from bida.deciders import make_decider
+    from bida.envs.make import make_scenario
+
+    cfg = compose(["env=highway", "env.vehicles_count=10", "method=mcts"])
+
+    def decisions(decide, seed: int) -> list:
+        env = make_scenario(cfg)
+        obs, _ = env.reset(seed=seed)
+        made = []
+        for _ in range(3):
+            action = decide(env, obs)
+            made.append((action, decide.last.tree.child_visits[0, 0].tolist()))
+            obs, *_ = env.step(action)
+        return made
+
+    alone = decisions(make_decider(cfg), 5)
+    decide = make_decider(cfg)
+    decisions(decide, 3)
+    assert decisions(decide, 5) == alone

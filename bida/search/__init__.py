@@ -10,12 +10,13 @@ from bida.search.models import (
     TransitionModel,
     make_model,
 )
-from bida.search.module import SearchPolicy
+from bida.search.module import ROOT_SEED_KEY, SearchPolicy
 from bida.search.policies import Policy, make_policy, module_prior, module_value
 from bida.search.search import SearchResult, decide, search
 from bida.search.tree import Tree
 
 __all__ = [
+    "ROOT_SEED_KEY",
     "HighwayModel",
     "IntersectionModel",
     "Policy",

@@ -25,10 +25,16 @@ STATISTICS = ("nodes", "depth", "visits", "value")
 the root's edge visits ``[..., A]`` and the root's value."""
 
 
+ROOT_SEED_KEY = "root_seed"
+"""Optional input: each scene's root seed (an integer per scene), for callers that know which
+episode and decision a scene is at, so that a decision does not depend on what the policy
+decided before it."""
+
+
 class SearchPolicy(TensorDictModuleBase):
     """One search per scene of the input's batch (any shape, one scene per entry), every call
-    a decision. Each root's seed is ``seed + decision * scenes + scene``, so a seeded run gives
-    the same decisions every time."""
+    a decision. Each root's seed is the input's ``root_seed`` where given, else
+    ``seed + decision * scenes + scene``, so a seeded run gives the same decisions every time."""
 
     def __init__(
         self, model: TransitionModel, config: SearchConfig, policy: Policy, seed: int = 0
@@ -45,7 +51,10 @@ class SearchPolicy(TensorDictModuleBase):
         batch = tensordict.batch_size
         scenes = tensordict.get(SCENE_KEY).reshape(-1)
         count = scenes.batch_size[0]
-        seeds = self.seed + self.decisions * count + torch.arange(count)
+        if ROOT_SEED_KEY in tensordict.keys():
+            seeds = tensordict.get(ROOT_SEED_KEY).reshape(-1).long()
+        else:
+            seeds = self.seed + self.decisions * count + torch.arange(count)
         self.decisions += 1
         self.last = result = search(
             self.model, self.model.root(scenes), self.config, self.policy, seeds
