@@ -5,10 +5,10 @@ keeps every run apart (e.g. one per search variant) and labels it by its directo
 ``--root`` (default: the runs' common parent). Each row: successes, collisions and timeouts out
 of its episodes with 95 % Wilson intervals, mean invasive actions per episode and mean task time
 with bootstrap intervals, and the mean tree size for the searches. ``--paired A B`` (labels)
-compares two runs on the seeds both ran: the seeds where only one succeeded and the paired
-difference in successes (percentage points, bootstrap interval), the seeds where only one
-collided (an exact two-sided sign test on them, McNemar's) and the paired mean difference of
-invasive actions.
+compares two runs on the seeds both ran: the paired difference in successes (percentage
+points, bootstrap interval), the seeds where only one collided (an exact two-sided sign test on
+them, McNemar's), the paired mean difference of invasive actions, the task times of the seeds
+only one run succeeded on, and the paired task-time difference where both succeeded.
 
     python -m bida.compare multirun/issue12/highway_20/* [--paired bida_cv_gumbel sac]
 """
@@ -86,27 +86,48 @@ def sign_test(wins: int, losses: int) -> float:
     return min(1.0, 2 * tail)
 
 
+def _difference(values: np.ndarray, unit: str, digits: int) -> str:
+    """The mean of paired differences `values` with its bootstrap interval."""
+    low, high = bootstrap_mean(values)
+    return (
+        f"{values.mean():+.{digits}f}{unit} [{float(low):+.{digits}f}, {float(high):+.{digits}f}]"
+    )
+
+
 def paired(runs: dict[str, dict[int, dict]], a: str, b: str) -> list[str]:
     seeds = sorted(set(runs[a]) & set(runs[b]))
-    crash = {k: np.array([runs[k][s]["outcome"] == "collision" for s in seeds]) for k in (a, b)}
+
+    def column(key: str, name: str) -> np.ndarray:
+        return np.array([runs[key][s][name] for s in seeds])
+
+    crash = {k: column(k, "outcome") == "collision" for k in (a, b)}
+    done = {k: column(k, "outcome") == "success" for k in (a, b)}
+    times = {k: column(k, "task_time").astype(float) for k in (a, b)}
+    invasive = {k: column(k, "invasive_actions").astype(float) for k in (a, b)}
     only_a, only_b = int((crash[a] & ~crash[b]).sum()), int((crash[b] & ~crash[a]).sum())
-    done = {k: np.array([runs[k][s]["outcome"] == "success" for s in seeds]) for k in (a, b)}
-    won, lost = int((done[a] & ~done[b]).sum()), int((done[b] & ~done[a]).sum())
-    gained = 100.0 * (done[a].astype(float) - done[b])
-    success_low, success_high = bootstrap_mean(gained)
-    invasive = {k: np.array([float(runs[k][s]["invasive_actions"]) for s in seeds]) for k in (a, b)}
-    difference = invasive[a] - invasive[b]
-    low, high = bootstrap_mean(difference)
-    return [
+    won, lost = done[a] & ~done[b], done[b] & ~done[a]
+    both = done[a] & done[b]
+    lines = [
         f"paired on {len(seeds)} seeds, {a} vs {b}: successes {int(done[a].sum())} vs "
-        f"{int(done[b].sum())}; only {a} succeeded on {won} seeds, only {b} on {lost}, paired "
-        f"difference {gained.mean():+.1f} points [{float(success_low):+.1f}, "
-        f"{float(success_high):+.1f}]; collisions {int(crash[a].sum())} vs "
-        f"{int(crash[b].sum())}; only {a} collided on {only_a} seeds, only {b} on {only_b} "
-        f"(sign test p = {sign_test(only_a, only_b):.3g}); invasive actions per episode "
-        f"{invasive[a].mean():.2f} vs {invasive[b].mean():.2f}, paired difference "
-        f"{difference.mean():+.2f} [{float(low):+.2f}, {float(high):+.2f}]"
+        f"{int(done[b].sum())}, paired difference "
+        f"{_difference(100.0 * (done[a].astype(float) - done[b]), ' points', 1)}; collisions "
+        f"{int(crash[a].sum())} vs {int(crash[b].sum())}; only {a} collided on {only_a} seeds, "
+        f"only {b} on {only_b} (sign test p = {sign_test(only_a, only_b):.3g}); invasive "
+        f"actions per episode {invasive[a].mean():.2f} vs {invasive[b].mean():.2f}, paired "
+        f"difference {_difference(invasive[a] - invasive[b], '', 2)}"
     ]
+    for key, only in ((a, won), (b, lost)):
+        succeeded = ", ".join(f"{t:.2f}" for t in np.sort(times[key][only]))
+        lines.append(
+            f"only {key} succeeded on {int(only.sum())} seeds; its task times [s]: "
+            f"{succeeded or '-'}"
+        )
+    if both.any():
+        lines.append(
+            f"task time on the {int(both.sum())} seeds both succeeded on, {a} - {b}: "
+            f"{_difference(times[a][both] - times[b][both], ' s', 2)}"
+        )
+    return lines
 
 
 @one_line_errors
@@ -124,7 +145,7 @@ def main(argv: list[str] | None = None) -> None:
         for label in (a, b):
             if label not in runs:
                 parser.error(f"--paired: no run {label!r} (runs: {', '.join(runs)})")
-        lines += [""] + paired(runs, a, b)
+        lines += ["", *paired(runs, a, b)]
     print("\n".join(lines))
 
 

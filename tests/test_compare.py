@@ -32,8 +32,10 @@ def test_paired_comparison_counts_the_seeds_where_only_one_run_collided(tmp_path
     main([str(tmp_path / "a"), str(tmp_path / "b"), "--paired", "a", "b"])
     out = capsys.readouterr().out
     assert "| a | 8 | 7 [" in out and "| b | 8 | 1 [" in out
-    assert "successes 7 vs 1; only a succeeded on 7 seeds, only b on 1" in out
-    assert "paired difference +75.0 points [" in out
+    assert "successes 7 vs 1, paired difference +75.0 points [" in out
+    assert "only a succeeded on 7 seeds; its task times [s]: 10.00, 10.00" in out
+    assert "only b succeeded on 1 seeds; its task times [s]: 10.00" in out
+    assert "task time on the" not in out  # no seed where both succeeded
     assert "only a collided on 1 seeds, only b on 7 (sign test p = 0.0703)" in out
     assert "paired difference -1.88" in out
     with pytest.raises(SystemExit):
