@@ -47,10 +47,10 @@ from bida.search import (
 )
 
 Decider = Callable[[gym.Env, np.ndarray], int]
+BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
 EPISODE_DECISIONS = 100_003
 """A scene search's root seeds run from the episode's seed x this, one per decision (more than
 any episode has)."""
-BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
 
 
 def make_decider(cfg: DictConfig) -> Decider:

@@ -112,7 +112,8 @@ def test_a_vehicle_before_the_fork_is_also_predicted_on_its_turn():
     root = model.root(world)
     assert bool(root.context["r_ghost"][0, 0])
     with_ghost = [bool(step.terminal) for step in roll(model, root, [SLOWER] * 6)]
-    root.context["r_ghost"][:] = False
+    ghosts = root.context["r_ghost"].shape[-1]
+    root.context["contact_present"][:, -ghosts:] = False  # the ghosts come last
     straight_only = [bool(step.terminal) for step in roll(model, root, [SLOWER] * 6)]
     assert any(with_ghost) and not any(straight_only)
     # past the fork, on the straight lane, there is no other route: no ghost

@@ -153,6 +153,17 @@ class HighwayReaction:
         y, v = moving["y"], moving["speed"]
         return moving["x"], y, self._heading(fixed, y, v).expand_as(y), v
 
+    def contact_poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor]:
+        """(x, y, heading) of what the ego must not touch: the vehicles."""
+        return self.poses(fixed, moving)[:3]
+
+    @staticmethod
+    def contact_boxes(
+        fixed: Fields, present: Tensor, length: Tensor, width: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """(present, length, width) of the road users of :meth:`contact_poses`."""
+        return present, length, width
+
     @staticmethod
     def _heading(fixed: Fields, y: Tensor, v: Tensor) -> Tensor:
         lateral = MODEL.kp_lateral * (fixed["lane_y"] - y)
@@ -333,10 +344,29 @@ class IntersectionReaction:
             for v, w in zip(vehicles, walkers, strict=True)
         )
 
-    def ghost_poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor]:
-        """(x, y, heading) ``[..., M]`` of the vehicles' ghosts: where each would be had it
-        taken the other route from its lane (present where `fixed["ghost"]`)."""
-        return self._vehicle_pose(fixed, moving["s"], route="turn")
+    def contact_poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor]:
+        """(x, y, heading) ``[..., M + P + M]`` of what the ego must not touch: the vehicles,
+        the pedestrians, then the vehicles' ghosts (where each would be had it taken the other
+        route from its lane; present where ``fixed["ghost"]``)."""
+        x, y, heading, _ = self.poses(fixed, moving)
+        ghosts = self._vehicle_pose(fixed, moving["s"], route="turn")
+        return tuple(  # type: ignore[return-value]
+            torch.cat([a, g], -1) for a, g in zip((x, y, heading), ghosts, strict=True)
+        )
+
+    @staticmethod
+    def contact_boxes(
+        fixed: Fields, present: Tensor, length: Tensor, width: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """(present, length, width) ``[..., M + P + M]`` of the road users of
+        :meth:`contact_poses` from those of the vehicles and pedestrians ``[..., M + P]``."""
+        ghost = fixed["ghost"]
+        vehicles = ghost.shape[-1]
+        return (
+            torch.cat([present, ghost], -1),
+            torch.cat([length, length[..., :vehicles]], -1),
+            torch.cat([width, width[..., :vehicles]], -1),
+        )
 
     def _vehicle_pose(
         self, fixed: Fields, s: Tensor, route: str = "rest"

@@ -213,6 +213,11 @@ class ConstantVelocityModel:
         )
         return Step(new, reward, crashed | success, self._observe(context, ego, last))
 
+    @staticmethod
+    def _contact_boxes(context: Fields) -> tuple[Tensor, Tensor, Tensor]:
+        """(present, length, width) ``[B, M]`` of the road users the ego must not touch."""
+        return context["present"], context["length"], context["width"]
+
     def _contacts(
         self, context: Fields, pose: Fields, others: tuple[Tensor, Tensor, Tensor]
     ) -> tuple[Tensor, Tensor]:
@@ -220,7 +225,8 @@ class ConstantVelocityModel:
         (x, y, heading) ``[B, X, M]``, and its clearance to the nearest (the worlds' rectangle
         and gap tests)."""
         x, y, heading = others
-        present = context["present"][:, None]
+        present, length, width = self._contact_boxes(context)
+        present = present[:, None]
         hit = rectangles_overlap(
             pose["x"][..., None],
             pose["y"][..., None],
@@ -230,11 +236,11 @@ class ConstantVelocityModel:
             heading,
             MODEL.length,
             MODEL.width,
-            (context["length"][:, None], context["width"][:, None]),
+            (length[:, None], width[:, None]),
         )
         box = torch.stack([pose["x"], pose["y"], pose["heading"]], -1)
         others = torch.stack([x, y, heading], -1)
-        sizes = torch.stack([context["length"], context["width"]], -1)[:, None]
+        sizes = torch.stack([length, width], -1)[:, None]
         gaps = box_clearance(box, self.size, others, sizes)
         gaps = torch.where(present, gaps, torch.full_like(gaps, float("inf")))
         return (hit & present).any(-1), gaps.amin(-1)

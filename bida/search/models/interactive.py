@@ -23,6 +23,8 @@ from bida.search.models.intersection import IntersectionModel
 from bida.search.models.protocol import Root
 
 FIXED, MOVING = "r_", "o_"
+CONTACT_KEYS = ("contact_present", "contact_length", "contact_width")
+"""The context's boxes of what the ego must not touch (the reaction's, built once per root)."""
 
 
 class Reactive:
@@ -38,6 +40,10 @@ class Reactive:
             root.context[FIXED + key] = value
         for key, value in moving.items():
             root.state[MOVING + key] = value
+        boxes = (root.context[key] for key in ("present", "length", "width"))
+        contact = self.reaction.contact_boxes(fixed, *boxes)
+        for key, value in zip(CONTACT_KEYS, contact, strict=True):
+            root.context[key] = value
         return root
 
     def _split(self, context: Fields, ego: Fields) -> tuple[Fields, Fields, Fields]:
@@ -67,29 +73,11 @@ class Reactive:
         fixed, moving, pose = self._split(context, ego)
         braking = self.reaction.step(fixed, moving, pose, self.dt)
         self._store(ego, moving)
-        x, y, heading, _ = self.reaction.poses(fixed, moving)
-        if "ghost" in fixed:  # the ego's contacts include the ghosts, after the others
-            ghosts = self.reaction.ghost_poses(fixed, moving)
-            x, y, heading = (
-                torch.cat([a, g], -1) for a, g in zip((x, y, heading), ghosts, strict=True)
-            )
-        return x, y, heading, braking
+        return *self.reaction.contact_poses(fixed, moving), braking
 
-    def _contacts(
-        self, context: Fields, pose: Fields, others: tuple[Tensor, Tensor, Tensor]
-    ) -> tuple[Tensor, Tensor]:
-        if FIXED + "ghost" in context:  # the ghosts: vehicle boxes where a vehicle has one
-            ghost = context[FIXED + "ghost"]
-            vehicles = ghost.shape[-1]
-            context = {
-                **context,
-                "present": torch.cat([context["present"], ghost], -1),
-                **{
-                    key: torch.cat([context[key], context[key][..., :vehicles]], -1)
-                    for key in ("length", "width")
-                },
-            }
-        return super()._contacts(context, pose, others)  # type: ignore[misc]
+    @staticmethod
+    def _contact_boxes(context: Fields) -> tuple[Tensor, Tensor, Tensor]:
+        return tuple(context[key] for key in CONTACT_KEYS)  # type: ignore[return-value]
 
     def _others_on_path(
         self, context: Fields, times: Tensor, reactions: list
