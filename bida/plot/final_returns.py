@@ -9,7 +9,8 @@ table gives the mean over seeds and a 95 % bootstrap interval.
 The rule that picks BIDA's networks (issue 18): in each scenario, the algorithm with the
 highest mean final return wins; of its runs, the one whose final return is the median (the
 lower middle one of an even count) is chosen, so that the networks are typical of the
-algorithm, neither its luckiest seed nor its worst.
+algorithm, neither its luckiest seed nor its worst. BIDA with another algorithm's networks as
+its prior takes that algorithm's median run by the same rule.
 """
 
 from __future__ import annotations
@@ -103,21 +104,27 @@ def summarise(rows: list[dict]) -> list[dict]:
     return table
 
 
+def medians(rows: list[dict]) -> dict[tuple[str, str], dict]:
+    """Per (scenario, algorithm), its median run by final return (the lower middle one of an
+    even count; ties by seed): the networks that BIDA uses with that algorithm as its prior."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for row in rows:
+        groups[(row["scenario"], row["algo"])].append(row)
+    picks = {}
+    for key, runs in groups.items():
+        runs.sort(key=lambda r: (r["final_return"], r["seed"]))
+        picks[key] = runs[(len(runs) - 1) // 2]
+    return picks
+
+
 def choose(rows: list[dict]) -> dict[str, dict]:
     """Per scenario, the run the rule picks (see the module's docstring)."""
-    chosen = {}
+    best: dict[str, dict] = {}
     for entry in summarise(rows):
-        best = chosen.get(entry["scenario"])
-        if best is None or entry["mean"] > best["mean"]:
-            chosen[entry["scenario"]] = entry
-    picks = {}
-    for scenario, entry in chosen.items():
-        runs = sorted(
-            (r for r in rows if r["scenario"] == scenario and r["algo"] == entry["algo"]),
-            key=lambda r: (r["final_return"], r["seed"]),
-        )
-        picks[scenario] = runs[(len(runs) - 1) // 2]
-    return picks
+        if entry["scenario"] not in best or entry["mean"] > best[entry["scenario"]]["mean"]:
+            best[entry["scenario"]] = entry
+    middle = medians(rows)
+    return {scenario: middle[(scenario, e["algo"])] for scenario, e in best.items()}
 
 
 def write_final_returns(rows: list[dict], out_csv: Path) -> None:
@@ -139,6 +146,11 @@ def markdown_table(rows: list[dict]) -> str:
             f"{e['mean']:.2f} [{e['low']:.2f}, {e['high']:.2f}] |"
         )
     lines.append("")
+    for (scenario, algo), pick in sorted(medians(rows).items()):
+        lines.append(
+            f"median of {scenario} {algo.upper()}: seed {pick['seed']} "
+            f"(final return {pick['final_return']:.2f}, {pick['run']})"
+        )
     for scenario, pick in sorted(choose(rows).items()):
         lines.append(
             f"chosen for {scenario}: {pick['algo'].upper()} seed {pick['seed']} "

@@ -9,7 +9,7 @@ import pytest
 
 from bida.config import compose
 from bida.evaluate import evaluate
-from bida.plot.final_returns import choose, greedy_return, summarise
+from bida.plot.final_returns import choose, greedy_return, medians, summarise
 from tests.helpers import run_cli
 
 SMALL_T = ["env=intersection", "env.vehicles_count=6"]
@@ -45,6 +45,10 @@ def test_the_rule_takes_the_median_seed_of_the_algorithm_with_the_best_mean():
     picks = choose(rows)
     assert (picks["highway"]["algo"], picks["highway"]["seed"]) == ("sac", 2)  # 1 3 5 9: 3
     assert (picks["intersection"]["algo"], picks["intersection"]["seed"]) == ("trpo", 2)
+    middle = medians(rows)
+    assert middle[("highway", "ppo")]["seed"] == 1  # three ties, ordered by seed: the middle one
+    assert middle[("intersection", "sac")]["seed"] == 0  # 0 1: the lower middle one
+    assert middle[("highway", "sac")] is picks["highway"]
     table = {(e["scenario"], e["algo"]): e for e in summarise(rows)}
     assert table[("highway", "sac")]["mean"] == pytest.approx(4.5)
     assert table[("highway", "sac")]["low"] < 4.5 < table[("highway", "sac")]["high"]
@@ -77,6 +81,7 @@ def test_the_final_return_is_the_greedy_policy_s_evaluation_return(sac_run, tmp_
 def test_plot_curves_writes_the_table_and_names_the_chosen_run(sac_run):
     plot = run_cli("bida.plot", "curves", str(sac_run.parent), "--final-scenes", "4")
     assert plot.returncode == 0, plot.stderr
+    assert "median of intersection SAC: seed 0 (final return" in plot.stdout
     assert "chosen for intersection: SAC seed 0 (final return" in plot.stdout
     with (sac_run.parent / "final_returns.csv").open() as f:
         rows = list(csv.DictReader(f))
