@@ -62,8 +62,17 @@ def greedy_return(run: Path, scenes: int, seed: int = FINAL_SEED) -> float:
     return float(returns.mean())
 
 
+def training_time(run: Path) -> float:
+    """Seconds `run` spent training (``metrics.csv``'s last ``wall_time_s``: resumes add on,
+    the time between a kill and its resume does not count); NaN without a row."""
+    with (run / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return float(rows[-1]["wall_time_s"]) if rows else float("nan")
+
+
 def final_returns(root: Path, scenes: int, seed: int = FINAL_SEED) -> list[dict]:
-    """One row (scenario, algo, seed, step, final_return, run) per training run below `root`."""
+    """One row (scenario, algo, seed, step, final_return, wall_time_s, run) per training run
+    below `root`."""
     rows = []
     for run in training_runs(root):
         cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
@@ -75,6 +84,7 @@ def final_returns(root: Path, scenes: int, seed: int = FINAL_SEED) -> list[dict]
                 "seed": int(cfg.seed),
                 "step": int(meta["step"]),
                 "final_return": greedy_return(run, scenes, seed),
+                "wall_time_s": training_time(run),
                 "run": str(run),
             }
         )
@@ -84,12 +94,15 @@ def final_returns(root: Path, scenes: int, seed: int = FINAL_SEED) -> list[dict]
 
 
 def summarise(rows: list[dict]) -> list[dict]:
-    """Per scenario and algorithm: seeds, mean final return and its 95 % bootstrap interval."""
-    groups: dict[tuple[str, str], list[float]] = defaultdict(list)
+    """Per scenario and algorithm: seeds, mean final return and its 95 % bootstrap interval,
+    the median training time of a run."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for row in rows:
-        groups[(row["scenario"], row["algo"])].append(row["final_return"])
+        groups[(row["scenario"], row["algo"])].append(row)
     table = []
-    for (scenario, algo), values in sorted(groups.items()):
+    for (scenario, algo), runs in sorted(groups.items()):
+        values = [r["final_return"] for r in runs]
+        times = [r["wall_time_s"] for r in runs]
         low, high = bootstrap_mean(np.array(values))
         table.append(
             {
@@ -99,6 +112,7 @@ def summarise(rows: list[dict]) -> list[dict]:
                 "mean": float(np.mean(values)),
                 "low": float(low),
                 "high": float(high),
+                "wall_time_s": float(np.median(times)),
             }
         )
     return table
@@ -137,13 +151,14 @@ def write_final_returns(rows: list[dict], out_csv: Path) -> None:
 def markdown_table(rows: list[dict]) -> str:
     """The final-return table and the rule's choice, as Markdown."""
     lines = [
-        "| scenario | algorithm | seeds | final greedy return, mean [95 % CI] |",
-        "|---|---|---|---|",
+        "| scenario | algorithm | seeds | final greedy return, mean [95 % CI] "
+        "| training time per run, median |",
+        "|---|---|---|---|---|",
     ]
     for e in summarise(rows):
         lines.append(
             f"| {e['scenario']} | {e['algo'].upper()} | {e['seeds']} | "
-            f"{e['mean']:.2f} [{e['low']:.2f}, {e['high']:.2f}] |"
+            f"{e['mean']:.2f} [{e['low']:.2f}, {e['high']:.2f}] | {e['wall_time_s']:.0f} s |"
         )
     lines.append("")
     for (scenario, algo), pick in sorted(medians(rows).items()):

@@ -34,7 +34,14 @@ def sac_run(tmp_path_factory):
 
 
 def row(scenario: str, algo: str, seed: int, final: float) -> dict:
-    return {"scenario": scenario, "algo": algo, "seed": seed, "final_return": final, "run": "-"}
+    return {
+        "scenario": scenario,
+        "algo": algo,
+        "seed": seed,
+        "final_return": final,
+        "wall_time_s": 100.0 + seed,
+        "run": "-",
+    }
 
 
 def test_the_rule_takes_the_median_seed_of_the_algorithm_with_the_best_mean():
@@ -52,6 +59,7 @@ def test_the_rule_takes_the_median_seed_of_the_algorithm_with_the_best_mean():
     table = {(e["scenario"], e["algo"]): e for e in summarise(rows)}
     assert table[("highway", "sac")]["mean"] == pytest.approx(4.5)
     assert table[("highway", "sac")]["low"] < 4.5 < table[("highway", "sac")]["high"]
+    assert table[("highway", "sac")]["wall_time_s"] == pytest.approx(101.5)  # seeds 0-3
 
 
 def test_the_final_return_is_the_greedy_policy_s_evaluation_return(sac_run, tmp_path):
@@ -86,3 +94,6 @@ def test_plot_curves_writes_the_table_and_names_the_chosen_run(sac_run):
     with (sac_run.parent / "final_returns.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert [(r["algo"], r["seed"]) for r in rows] == [("sac", "0")] and int(rows[0]["step"]) >= 100
+    with (sac_run / "metrics.csv").open() as f:
+        trained = float(list(csv.DictReader(f))[-1]["wall_time_s"])
+    assert float(rows[0]["wall_time_s"]) == pytest.approx(trained) and trained > 0
