@@ -10,7 +10,7 @@ import torch
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
 from bida.envs.world.highway import IDLE, LANE_RIGHT, HighwayWorld
-from bida.envs.world.intersection import SLOWER, IntersectionWorld
+from bida.envs.world.intersection import FASTER, SLOWER, IntersectionWorld
 from bida.search import make_model
 from bida.search.config import Prediction
 
@@ -216,3 +216,32 @@ def test_no_hidden_draw_is_read(world):
     assert any(
         not torch.equal(a, b) for a, b in zip(predict(reference), predict(control), strict=True)
     )
+
+
+def test_the_model_sees_the_worlds_crash_of_a_near_miss_behind_a_passing_car():
+    """The ego creeps out of the side road's mouth onto its arc just as an eastbound car passes
+    in front of it: the boxes never overlap at a substep of the model, but the world, which tests
+    every 1 / simulation_frequency whether the boxes moved by their velocities touch (highway-
+    env's ``will_intersect``), crashes both. The model's swept contact test predicts the crash in
+    the same decision; sampling the boxes at its substeps (the test before it) predicted none."""
+    world = junction(vehicles_count=1, pedestrians_per_crosswalk=0)
+    lanes, s = world.lanes, world.state
+    place(world, 0, ("Sj", "Wj", 0), s=1.546, speed=2.93)
+    place(world, 1, ("Wj", "Ej", 0), s=2.541, speed=14.42)
+    s["target_speed"][0] = torch.tensor([4.167, 15.908], dtype=s["target_speed"].dtype)
+    eastbound = lanes.index[("Wj", "Ej", 0)]
+    route = next(r for r in world.routes.tolist() if eastbound in r)
+    s["route"][0, 1] = torch.tensor(route)
+    s["route_pos"][0, 1] = route.index(eastbound)
+    world.positions_changed()
+    model = make_model(world, 0.125, Prediction.interactive)
+    root = model.root(world)
+    actions = [FASTER, IDLE]
+    steps = roll(model, root, actions)
+    crashed = []
+    for action in actions:
+        world.step(torch.tensor([action]))
+        crashed.append(bool(world.state["crashed"][0, 0]))
+    assert crashed == [False, True]
+    assert [bool(step.terminal) for step in steps] == [False, True]
+    assert float(steps[1].reward) < float(steps[0].reward) - 1.0  # eq. 4's collision penalty

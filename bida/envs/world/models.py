@@ -147,10 +147,15 @@ def rectangles_overlap(
     length: float,
     width: float,
     other_size: tuple[float, float] | None = None,
+    offset_before: tuple[Tensor, Tensor] | None = None,
 ) -> Tensor:
     """Whether rectangles i (``length x width``) and j (`other_size`, the same by default)
     overlap, elementwise over broadcastable tensors: the separating-axis test on the four edge
-    normals, with strict separation as highway-env's polygon test."""
+    normals, with strict separation as highway-env's polygon test. With `offset_before`, j's
+    centre relative to i's (dx, dy) at the start of an interval that ends at the given poses,
+    whether they overlap at any time in it: an axis separates them only where it does at both
+    ends and on the same side (the relative motion swept as highway-env's ``will_intersect``,
+    at the end poses' headings)."""
     length_j, width_j = other_size or (length, width)
     dx, dy = xj - xi, yj - yi
     rel = hj - hi
@@ -170,8 +175,14 @@ def rectangles_overlap(
     separated = torch.zeros_like(dx, dtype=torch.bool)
     for h, reach_u, reach_v in reaches:
         cos_h, sin_h = torch.cos(h), torch.sin(h)
-        separated = separated | ((dx * cos_h + dy * sin_h).abs() > reach_u)
-        separated = separated | ((-dx * sin_h + dy * cos_h).abs() > reach_v)
+        for (ux, uy), reach in (((cos_h, sin_h), reach_u), ((-sin_h, cos_h), reach_v)):
+            end = dx * ux + dy * uy
+            if offset_before is None:
+                separated = separated | (end.abs() > reach)
+            else:
+                start = offset_before[0] * ux + offset_before[1] * uy
+                low, high = torch.minimum(start, end), torch.maximum(start, end)
+                separated = separated | (low > reach) | (high < -reach)
     return ~separated
 
 

@@ -8,15 +8,15 @@ context. The ego integrates the worlds' equations (speed P-controller, scenario 
 ego's acceleration limits, kinematic bicycle; highway-env's action clipping never binds for an
 ego below MAX_SPEED that has not crashed, so it is left out) at a coarse
 ``dt`` (a few substeps per decision, not the world's 1 / simulation_frequency). At every substep
-the ego's box is tested against the others' (the worlds' rectangle test), off-road and the task;
+the ego's box is tested against the others' over the time since the substep before (the worlds'
+rectangle test, swept as their ``will_intersect``: see ``_contacts``), off-road and the task;
 the clearance feeds the reward; a collision or completion stops the decision's averages, as in
 the world. The reward is the worlds' (eq. 3-8 on per-decision averages) with interaction 0: no
 one reacts to the ego under constant velocity (the models of :mod:`.interactive` override the
 ``_others_*`` hooks to let them react). Terminal: collision, off-road, task complete.
 
-Substep size: two boxes' Minkowski sum spans at least 7 m across; at ``dt`` = 0.125 s a 2 x 60
-km/h closing speed moves them 4.2 m per substep, so only grazing contacts can fall between
-substeps.
+Substep size: the contact test is swept over each substep, so no contact falls between
+substeps; the ego's controls and the others' reactions are integrated at ``dt``.
 """
 
 from __future__ import annotations
@@ -156,6 +156,7 @@ class ConstantVelocityModel:
         self._meta_action(ego, action)
         low, high = p.ego_accel_limits
         self._others_decide(context, ego)
+        start = (ego["x"], ego["y"], *self._contacts_now(context, ego))  # at the node
         path, reactions = [], []
         for _ in range(self.substeps):
             steering, accel = self._controls(context, ego)
@@ -173,7 +174,7 @@ class ConstantVelocityModel:
         times = (state["time"][..., None] + self.times).flatten(1)
         pose = {"x": x, "y": y, "heading": heading}
         others, interaction = self._others_on_path(context, times, reactions)
-        hit, clearance = self._contacts(context, pose, others)
+        hit, clearance = self._contacts(context, pose, others, start)
         task = self._task(context, pose)  # every substep at once; the last one is the new state's
         out, complete = task.offroad, task.complete
         crash = (hit | out).view(b, w, substeps)
@@ -219,24 +220,41 @@ class ConstantVelocityModel:
         return context["present"], context["length"], context["width"]
 
     def _contacts(
-        self, context: Fields, pose: Fields, others: tuple[Tensor, Tensor, Tensor]
+        self,
+        context: Fields,
+        pose: Fields,
+        others: tuple[Tensor, Tensor, Tensor],
+        start: tuple[Tensor, Tensor, Tensor, Tensor],
     ) -> tuple[Tensor, Tensor]:
-        """Whether the ego's box at poses ``[B, X]`` overlaps another road user's at its poses
-        (x, y, heading) ``[B, X, M]``, and its clearance to the nearest (the worlds' rectangle
-        and gap tests)."""
+        """Whether the ego's box at the substeps' poses ``[B, W * S]`` touches another road
+        user's at its poses (x, y, heading) ``[B, W * S, M]`` at any time since the substep
+        before (the first since the node's: ego x, y ``[B, W]`` and the others' ``[B, W, M]``
+        in `start`) or within the worlds' next step, and its clearance to the nearest (the
+        worlds' rectangle and gap tests).
+
+        Swept, not sampled: the worlds test every 1 / simulation_frequency whether two boxes,
+        each moved by its velocity over that step, touch (highway-env's ``will_intersect``) and
+        crash both if so, so a contact shorter than a substep, or a near miss behind a passing
+        car, ends the episode there and must end the model's walk too."""
         x, y, heading = others
         present, length, width = self._contact_boxes(context)
         present = present[:, None]
+        back = self._a_substep_back
+        ego_x, ego_y = back(pose["x"], start[0]), back(pose["y"], start[1])
+        other_x, other_y = back(x, start[2]), back(y, start[3])
+        ahead = 1.0 / (self.p.simulation_frequency * self.dt)  # the worlds' step, in substeps
+        onward = lambda now, earlier: now + ahead * (now - earlier)  # noqa: E731
         hit = rectangles_overlap(
-            pose["x"][..., None],
-            pose["y"][..., None],
+            onward(pose["x"], ego_x)[..., None],
+            onward(pose["y"], ego_y)[..., None],
             pose["heading"][..., None],
-            x,
-            y,
+            onward(x, other_x),
+            onward(y, other_y),
             heading,
             MODEL.length,
             MODEL.width,
             (length[:, None], width[:, None]),
+            (other_x - ego_x[..., None], other_y - ego_y[..., None]),
         )
         box = torch.stack([pose["x"], pose["y"], pose["heading"]], -1)
         others = torch.stack([x, y, heading], -1)
@@ -245,11 +263,22 @@ class ConstantVelocityModel:
         gaps = torch.where(present, gaps, torch.full_like(gaps, float("inf")))
         return (hit & present).any(-1), gaps.amin(-1)
 
+    def _a_substep_back(self, now: Tensor, first: Tensor) -> Tensor:
+        """Values ``[B, W * S, ...]`` at the substeps one substep earlier: the node's `first`
+        ``[B, W, ...]``, then the substeps' own but the last."""
+        b, w = first.shape[:2]
+        earlier = now.view(b, w, self.substeps, *now.shape[2:])[:, :, :-1]
+        return torch.cat([first[:, :, None], earlier], 2).flatten(1, 2)
+
     # --- the others: constant velocity (eq. 13); a reactive model overrides these ----------
     def _others_now(self, context: Fields, ego: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """The others' (x, y, heading, speed) ``[B, W, M]`` beside ego states ``[B, W]``."""
         x, y = self._others_at(context, ego["time"])
         return x, y, *(context[key][:, None].expand_as(x) for key in ("heading", "speed"))
+
+    def _contacts_now(self, context: Fields, ego: Fields) -> tuple[Tensor, Tensor]:
+        """(x, y) ``[B, W, M]`` of what the ego must not touch, beside ego states ``[B, W]``."""
+        return self._others_now(context, ego)[:2]
 
     def _others_decide(self, context: Fields, ego: Fields) -> None:
         """What the others decide at the start of a decision (nothing: they keep going)."""

@@ -64,6 +64,10 @@ class Reactive:
         fixed, moving, _ = self._split(context, ego)
         return self.reaction.poses(fixed, moving)
 
+    def _contacts_now(self, context: Fields, ego: Fields) -> tuple[Tensor, Tensor]:
+        fixed, moving, _ = self._split(context, ego)
+        return self.reaction.contact_poses(fixed, moving)[:2]
+
     def _others_decide(self, context: Fields, ego: Fields) -> None:
         fixed, moving, pose = self._split(context, ego)
         self.reaction.decide(fixed, moving, pose)

@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from highway_env.utils import are_polygons_intersecting
 
 from bida.envs.core import collision
+from bida.envs.world.models import MODEL, rectangles_overlap
 from tests.helpers import twin
 
 ACTIONS = {"highway": 5, "intersection": 3}
@@ -34,3 +36,33 @@ def test_collision_classes_agree_with_highway_env(scenario):
         if len(seen) >= 4 and len({c[:2] for c in seen}) >= 2:
             return
     pytest.fail(f"too few collisions to compare: {seen}")
+
+
+def _polygon(x: float, y: float, heading: float) -> np.ndarray:
+    """highway-env's ``Vehicle.polygon`` of a ``MODEL`` box (closed: the first corner again)."""
+    half = np.array([[-1, -1], [-1, 1], [1, 1], [1, -1], [-1, -1]]) * [MODEL.length, MODEL.width]
+    c, s = np.cos(heading), np.sin(heading)
+    return half / 2 @ np.array([[c, s], [-s, c]]) + [x, y]
+
+
+def test_the_swept_box_test_is_highway_envs_will_intersect():
+    """`rectangles_overlap` with the offset at an interval's start (the search model's contact
+    test) against highway-env's ``are_polygons_intersecting(...)[1]`` for boxes that move by
+    their displacements from the start: the same verdicts, on pairs where the motion decides."""
+    rng = np.random.default_rng(0)
+    decided = 0
+    for _ in range(2000):
+        xi, yi, xj, yj = rng.uniform(-6, 6, 4)
+        hi, hj = rng.uniform(-np.pi, np.pi, 2)
+        da, db = rng.uniform(-3, 3, (2, 2))
+        now, will, _ = are_polygons_intersecting(_polygon(xi, yi, hi), _polygon(xj, yj, hj), da, db)
+        end = [torch.tensor(v) for v in (xi + da[0], yi + da[1], hi, xj + db[0], yj + db[1], hj)]
+        ours = rectangles_overlap(
+            *end,
+            MODEL.length,
+            MODEL.width,
+            offset_before=(torch.tensor(xj - xi), torch.tensor(yj - yi)),
+        )
+        assert bool(ours) == will
+        decided += will and not now
+    assert decided > 100
