@@ -93,14 +93,19 @@ def final_returns(root: Path, scenes: int, seed: int = FINAL_SEED) -> list[dict]
     return rows
 
 
-def summarise(rows: list[dict]) -> list[dict]:
-    """Per scenario and algorithm: seeds, mean final return and its 95 % bootstrap interval,
-    the median training time of a run."""
+def by_algorithm(rows: list[dict]) -> dict[tuple[str, str], list[dict]]:
+    """The rows grouped by (scenario, algorithm)."""
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for row in rows:
         groups[(row["scenario"], row["algo"])].append(row)
+    return groups
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    """Per scenario and algorithm: seeds, mean final return and its 95 % bootstrap interval,
+    the median training time of a run."""
     table = []
-    for (scenario, algo), runs in sorted(groups.items()):
+    for (scenario, algo), runs in sorted(by_algorithm(rows).items()):
         values = [r["final_return"] for r in runs]
         times = [r["wall_time_s"] for r in runs]
         low, high = bootstrap_mean(np.array(values))
@@ -121,11 +126,8 @@ def summarise(rows: list[dict]) -> list[dict]:
 def medians(rows: list[dict]) -> dict[tuple[str, str], dict]:
     """Per (scenario, algorithm), its median run by final return (the lower middle one of an
     even count; ties by seed): the networks that BIDA uses with that algorithm as its prior."""
-    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for row in rows:
-        groups[(row["scenario"], row["algo"])].append(row)
     picks = {}
-    for key, runs in groups.items():
+    for key, runs in by_algorithm(rows).items():
         runs.sort(key=lambda r: (r["final_return"], r["seed"]))
         picks[key] = runs[(len(runs) - 1) // 2]
     return picks
