@@ -11,6 +11,7 @@ from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
 from bida.envs.world.highway import IDLE, LANE_RIGHT, HighwayWorld
 from bida.envs.world.intersection import FASTER, SLOWER, IntersectionWorld
+from bida.envs.world.models import MODEL
 from bida.search import make_model
 from bida.search.config import Prediction
 
@@ -80,7 +81,8 @@ def place(world: IntersectionWorld, column: int, lane: tuple, s: float, speed: f
 
 
 def test_a_priority_vehicle_is_predicted_along_its_turn():
-    world = junction(vehicles_count=1)
+    # no pedestrians: the turn's geometry, not a stop for the side road's crosswalk
+    world = junction(vehicles_count=1, pedestrians_per_crosswalk=0)
     arc = ("Wj", "Sj", 0)  # eastbound turning right into the side road: main-road priority
     place(world, 1, arc, s=1.0, speed=8.0)
     world.positions_changed()
@@ -245,3 +247,65 @@ def test_the_model_sees_the_worlds_crash_of_a_near_miss_behind_a_passing_car():
     assert crashed == [False, True]
     assert [bool(step.terminal) for step in steps] == [False, True]
     assert float(steps[1].reward) < float(steps[0].reward) - 1.0  # eq. 4's collision penalty
+
+
+def eastbound_towards_the_west_crosswalk(speed: float, accel: float = 0.0) -> IntersectionWorld:
+    """A vehicle on the west arm driving east (route W -> Wj -> Ej -> E) 30 m before the west
+    crosswalk's stop line, one pedestrian in the middle of that crosswalk and one standing on
+    the side road's kerb."""
+    world = junction(vehicles_count=1)
+    s, west = world.state, 1
+    assert world.crosswalks[west].name == "west"
+    route = world.routes[0]
+    assert route.tolist() == [world.lanes.index[lane] for lane in (("W", "Wj", 0),)] + [1, 4]
+    place(world, 1, ("W", "Wj", 0), s=float(world.stops[route[0], west]) - 30.0, speed=speed)
+    s["route"][0, 1], s["route_pos"][0, 1] = route, 0
+    s["target_speed"][0, 1], s["accel"][0, 1] = speed, accel
+    s["walk_crosswalk"][0] = torch.tensor([0, west])
+    s["walk_along"][0] = torch.tensor([0.0, 5.0], dtype=world.dtype)
+    s["walk_speed"][0] = s["walk_v"][0] = torch.tensor([0.0, 1.0], dtype=world.dtype)
+    s["walk_wait"][0] = torch.tensor([20.0, 0.0], dtype=world.dtype)
+    s["walk_forward"][0] = torch.tensor([True, True])
+    world._place_walkers(s)
+    world.positions_changed()
+    return world
+
+
+def test_a_vehicle_is_predicted_to_stop_for_a_busy_crosswalk_where_the_world_stops():
+    stop_line = None
+    for busy in (True, False):
+        world = eastbound_towards_the_west_crosswalk(speed=10.0)
+        if not busy:  # the pedestrian stands on the far kerb instead
+            world.state["walk_along"][0, 1] = float(world.cw_length[1])
+            world.state["walk_v"][0, 1] = 0.0
+            world._place_walkers(world.state)
+        lanes, lane = world.lanes, torch.tensor(0)
+        stop_line = float(world.stops[0, 1])
+        model = make_model(world, 0.125, Prediction.interactive)
+        steps = roll(model, model.root(world), [SLOWER] * 6)  # three seconds
+        for _ in range(6):
+            world.step(torch.tensor([SLOWER]))
+        s = world.state
+        predicted, _ = lanes.local_coordinates(lane, steps[-1].state["o_x"][0, 0, 0], 1.8)
+        simulated, _ = lanes.local_coordinates(lane, s["x"][0, 1], s["y"][0, 1])
+        front = float(predicted) + MODEL.length / 2
+        assert (front < stop_line) == busy
+        assert (float(simulated) + MODEL.length / 2 < stop_line) == busy
+        if busy:  # where the world stops it, within a metre
+            assert float(predicted) == pytest.approx(float(simulated), abs=1.0)
+
+
+@pytest.mark.parametrize("accel, speeds_up", [(0.0, False), (1.0, True)])
+def test_a_vehicle_below_the_limit_is_predicted_to_cruise_unless_it_accelerates(accel, speeds_up):
+    """A vehicle at 9 m/s (the limit is 16.7) that does not accelerate cruises at its desired
+    speed: predicted to keep it (taken at the limit, a leader pulled away in the prediction from
+    an ego that then ran into it); one still accelerating is predicted to go on to the limit."""
+    world = eastbound_towards_the_west_crosswalk(speed=9.0, accel=accel)
+    world.state["walk_along"][0, 1] = 0.0  # the crosswalk free
+    world.state["walk_v"][0, 1] = 0.0
+    world._place_walkers(world.state)
+    model = make_model(world, 0.125, Prediction.interactive)
+    steps = roll(model, model.root(world), [SLOWER] * 4)  # two seconds
+    speed = float(steps[-1].state["o_speed"][0, 0, 0])
+    assert (speed > 9.0 + 1.0) == speeds_up
+    assert speed > 9.0 - 0.05

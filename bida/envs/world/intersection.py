@@ -33,10 +33,10 @@ from bida.envs.world.models import (
     NEIGHBOUR_MARGIN,
     bicycle_step,
     clip_actions,
-    desired_gap,
     idm_acceleration,
     lane_keeping_steering,
     steering_speed,
+    stop_line_acceleration,
     wrap_to_pi,
 )
 from bida.envs.world.pedestrians import CrosswalkPedestrians
@@ -291,14 +291,7 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         if self._work(stop):
             none = torch.full_like(front, -1)
             free = self._idm(none, torch.zeros_like(distance))
-            standing = desired_gap(
-                s["speed"], torch.zeros_like(distance), torch.zeros_like(distance)
-            )
-            brake = (
-                free
-                - MODEL.comfort_acc_max
-                * (standing / (distance + MODEL.length).clamp(min=1e-2)) ** 2
-            )
+            brake = stop_line_acceleration(free, s["speed"], distance)
             accel = torch.where(
                 stop, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
             )

@@ -58,6 +58,15 @@ def idm_acceleration(
     return free - torch.where(has_front, interaction, torch.zeros_like(interaction))
 
 
+def stop_line_acceleration(free: Tensor, speed: Tensor, distance: Tensor) -> Tensor:
+    """IDM towards a stop line `distance` ahead (``JunctionRoad``'s crosswalk stops: a standing
+    vehicle's rear there): the free-road acceleration `free` less the interaction term."""
+    zero = torch.zeros_like(distance)
+    standing = desired_gap(speed, zero, zero)
+    gap = (distance + MODEL.length).clamp(min=1e-2)
+    return free - MODEL.comfort_acc_max * (standing / gap) ** 2
+
+
 def speed_index(target_speeds: Tensor, speed: Tensor) -> Tensor:
     """highway-env's ``MDPVehicle.speed_to_index``: the nearest of the ego's target speeds."""
     top = target_speeds.numel() - 1

@@ -52,6 +52,27 @@ def blockers(
     return blocked & present[..., None, :]
 
 
+def occupied_crosswalks(
+    cw: Tensor,
+    along: Tensor,
+    forward: Tensor,
+    walking: Tensor,
+    start: Tensor,
+    end: Tensor,
+    margin: float,
+    crosswalks: int,
+) -> Tensor:
+    """Crosswalks ``[..., C]`` with a pedestrian ``[..., P]`` on the carriageway [start, end]
+    or walking towards it within `margin` (``JunctionRoad``'s busy crosswalks, which vehicles
+    stop for). Shared by the world and the search's interactive prediction."""
+    on_road = (start <= along) & (along <= end)
+    coming = walking & torch.where(
+        along < start, forward & (start - along <= margin), ~forward & (along - end <= margin)
+    )
+    onehot = torch.nn.functional.one_hot(cw, crosswalks).bool()
+    return (onehot & (on_road | coming)[..., None]).any(-2)
+
+
 def steps_blocked(*args: Tensor) -> Tensor:
     """Pedestrians ``[..., P]`` that do not take their step: :func:`blockers` by anyone."""
     return blockers(*args).any(-1)
@@ -118,17 +139,17 @@ class CrosswalkPedestrians:
 
     def _occupied_crosswalks(self) -> Tensor:
         """Crosswalks [B, C] with a pedestrian on the road or about to step onto it."""
-        s = self.state
-        cw = s["walk_crosswalk"]
-        along, forward = s["walk_along"], s["walk_forward"]
-        start, end, margin = self.cw_from[cw], self.cw_to[cw], self.p.pedestrian_approach_margin
-        on_road = (start <= along) & (along <= end)
-        coming = (s["walk_v"] != 0) & torch.where(
-            along < start, forward & (start - along <= margin), ~forward & (along - end <= margin)
+        s, cw = self.state, self.state["walk_crosswalk"]
+        return occupied_crosswalks(
+            cw,
+            s["walk_along"],
+            s["walk_forward"],
+            s["walk_v"] != 0,
+            self.cw_from[cw],
+            self.cw_to[cw],
+            self.p.pedestrian_approach_margin,
+            len(self.crosswalks),
         )
-        busy = on_road | coming
-        onehot = torch.nn.functional.one_hot(cw, len(self.crosswalks)).bool()
-        return (onehot & busy[..., None]).any(1)
 
     def _walk(self, dt: float) -> None:
         """:class:`bida.envs.pedestrians.Pedestrian` ``step`` for every pedestrian."""

@@ -6,8 +6,11 @@ by position and heading), which crosswalk a pedestrian is on and where. Never re
 simulator's hidden draws (desired speeds, IDM / MOBIL parameters, routes, MOBIL timers, the
 pedestrians' walking speeds while they stand and their kerb waits). Estimated instead:
 
-* desired speed: on the highway a vehicle's speed when the prediction starts (it cruises); at
-  the T its lane's speed limit (what the regulation releases a yielder to);
+* desired speed: a vehicle's speed when the prediction starts (it cruises); at the T its lane's
+  limit where it is held (slower than ``HELD_BELOW`` of the limit: by a yield, a leader, a
+  crosswalk) or still accelerating (its acceleration, observable as the change of its speed,
+  above ``ACCELERATING``). Leaders taken at the limit (the estimate before) pulled away in the
+  prediction from an ego that then ran into them at the T's exit;
 * IDM with highway-env's nominal exponent ``IDMVehicle.DELTA`` (the world draws one per
   vehicle), at most ``ACC_MAX`` either way;
 * no lane change is decided (MOBIL's parameters and timers are hidden): a highway vehicle ends
@@ -31,8 +34,11 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   (:func:`~bida.envs.world.pedestrians.steps_blocked`): no step into a vehicle, none off the
   kerb in front of the ego or a vehicle that could not stop.
 
-Not modelled: vehicles stopping at crosswalks, departing vehicles leaving the scene (they drive
-on past their route's end).
+* vehicles stop for busy crosswalks as the world's (``JunctionRoad``): at the stop line of the
+  nearest crosswalk on their current or next lane with a pedestrian on it or walking up to it,
+  by the pedestrians as predicted.
+
+Not modelled: departing vehicles leaving the scene (they drive on past their route's end).
 
 Fields are dicts of tensors: *fixed* ones (``[..., M]``, constant over a prediction) broadcast
 against *moving* ones (``[..., M]``, what a step advances); the ego's are ``[...]``.
@@ -50,14 +56,25 @@ from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import braking_caused
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
-from bida.envs.world.models import MODEL, NEIGHBOUR_MARGIN, gather, idm_acceleration
-from bida.envs.world.pedestrians import entering_carriageway, steps_blocked
+from bida.envs.world.models import (
+    MODEL,
+    NEIGHBOUR_MARGIN,
+    gather,
+    idm_acceleration,
+    stop_line_acceleration,
+)
+from bida.envs.world.pedestrians import entering_carriageway, occupied_crosswalks, steps_blocked
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
 
 Fields = dict[str, Tensor]
 
 LANE_CHANGE_LOOKAHEAD = 1.0
 """[s]: a highway vehicle's lane is the one its heading reaches this far ahead"""
+HELD_BELOW = 0.5
+"""a T vehicle slower than this fraction of its lane's limit is held (by a yield, a leader, a
+crosswalk): its desired speed is taken as the limit"""
+ACCELERATING = 0.1
+"""[m/s^2]: a T vehicle accelerating harder is below its desired speed: taken as the limit"""
 
 
 def _ahead_of(along: Tensor, same: Tensor) -> Tensor:
@@ -178,6 +195,8 @@ class IntersectionReaction:
         self.p, self.lanes = world.p, world.lanes
         self.cw_start, self.cw_dir, self.cw_length = world.cw_start, world.cw_dir, world.cw_length
         self.cw_from, self.cw_to = world.cw_from, world.cw_to
+        self.stops, self.crosswalks = world.stops, len(world.crosswalks)
+        self.approach_margin = world.p.pedestrian_approach_margin
         self.times = world.times
         self.rest = self._rest_of_route(world, 0)
         self.turn = self._rest_of_route(world, 1)
@@ -215,6 +234,8 @@ class IntersectionReaction:
         offset = gather(j_on_i - along[:, None, :], leader[..., None])[..., 0]
         walking = state["walk_v"] > 0
         turn = self.turn[lane]
+        limit = lanes.speed_limit[lane]
+        free = (speed >= HELD_BELOW * limit) & (state["accel"][:, 1:] <= ACCELERATING)
         fixed = {
             "rest": rest,
             "starts": starts,
@@ -223,7 +244,9 @@ class IntersectionReaction:
             "turn": turn,
             "turn_starts": _starts(lanes, turn),
             "ghost": present & (turn != rest).any(-1),
-            "desired": lanes.speed_limit[lane],
+            "desired": torch.where(free, speed, limit),
+            # where on its route each crosswalk's stop line is (nan: not crossed)
+            "cw_stop": starts[..., None] + self.stops[rest],
             "leader": leader,
             "offset": offset,
             "present": present,
@@ -298,9 +321,9 @@ class IntersectionReaction:
         on = seen & lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
         ego_gap = torch.where(on, ego_s - s[..., None], torch.full_like(ego_s, math.inf)).amin(-1)
         stop = torch.where(moving["yielding"], 0.0, 1.0).to(v.dtype)
-        accel, behind_ego = _follow(
-            {**fixed, "desired": fixed["desired"] * stop}, s, v, ego_gap, ego, heading
-        )
+        desired = fixed["desired"] * stop
+        accel, behind_ego = _follow({**fixed, "desired": desired}, s, v, ego_gap, ego, heading)
+        accel = self._stop_for_crosswalks(fixed, moving, segment, desired, accel)
         moving["s"] = s + v * dt
         moving["speed"] = (v + accel * dt).clamp(min=0)
         moving["x"], moving["y"], moving["heading"] = self._vehicle_pose(fixed, moving["s"])
@@ -308,6 +331,38 @@ class IntersectionReaction:
         caused = behind_ego | (moving["yielding"] & (moving["yield_to"] == 0))
         radius = self.p.interaction_radius
         return braking_sum(accel, caused, x, y, ego, fixed["present"], radius)
+
+    def _stop_for_crosswalks(
+        self, fixed: Fields, moving: Fields, segment: Tensor, desired: Tensor, accel: Tensor
+    ) -> Tensor:
+        """`accel` lowered, as the world's, for the stop line of the nearest busy crosswalk on
+        each vehicle's current or next lane (busy by the pedestrians as predicted)."""
+        s, v, cw = moving["s"], moving["speed"], fixed["cw"]
+        along = moving["walk_along"]
+        walking = (fixed["walk_speed"] > 0) & (along > 0) & (along < self.cw_length[cw])
+        busy = occupied_crosswalks(
+            cw,
+            along,
+            fixed["walk_sign"] > 0,
+            walking,
+            self.cw_from[cw],
+            self.cw_to[cw],
+            self.approach_margin,
+            self.crosswalks,
+        )  # [..., C]
+        distance = fixed["cw_stop"] - s[..., None, None]  # [..., M, ROUTE, C]
+        slots = torch.arange(ROUTE, device=s.device)
+        near = (slots == segment[..., None]) | (slots == segment[..., None] + 1)
+        valid = (distance > -MODEL.length / 2) & near[..., None] & busy[..., None, None, :]
+        ahead = torch.where(valid, distance, math.inf).flatten(-2).amin(-1)
+        stopping = ahead.isfinite()
+        free = idm_acceleration(
+            MODEL.delta, v, desired, ahead, v, torch.zeros_like(v), torch.zeros_like(stopping)
+        )
+        brake = stop_line_acceleration(free, v, torch.where(stopping, ahead, 0.0).clamp(min=0))
+        return torch.where(
+            stopping, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
+        )
 
     def _walk(self, fixed: Fields, moving: Fields, ego: Fields, dt: float) -> Tensor:
         """The pedestrians' next coordinates along their crosswalks: on at their speed, unless
