@@ -6,16 +6,19 @@ import re
 
 import numpy as np
 import pytest
+import torch
 from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from bida.baselines.rule import RuleDriver
+from bida.envs.convert import load_scene, scene_world
 from bida.envs.scenarios.highway import HighwayScenario
 from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.traffic import YieldingVehicle
+from bida.envs.world.forecast import Forecast
 from bida.errors import ConfigError
 from bida.motion.closed_loop import LowerLevel, run_episode
 from bida.motion.config import load_motion_config
@@ -374,9 +377,10 @@ def test_a_cut_in_that_only_a_reacting_follower_allows(prediction):
 @pytest.mark.parametrize("prediction", ["cv", "interactive"])
 def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(prediction):
     # the ego 7 m before the side road's end at 3 m/s; a vehicle on its left turn into the side
-    # road: at constant velocity its straight line crosses the ego's lane and the planner falls
-    # back to holding its speed; along its route (the interactive prediction) it stays in its
-    # own lane and every plan is a regular one
+    # road, which it takes running up to 0.65 m wide of the arc (highway-env's lane keeping): at
+    # constant velocity its straight line crosses the ego's lane; the interactive prediction
+    # puts it where highway-env drives it, within 0.25 m over three seconds, and the planner
+    # never gives up (it holds its speed in the plans that pass the vehicle too closely)
     env = IntersectionScenario(
         config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0, "duration": 12}
     )
@@ -391,12 +395,20 @@ def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(predic
     )
     turning.destination_lane, turning.enable_lane_change = route[-1], False
     env.road.vehicles.append(turning)
+    world = scene_world(env)
+    load_scene(world, env)
+    # the interactive prediction of the turning vehicle (column 0), beside an ego at rest
+    still = [torch.full((1, 13), float(v)) for v in (*ego.position, ego.heading, 0.0)]
+    predicted = Forecast(world).roll(*still, 0.25)
     lower = LowerLevel(load_motion_config(prediction=prediction))
     lower.attach(env)
-    info = {}
-    for _ in range(8):
+    info, errors = {}, []
+    for k in range(8):
         _, _, terminated, truncated, info = env.step(env.action_type.actions_indexes["IDLE"])
         assert not (terminated or truncated)
+        if k < 6:  # three seconds: the forecast's 0.25 s steps at every decision
+            at = (predicted.x[0, 0, 2 * k + 2], predicted.y[0, 0, 2 * k + 2])
+            errors.append(float(np.linalg.norm(np.array(at, dtype=float) - turning.position)))
     assert turning.lane_index[:2] == ("Sj", "S")  # it did turn into the side road
     assert not info["crashed"]
     tiers = lower.trace.plan_tiers
@@ -404,7 +416,7 @@ def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(predic
     if prediction == "cv":
         assert tiers["comfort"] + tiers["emergency"] >= 1
     else:
-        assert tiers["regular"] == 8
+        assert max(errors) < 0.25
 
 
 def manoeuvre_figures(command: str, capsys) -> list[tuple[float, float]]:

@@ -80,23 +80,35 @@ def place(world: IntersectionWorld, column: int, lane: tuple, s: float, speed: f
     state["present"][0, column] = True
 
 
-def test_a_priority_vehicle_is_predicted_along_its_turn():
+def test_a_priority_vehicle_is_predicted_along_its_turn_where_the_world_drives_it():
+    """An eastbound vehicle turning right into the side road at 9 m/s runs wide of the arc under
+    the world's lane keeping; the model, steering it by the same controller, predicts it within
+    half a metre of the world for two seconds, while its lane's centre (the model before) is
+    over half a metre off and constant velocity leaves the arc."""
     # no pedestrians: the turn's geometry, not a stop for the side road's crosswalk
     world = junction(vehicles_count=1, pedestrians_per_crosswalk=0)
-    arc = ("Wj", "Sj", 0)  # eastbound turning right into the side road: main-road priority
-    place(world, 1, arc, s=1.0, speed=8.0)
+    arc = ("Wj", "Sj", 0)  # main-road priority
+    place(world, 1, arc, s=1.0, speed=9.0)
+    lanes, lane, s = world.lanes, torch.tensor(world.lanes.index[arc]), world.state
+    route = next(r for r in world.routes.tolist() if int(lane) in r)
+    s["route"][0, 1], s["route_pos"][0, 1] = torch.tensor(route), route.index(int(lane))
+    s["target_speed"][0, 1], s["accel"][0, 1] = 9.0, 0.0
     world.positions_changed()
-    lanes, lane = world.lanes, torch.tensor(world.lanes.index[arc])
-    model = make_model(world, 0.125, Prediction.interactive)
-    out = roll(model, model.root(world), [IDLE, IDLE])[-1]  # one second
-    x, y = out.state["o_x"][0, 0, 0], out.state["o_y"][0, 0, 0]
-    along, lateral = lanes.local_coordinates(lane, x, y)
-    assert abs(float(lateral)) < 0.05 and float(along) > 1.0 + 8.0 * 0.9
     assert float(lanes.priority[lane]) == 3.0
+    cx = s["x"][0, 1] + 9.0 * math.cos(float(s["heading"][0, 1]))
+    cy = s["y"][0, 1] + 9.0 * math.sin(float(s["heading"][0, 1]))
+    model = make_model(world, 0.125, Prediction.interactive)
+    steps = roll(model, model.root(world), [IDLE] * 4)  # two seconds
+    off_centre = []
+    for k, step in enumerate(steps):
+        world.step(torch.tensor([IDLE]))
+        x, y = step.state["o_x"][0, 0, 0], step.state["o_y"][0, 0, 0]
+        assert float(torch.hypot(x - s["x"][0, 1], y - s["y"][0, 1])) < 0.5
+        if k < 2:  # the first second, on the arc
+            off = lanes.local_coordinates(lane, s["x"][0, 1], s["y"][0, 1])[1]
+            off_centre.append(abs(float(off)))
+    assert max(off_centre) > 0.5
     # under constant velocity it leaves the arc: the turn bends within the second
-    cv = world.state
-    cx = cv["x"][0, 1] + 8.0 * math.cos(float(cv["heading"][0, 1]))
-    cy = cv["y"][0, 1] + 8.0 * math.sin(float(cv["heading"][0, 1]))
     assert abs(float(lanes.local_coordinates(lane, cx, cy)[1])) > 1.0
 
 
@@ -309,3 +321,23 @@ def test_a_vehicle_below_the_limit_is_predicted_to_cruise_unless_it_accelerates(
     speed = float(steps[-1].state["o_speed"][0, 0, 0])
     assert (speed > 9.0 + 1.0) == speeds_up
     assert speed > 9.0 - 0.05
+
+
+def test_a_wreck_is_predicted_to_slide_on_along_its_heading_as_the_worlds_does():
+    """A vehicle crashed (by another, say) slides on unsteered, braking, as highway-env's
+    crashed vehicles do: the model puts it where the world does, not back on its lane (the
+    wrecks of two SVs slid into the ego standing in the side road's mouth)."""
+    world = junction(vehicles_count=1, pedestrians_per_crosswalk=0)
+    place(world, 1, ("Sj", "S", 0), s=2.0, speed=9.0)
+    s = world.state
+    s["heading"][0, 1] += 0.5  # turned towards the ego's lane by the crash
+    s["crashed"][0, 1] = True
+    world.positions_changed()
+    model = make_model(world, 0.125, Prediction.interactive)
+    steps = roll(model, model.root(world), [SLOWER] * 2)  # one second
+    for _ in range(2):
+        world.step(torch.tensor([SLOWER]))
+    x, y = steps[-1].state["o_x"][0, 0, 0], steps[-1].state["o_y"][0, 0, 0]
+    assert float(torch.hypot(x - s["x"][0, 1], y - s["y"][0, 1])) < 0.2
+    lane = torch.tensor(world.lanes.index[("Sj", "S", 0)])
+    assert abs(float(world.lanes.local_coordinates(lane, s["x"][0, 1], s["y"][0, 1])[1])) > 1.0

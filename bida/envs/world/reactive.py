@@ -7,9 +7,9 @@ simulator's hidden draws (desired speeds, IDM / MOBIL parameters, routes, MOBIL 
 pedestrians' walking speeds while they stand and their kerb waits). Estimated instead:
 
 * desired speed: a vehicle's speed when the prediction starts (it cruises); at the T its lane's
-  limit where it is held (slower than ``HELD_BELOW`` of the limit: by a yield, a leader, a
-  crosswalk) or still accelerating (its acceleration, observable as the change of its speed,
-  above ``ACCELERATING``). Leaders taken at the limit (the estimate before) pulled away in the
+  limit where it is held (slower than ``HELD_BELOW``: by a yield, a leader, a crosswalk) or
+  still accelerating (its acceleration, observable as the change of its speed, above
+  ``ACCELERATING``). Leaders taken at the limit (the estimate before) pulled away in the
   prediction from an ego that then ran into them at the T's exit;
 * IDM with highway-env's nominal exponent ``IDMVehicle.DELTA`` (the world draws one per
   vehicle), at most ``ACC_MAX`` either way;
@@ -20,7 +20,9 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   anew at every step; its leader among the others is the one ahead on its lane (its route at
   the T) when the prediction starts, for the whole prediction (IDM does not overtake);
 * at the T a vehicle keeps the first route through its lane in ``TJunction.routes``' order
-  (straight on before turning: no indicator is observed), on its lanes' centres; where two
+  (straight on before turning: no indicator is observed), steered along it by the world's
+  lane-keeping controller (highway-env's ``steering_control``: from its observed pose, so a
+  vehicle that takes a tight turn fast runs wide of it as in the world); where two
   routes share its lane, a ghost of it takes the other one, for the ego's contacts and
   clearance only (not in the observation, the priority rule or anyone's IDM), so that the ego
   does not stand in the path of a turn it cannot rule out; and the priority rule
@@ -34,6 +36,8 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   (:func:`~bida.envs.world.pedestrians.steps_blocked`): no step into a vehicle, none off the
   kerb in front of the ego or a vehicle that could not stop.
 
+* a crashed vehicle (a wreck, observed) slides on along its heading, braking as the world's
+  (highway-env's ``clip_actions``: no steering, deceleration equal to its speed);
 * vehicles stop for busy crosswalks as the world's (``JunctionRoad``): at the stop line of the
   nearest crosswalk on their current or next lane with a pedestrian on it or walking up to it,
   by the pedestrians as predicted.
@@ -59,9 +63,13 @@ from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
+    bicycle_step,
     gather,
     idm_acceleration,
+    lane_keeping_steering,
+    steering_speed,
     stop_line_acceleration,
+    wrap_to_pi,
 )
 from bida.envs.world.pedestrians import entering_carriageway, occupied_crosswalks, steps_blocked
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
@@ -70,9 +78,12 @@ Fields = dict[str, Tensor]
 
 LANE_CHANGE_LOOKAHEAD = 1.0
 """[s]: a highway vehicle's lane is the one its heading reaches this far ahead"""
-HELD_BELOW = 0.5
-"""a T vehicle slower than this fraction of its lane's limit is held (by a yield, a leader, a
-crosswalk): its desired speed is taken as the limit"""
+HELD_BELOW = 5.0
+"""[m/s]: a T vehicle slower than this is held (by a yield, a leader, a crosswalk): its desired
+speed is taken as its lane's limit"""
+STEERING_DT = 0.125
+"""[s]: the longest step over which the T vehicles' lane keeping is integrated (its heading gain
+``MODEL.kp_heading`` times the step stays below 1; longer steps are split)"""
 ACCELERATING = 0.1
 """[m/s^2]: a T vehicle accelerating harder is below its desired speed: taken as the limit"""
 
@@ -219,8 +230,9 @@ class IntersectionReaction:
         """Fixed and moving fields ``[B, M]`` of the vehicles (columns 1..) and the pedestrians
         of world states."""
         lanes = self.lanes
-        x, y, speed = (state[key][:, 1:] for key in ("x", "y", "speed"))
+        x, y, heading, speed = (state[key][:, 1:] for key in ("x", "y", "heading", "speed"))
         present, lane = state["present"][:, 1:], state["lane"][:, 1:]
+        wreck = state["crashed"][:, 1:] & present
         rest = self.rest[lane]  # [B, M, ROUTE]
         starts = _starts(lanes, rest)
         along, _ = lanes.local_coordinates(lane, x, y)
@@ -235,7 +247,7 @@ class IntersectionReaction:
         walking = state["walk_v"] > 0
         turn = self.turn[lane]
         limit = lanes.speed_limit[lane]
-        free = (speed >= HELD_BELOW * limit) & (state["accel"][:, 1:] <= ACCELERATING)
+        free = (speed >= HELD_BELOW) & (state["accel"][:, 1:] <= ACCELERATING)
         fixed = {
             "rest": rest,
             "starts": starts,
@@ -243,7 +255,8 @@ class IntersectionReaction:
             # of the vehicle takes it, for the ego's contacts only
             "turn": turn,
             "turn_starts": _starts(lanes, turn),
-            "ghost": present & (turn != rest).any(-1),
+            "ghost": present & ~wreck & (turn != rest).any(-1),
+            "wreck": wreck,
             "desired": torch.where(free, speed, limit),
             # where on its route each crosswalk's stop line is (nan: not crossed)
             "cw_stop": starts[..., None] + self.stops[rest],
@@ -257,7 +270,9 @@ class IntersectionReaction:
         moving = {
             "s": along.clone(),
             "speed": speed.clone(),
-            **dict(zip(("x", "y", "heading"), self._vehicle_pose(fixed, along), strict=True)),
+            "x": x.clone(),
+            "y": y.clone(),
+            "heading": heading.clone(),
             "yielding": torch.zeros_like(present),
             "yield_to": torch.full_like(lane, -1),
             "walk_along": state["walk_along"].clone(),
@@ -296,9 +311,16 @@ class IntersectionReaction:
     def step(self, fixed: Fields, moving: Fields, ego: Fields, dt: float) -> Tensor:
         """Advance `moving` by `dt` (in place) beside the ego at its new pose; the braking it
         causes (eq. 8's sum)."""
-        lanes, s, v = self.lanes, moving["s"], moving["speed"]
+        lanes, v = self.lanes, moving["speed"]
         x, y, heading = moving["x"], moving["y"], moving["heading"]
-        rest = fixed["rest"].expand(*s.shape, ROUTE)
+        rest = fixed["rest"].expand(*v.shape, ROUTE)
+        # each vehicle's coordinate along its route, re-read from its pose on its route's lane
+        # (one that runs wide of a turn is behind the path length it drove)
+        current = _segment(fixed["starts"], moving["s"])[..., None]
+        lane = rest.gather(-1, current)[..., 0]
+        on_lane, off_lane = lanes.local_coordinates(lane, x, y)
+        start = fixed["starts"].expand_as(rest).gather(-1, current)[..., 0]
+        s = start + torch.where(current[..., 0] > 0, on_lane.clamp(min=0), on_lane)
         # the ego on every lane once, then on each vehicle's route lanes
         every = torch.arange(lanes.count, device=s.device)
         coordinates = lanes.local_coordinates(every, ego["x"][..., None], ego["y"][..., None])
@@ -324,13 +346,40 @@ class IntersectionReaction:
         desired = fixed["desired"] * stop
         accel, behind_ego = _follow({**fixed, "desired": desired}, s, v, ego_gap, ego, heading)
         accel = self._stop_for_crosswalks(fixed, moving, segment, desired, accel)
+        wreck = fixed["wreck"]
+        accel = torch.where(wreck, -v, accel)
+        pose = self._drive(lane, on_lane, off_lane, (x, y, heading, v), accel, wreck, dt)
+        moving["x"], moving["y"], moving["heading"], moving["speed"] = pose
         moving["s"] = s + v * dt
-        moving["speed"] = (v + accel * dt).clamp(min=0)
-        moving["x"], moving["y"], moving["heading"] = self._vehicle_pose(fixed, moving["s"])
         moving["walk_along"] = self._walk(fixed, moving, ego, dt)
         caused = behind_ego | (moving["yielding"] & (moving["yield_to"] == 0))
         radius = self.p.interaction_radius
         return braking_sum(accel, caused, x, y, ego, fixed["present"], radius)
+
+    def _drive(
+        self,
+        lane: Tensor,
+        along: Tensor,
+        lateral: Tensor,
+        pose: tuple[Tensor, Tensor, Tensor, Tensor],
+        accel: Tensor,
+        wreck: Tensor,
+        dt: float,
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """(x, y, heading, speed) `dt` later of vehicles at `pose`, (`along`, `lateral`) on their
+        `lane`: the world's lane keeping (highway-env's ``steering_control``; a vehicle that
+        takes a tight turn fast runs wide of it and converges back as the world's do) and its
+        kinematic bicycle, in steps of at most ``STEERING_DT``; wrecks unsteered."""
+        x, y, heading, v = pose
+        steps = max(1, math.ceil(dt / STEERING_DT - 1e-9))
+        for k in range(steps):
+            if k:
+                along, lateral = self.lanes.local_coordinates(lane, x, y)
+            ahead = along + steering_speed(v) * MODEL.tau_pursuit
+            heading_error = wrap_to_pi(heading - self.lanes.heading_at(lane, ahead))
+            steering = torch.where(wreck, 0.0, lane_keeping_steering(lateral, heading_error, v))
+            x, y, heading, v = bicycle_step(x, y, heading, v, steering, accel, dt / steps)
+        return x, y, heading, v
 
     def _stop_for_crosswalks(
         self, fixed: Fields, moving: Fields, segment: Tensor, desired: Tensor, accel: Tensor
