@@ -101,3 +101,29 @@ def test_a_pedestrian_does_not_step_out_in_front_of_a_vehicle_that_cannot_stop(v
     ours = float(world.state["walk_along"][0, column])
     assert (not walker.on_carriageway) == waits
     assert ours == pytest.approx(walker.along, abs=1e-9)
+
+
+@pytest.mark.parametrize("forward, walks", [(True, False), (False, True)])
+def test_a_pedestrian_beside_a_vehicle_steps_away_from_it_not_towards_it(forward, walks):
+    # a pedestrian on the west crosswalk 2.3 m from a car standing across it on the westbound
+    # lane (touching distance: 3.1 m): its step towards the car it does not take, its step
+    # away it does (standing still there turned near misses at the T's exit into hits)
+    env = t_scene(pedestrians=1)
+    walker = next(w for w in env.road.pedestrians if w.crosswalk.name == "west")
+    cw = walker.crosswalk
+    for other in env.road.pedestrians:
+        other.along, other.wait = (5.0, 0.0) if other is walker else (0.0, 100.0)
+        other.position = other.crosswalk.point(other.along)
+    walker.forward = forward  # forward: towards the crosswalk's end, across the westbound lane
+    route = list(env.junction.routes["westbound"])
+    lane = env.road.network.get_lane(route[-1])
+    car = put_on_lane(
+        env, route[-1], lane.local_coordinates(cw.center)[0], 0.0, cls=YieldingVehicle, route=route
+    )
+    assert 2.0 < float(np.linalg.norm(walker.position - car.position)) < 3.0
+    world = scene_world(env, torch.float64)
+    env.step(SLOWER)
+    world.step(torch.tensor([SLOWER]))
+    column = [w.crosswalk.name for w in env.road.pedestrians].index("west")
+    assert (walker.along != 5.0) == walks
+    assert float(world.state["walk_along"][0, column]) == pytest.approx(walker.along, abs=1e-9)

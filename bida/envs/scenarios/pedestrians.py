@@ -48,9 +48,11 @@ class Pedestrian(RoadObject):
 
     The waits on the kerb are drawn when the scene is (`waits`, used in turn, the last one
     repeated), so the batched world, which draws the same, replays a pedestrian exactly.
-    A pedestrian does not take a step (:meth:`blockers_at`) into a vehicle, whatever its speed,
-    nor from the kerb onto the carriageway in front of a vehicle heading its way that could not
-    stop at ``DEVIATIONS.pedestrian_braking`` before reaching it."""
+    A pedestrian does not take a step (:meth:`blockers_at`) towards a vehicle within touching
+    distance, whatever its speed (a step away from one it takes: one that stood still as a car
+    passed turned its near miss into a hit), nor from the kerb onto the carriageway in front of
+    a vehicle heading its way that could not stop at ``DEVIATIONS.pedestrian_braking`` before
+    reaching it."""
 
     LENGTH = 0.6
     WIDTH = 0.6
@@ -128,10 +130,11 @@ class Pedestrian(RoadObject):
         for vehicle in self.road.vehicles:
             offset = position - vehicle.position
             distance = float(np.linalg.norm(offset))
+            now = float(np.linalg.norm(self.position - vehicle.position))
             reach = (vehicle.diagonal + self.diagonal) / 2
             stopping = vehicle.speed**2 / (2 * DEVIATIONS.pedestrian_braking) + reach
             closing = entering and float(offset @ vehicle.velocity) > 0 and distance < stopping
-            if distance < reach or closing:
+            if (distance < reach and distance < now) or closing:
                 found.append(vehicle)
         return found
 

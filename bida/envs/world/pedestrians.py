@@ -31,6 +31,8 @@ def entering_carriageway(start: Tensor, end: Tensor, along: Tensor, after: Tenso
 def blockers(
     px: Tensor,
     py: Tensor,
+    qx: Tensor,
+    qy: Tensor,
     entering: Tensor,
     x: Tensor,
     y: Tensor,
@@ -38,17 +40,20 @@ def blockers(
     speed: Tensor,
     present: Tensor,
 ) -> Tensor:
-    """Which vehicles ``[..., N]`` keep each pedestrian ``[..., P]`` from its next position
-    `px`, `py` (``Pedestrian.blockers_at``), ``[..., P, N]``: within touching distance of it, or,
-    when the step is `entering` the carriageway, heading its way unable to stop before it at
+    """Which vehicles ``[..., N]`` keep each pedestrian ``[..., P]`` at (`qx`, `qy`) from its
+    next position `px`, `py` (``Pedestrian.blockers_at``), ``[..., P, N]``: a step towards a
+    vehicle within touching distance of it, or, when the step is `entering` the carriageway, one
+    in front of a vehicle heading its way unable to stop before it at
     ``DEVIATIONS.pedestrian_braking``. Shared by the world and the search's interactive
     prediction."""
     dx, dy = px[..., None] - x[..., None, :], py[..., None] - y[..., None, :]  # [..., P, N]
     distance = torch.hypot(dx, dy)
+    now = torch.hypot(qx[..., None] - x[..., None, :], qy[..., None] - y[..., None, :])
     speed, heading = speed[..., None, :], heading[..., None, :]
     closing = speed * (dx * torch.cos(heading) + dy * torch.sin(heading)) > 0
     stopping = speed**2 / (2 * DEVIATIONS.pedestrian_braking) + WALKER_REACH
-    blocked = (distance < WALKER_REACH) | (entering[..., None] & closing & (distance < stopping))
+    touching = (distance < WALKER_REACH) & (distance < now)
+    blocked = touching | (entering[..., None] & closing & (distance < stopping))
     return blocked & present[..., None, :]
 
 
@@ -187,7 +192,7 @@ class CrosswalkPedestrians:
         px, py, _ = self._walker_pose(cw, along, s["walk_forward"])
         entering = entering_carriageway(self.cw_from[cw], self.cw_to[cw], s["walk_along"], along)
         vehicles = (s[key] for key in ("x", "y", "heading", "speed", "present"))
-        return blockers(px, py, entering, *vehicles)
+        return blockers(px, py, s["walk_x"], s["walk_y"], entering, *vehicles)
 
     def _walker_contact(self) -> tuple[Tensor, Tensor]:
         """(vehicles touching a pedestrian [B, N], pedestrians touched [B, P])."""

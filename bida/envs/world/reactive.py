@@ -431,7 +431,10 @@ class IntersectionReaction:
         present = fixed["present"].expand_as(moving["x"])
         ego_present = torch.ones(*present.shape[:-1], 1, dtype=torch.bool, device=px.device)
         present = torch.cat([ego_present, present], -1)
-        return torch.where(steps_blocked(px, py, entering, *users, present), along, after)
+        qx = self.cw_start[cw, 0] + along * self.cw_dir[cw, 0]
+        qy = self.cw_start[cw, 1] + along * self.cw_dir[cw, 1]
+        blocked = steps_blocked(px, py, qx, qy, entering, *users, present)
+        return torch.where(blocked, along, after)
 
     def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[..., M + P]`` of the vehicles, then the pedestrians."""
