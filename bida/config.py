@@ -199,6 +199,7 @@ register_schemas()
 def validate(cfg: DictConfig) -> DictConfig:
     """Run every group's value checks; raise :class:`ConfigError` naming the dotted key."""
     _reject_unknown_keys(cfg, "")
+    _reject_env_reward(cfg)
     for key, node in cfg.items_ex(resolve=False):  # every group: env, algo, ..., runtime
         if isinstance(node, DictConfig):
             _check(node, str(key))
@@ -211,6 +212,20 @@ def validate(cfg: DictConfig) -> DictConfig:
     if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
         shipped_run(cfg.env.name)  # the networks shipped for the scenario, or a ConfigError
     return cfg
+
+
+def _reject_env_reward(cfg: DictConfig) -> None:
+    """The reward has one home, the ``reward`` group: the scenario schema's ``reward`` field (for
+    gymnasium's config dict) is replaced by it, so a value set under ``env.reward`` would be
+    lost silently."""
+    if "env" not in cfg or "reward" not in cfg.env:
+        return
+    default = RewardConfig()
+    for key, value in cfg.env.reward.items():
+        if value != getattr(default, str(key)):
+            raise ConfigError(
+                f"env.reward.{key}", f"the reward is its own group: set reward.{key}={value}"
+            )
 
 
 def _reject_unknown_keys(node: DictConfig, path: str) -> None:

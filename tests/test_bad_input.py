@@ -58,6 +58,7 @@ CASES = [
     ("evaluate", ["env.interaction_radius=-5"], "env.interaction_radius"),
     ("evaluate", ["env.ego_speed_kmh=-50"], "env.ego_speed_kmh"),
     ("evaluate", ["env.vehicles_count=100000"], "env.vehicles_count"),
+    ("evaluate", ["env.reward.interaction=0.5"], "env.reward.interaction"),
     ("evaluate", ["env.policy_frequency=3"], "env.policy_frequency"),
     ("evaluate", ["env.sv_model=gipps"], "env.sv_model"),
     ("evaluate", ["reward.safety=-1"], "reward.safety"),
