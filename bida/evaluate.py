@@ -4,9 +4,10 @@ Episode ``i`` is seeded ``eval.seed + i`` for every method, so comparisons are p
 ``env.backend=highway_env`` each episode is a highway-env scenario reset with that seed; on
 ``env.backend=torch eval.closed_loop=false`` all episodes run at once, at the decision level, as
 the scenes of one batched world seeded with ``eval.seed`` (scene ``i`` is episode
-``eval.seed + i``). Writes ``episodes.csv`` (one row per
-episode) and ``results.json`` (one summary per scenario, density and method) into the run
-directory, and prints the summary.
+``eval.seed + i``; the world draws its scenes together, so a scene is the same only between
+runs of the same ``eval.episodes``). Writes ``episodes.csv`` (one row per episode) and
+``results.json`` (one summary per scenario, density and method) into the run directory, and
+prints the summary.
 """
 
 from __future__ import annotations
