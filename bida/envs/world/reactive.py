@@ -33,8 +33,8 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
   out at once froze the ego: on development seeds 1000-1029 at the T (8 SVs) BIDA timed out in
   27 of 30 episodes, 26 of them without leaving its start, against 13 of 30 with standing
   pedestrians (docs/benchmarks.md). A walking one keeps the world's rule
-  (:func:`~bida.envs.world.pedestrians.steps_blocked`): no step into a vehicle, none off the
-  kerb in front of the ego or a vehicle that could not stop.
+  (:func:`~bida.envs.world.pedestrians.steps_blocked`): no step towards a vehicle within
+  touching distance, none off the kerb in front of the ego or a vehicle that could not stop.
 
 * a crashed vehicle (a wreck, observed) slides on along its heading, braking as the world's
   (highway-env's ``clip_actions``: no steering, deceleration equal to its speed);
@@ -247,7 +247,7 @@ class IntersectionReaction:
         walking = state["walk_v"] > 0
         turn = self.turn[lane]
         limit = lanes.speed_limit[lane]
-        free = (speed >= HELD_BELOW) & (state["accel"][:, 1:] <= ACCELERATING)
+        cruising = (speed >= HELD_BELOW) & (state["accel"][:, 1:] <= ACCELERATING)
         fixed = {
             "rest": rest,
             "starts": starts,
@@ -257,7 +257,7 @@ class IntersectionReaction:
             "turn_starts": _starts(lanes, turn),
             "ghost": present & ~wreck & (turn != rest).any(-1),
             "wreck": wreck,
-            "desired": torch.where(free, speed, limit),
+            "desired": torch.where(cruising, speed, limit),
             # where on its route each crosswalk's stop line is (nan: not crossed)
             "cw_stop": starts[..., None] + self.stops[rest],
             "leader": leader,
