@@ -3,11 +3,10 @@
 Episode ``i`` is seeded ``eval.seed + i`` for every method, so comparisons are paired. On
 ``env.backend=highway_env`` each episode is a highway-env scenario reset with that seed; on
 ``env.backend=torch eval.closed_loop=false`` all episodes run at once, at the decision level, as
-the scenes of one batched world seeded with ``eval.seed`` (scene ``i`` is episode
-``eval.seed + i``; the world draws its scenes together, so a scene is the same only between
-runs of the same ``eval.episodes``). Writes ``episodes.csv`` (one row per episode) and
-``results.json`` (one summary per scenario, density and method) into the run directory, and
-prints the summary.
+the scenes of one batched world (scene ``i`` is episode ``eval.seed + i``, drawn from that
+seed alone: the same scene in a run of any ``eval.episodes``). Writes ``episodes.csv`` (one
+row per episode) and ``results.json`` (one summary per scenario, density and method) into the
+run directory, and prints the summary.
 """
 
 from __future__ import annotations
@@ -30,7 +29,7 @@ from tqdm import tqdm
 from bida.config import NEEDS_CHECKPOINT, Backend, hydra_main, record_run_config
 from bida.deciders import make_batched_decider, make_decider
 from bida.envs.core import collision, invasive
-from bida.envs.core.registry import make_world
+from bida.envs.core.registry import make_world, seeded_world
 from bida.envs.make import make_scenario, scenario_params
 from bida.errors import InputError, require
 from bida.memory import require_memory, row_bytes
@@ -199,7 +198,7 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     n = cfg.eval.episodes
     scene = row_bytes(make_world(params, 1).state)
     require_memory("eval.episodes", n * scene, f"a batched world of {n} scenes")
-    world = make_world(params, n, seed=cfg.eval.seed)
+    world = seeded_world(params, cfg.eval.seed, n)
     decide = make_batched_decider(cfg, world)
     rows = [
         _unfinished(cfg.method, cfg.env.name, params.vehicles_count, cfg.eval.seed + i)

@@ -25,7 +25,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from bida.envs.core.registry import make_world
+from bida.envs.core.registry import seeded_world
 from bida.envs.make import scenario_params
 from bida.errors import InputError
 from bida.rl import load_agent
@@ -49,7 +49,7 @@ def greedy_return(run: Path, scenes: int, seed: int = FINAL_SEED) -> float:
     """Mean first-episode return of `run`'s greedy policy over `scenes` batched-world scenes."""
     cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
     actor = load_agent(run, env=cfg.env.name).actor
-    world = make_world(scenario_params(cfg), scenes, seed=seed)
+    world = seeded_world(scenario_params(cfg), seed, scenes)
     running = torch.ones(scenes, dtype=torch.bool)
     returns = torch.zeros(scenes, dtype=torch.float64)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):

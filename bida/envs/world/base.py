@@ -9,6 +9,7 @@ watching and the reward are those of :class:`bida.envs.scenario.Scenario`, on te
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import torch
@@ -73,9 +74,25 @@ class World:
         """A zeroed state of `batch` scenes (the world's batch size by default)."""
         raise NotImplementedError
 
-    def reset(self, mask: Tensor | None = None) -> None:
-        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
+    def reset(self, mask: Tensor | None = None, seeds: Sequence[int] | None = None) -> None:
+        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default): from the
+        world's generator, or with `seeds` (one per scene drawn) each from a generator of its
+        own seed, so that a scene is its seed's whatever batch it is drawn in."""
         raise NotImplementedError
+
+    def _draw(
+        self,
+        sample: Callable[[int, torch.Generator], TensorDict],
+        count: int,
+        seeds: Sequence[int] | None,
+    ) -> TensorDict:
+        """`count` scenes of `sample` (a scenario's ``sample_*_scene``) for :meth:`reset`."""
+        if seeds is None:
+            return sample(count, self.generator)
+        seeds = list(seeds)
+        if len(seeds) != count:
+            raise ValueError(f"{len(seeds)} seeds for {count} scenes")
+        return torch.cat([sample(1, torch.Generator().manual_seed(seed)) for seed in seeds])
 
     # --- state -----------------------------------------------------------------------------
     def state_dict(self) -> dict:

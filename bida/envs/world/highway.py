@@ -8,6 +8,8 @@ columns of ``[B, N]`` tensors, column 0 the ego. Not modelled: highway-env's col
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from tensordict import TensorDict
 from torch import Tensor
@@ -61,8 +63,9 @@ class HighwayWorld(World):
         )
         return self._state(fields, b)
 
-    def reset(self, mask: Tensor | None = None) -> None:
-        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
+    def reset(self, mask: Tensor | None = None, seeds: Sequence[int] | None = None) -> None:
+        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default; `seeds`:
+        :meth:`World.reset`)."""
         mask = (
             torch.ones(self.batch, dtype=torch.bool, device=self.device) if mask is None else mask
         )
@@ -70,7 +73,8 @@ class HighwayWorld(World):
         if count == 0:
             return
         p, w = self.p, self.p.lane_width
-        scene = sample_highway_scene(p, count, self.generator).to(self.device)
+        sample = lambda k, generator: sample_highway_scene(p, k, generator)  # noqa: E731
+        scene = self._draw(sample, count, seeds).to(self.device)
         fresh = self.empty_state(count)
         cast = lambda t: t.to(self.dtype)  # noqa: E731
         fresh["lane"][:, 0] = scene["ego_lane"]

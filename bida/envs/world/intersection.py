@@ -14,6 +14,7 @@ route leave: their column is marked absent and parked far away.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDict
@@ -125,15 +126,19 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         )
         return self._state(fields, b)
 
-    def reset(self, mask: Tensor | None = None) -> None:
-        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default)."""
+    def reset(self, mask: Tensor | None = None, seeds: Sequence[int] | None = None) -> None:
+        """Draw new scenes where `mask` ([B] bool) is set (everywhere by default; `seeds`:
+        :meth:`World.reset`)."""
         if mask is None:
             mask = torch.ones(self.batch, dtype=torch.bool, device=self.device)
         count = int(mask.sum())
         if count == 0:
             return
         p, lanes = self.p, self.lanes
-        scene = sample_intersection_scene(p, self.junction, count, self.generator).to(self.device)
+        sample = lambda k, generator: sample_intersection_scene(  # noqa: E731
+            p, self.junction, k, generator
+        )
+        scene = self._draw(sample, count, seeds).to(self.device)
         fresh = self.empty_state(count)
         cast = lambda t: t.to(self.dtype)  # noqa: E731
         route = torch.cat([self.ego_route.expand(count, 1, ROUTE), self.routes[scene["route"]]], 1)

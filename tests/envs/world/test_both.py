@@ -10,7 +10,7 @@ from torchrl.envs.utils import check_env_specs
 
 from bida.config import compose
 from bida.envs import make_env
-from bida.envs.core.registry import make_world, scenario_spec
+from bida.envs.core.registry import make_world, scenario_spec, seeded_world
 from tests.helpers import twin
 
 ACTIONS = {"highway": [1, 0, 3, 1, 4, 2], "intersection": [2, 1, 2, 2, 0, 2]}
@@ -77,3 +77,15 @@ def test_actions_outside_the_meta_action_set_are_refused(scenario):
     for bad in ([0, world.n_actions], [-1, 0]):
         with pytest.raises(ValueError, match="actions must lie in"):
             world.step(torch.tensor(bad))
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_a_seeded_scene_is_its_seeds_whatever_the_batch(scenario):
+    # bida.evaluate's episode eval.seed + i: the same scene in runs of 7 and of 3 episodes (the
+    # world's own generator draws a batch's scenes together: there they differ)
+    params = scenario_spec(scenario).config()
+    wide, narrow = seeded_world(params, 20, 7), seeded_world(params, 24, 3)
+    for key in ("x", "y", "speed", "lane", "present"):
+        assert torch.equal(wide.state[key][4:], narrow.state[key])
+    drawn_together = make_world(params, 7, seed=20), make_world(params, 3, seed=24)
+    assert not torch.equal(drawn_together[0].state["x"][4:], drawn_together[1].state["x"])
