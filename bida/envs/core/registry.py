@@ -104,13 +104,13 @@ def register_gym_ids() -> None:
 
 
 def make_world(params: ScenarioConfig, batch: int, **kwargs) -> World:
-    """The batched world of scenario config `params` (keywords: device, dtype, seed)."""
+    """The batched world of scenario config `params` (keywords: device, dtype, seed,
+    scene_seeds)."""
     return scenario_spec(params).world_class(params, batch, **kwargs)
 
 
 def seeded_world(params: ScenarioConfig, first_seed: int, batch: int, **kwargs) -> World:
     """A batched world whose scene ``i`` is drawn from seed ``first_seed + i`` alone: episode
     ``first_seed + i`` is the same scene in a world of any batch (keywords: device, dtype)."""
-    world = make_world(params, batch, seed=first_seed, **kwargs)
-    world.reset(seeds=range(first_seed, first_seed + batch))
-    return world
+    seeds = range(first_seed, first_seed + batch)
+    return make_world(params, batch, seed=first_seed, scene_seeds=seeds, **kwargs)

@@ -48,8 +48,10 @@ class World:
         device: str | torch.device = "cpu",
         dtype: torch.dtype = torch.float32,
         seed: int = 0,
+        scene_seeds: Sequence[int] | None = None,
     ) -> None:
-        """`batch` scenes of scenario config `params`, drawn from a generator seeded `seed`."""
+        """`batch` scenes of scenario config `params`, drawn from a generator seeded `seed` (or
+        each from a generator of its own of `scene_seeds`: :meth:`reset`)."""
         self.p, self.batch, self.device, self.dtype = params, batch, torch.device(device), dtype
         self.generator = torch.Generator().manual_seed(seed)
         self.n = params.vehicles_count + 1
@@ -65,7 +67,7 @@ class World:
         self._all_pairs = (scenes, pairs[0].expand_as(scenes), pairs[1].expand_as(scenes))
         self._setup()
         self.state = self.empty_state()
-        self.reset()
+        self.reset(seeds=scene_seeds)
 
     def _setup(self) -> None:
         """The scenario's constant tensors (road, routes, buffers), before the first scenes."""

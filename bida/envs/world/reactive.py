@@ -421,8 +421,7 @@ class IntersectionReaction:
         after = torch.minimum(
             (along + sign * fixed["walk_speed"] * dt).clamp(min=0), self.cw_length[cw]
         )
-        px = self.cw_start[cw, 0] + after * self.cw_dir[cw, 0]
-        py = self.cw_start[cw, 1] + after * self.cw_dir[cw, 1]
+        px, py = self._crosswalk_point(cw, after)
         entering = entering_carriageway(self.cw_from[cw], self.cw_to[cw], along, after)
         users = [
             torch.cat([ego[key][..., None], moving[key]], -1)
@@ -431,17 +430,23 @@ class IntersectionReaction:
         present = fixed["present"].expand_as(moving["x"])
         ego_present = torch.ones(*present.shape[:-1], 1, dtype=torch.bool, device=px.device)
         present = torch.cat([ego_present, present], -1)
-        qx = self.cw_start[cw, 0] + along * self.cw_dir[cw, 0]
-        qy = self.cw_start[cw, 1] + along * self.cw_dir[cw, 1]
+        qx, qy = self._crosswalk_point(cw, along)
         blocked = steps_blocked(px, py, qx, qy, entering, *users, present)
         return torch.where(blocked, along, after)
+
+    def _crosswalk_point(self, cw: Tensor, along: Tensor) -> tuple[Tensor, Tensor]:
+        """(x, y) of the points `along` crosswalks `cw`."""
+        return (
+            self.cw_start[cw, 0] + along * self.cw_dir[cw, 0],
+            self.cw_start[cw, 1] + along * self.cw_dir[cw, 1],
+        )
 
     def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[..., M + P]`` of the vehicles, then the pedestrians."""
         x, y, heading = moving["x"], moving["y"], moving["heading"]
         cw, along, sign = fixed["cw"], moving["walk_along"], fixed["walk_sign"]
         ux, uy = self.cw_dir[cw, 0], self.cw_dir[cw, 1]
-        wx, wy = self.cw_start[cw, 0] + along * ux, self.cw_start[cw, 1] + along * uy
+        wx, wy = self._crosswalk_point(cw, along)
         end = torch.where(sign > 0, self.cw_length[cw], torch.zeros_like(along))
         walk_v = torch.where(along == end, 0.0, fixed["walk_speed"]).to(along.dtype)
         walkers = (wx, wy, torch.atan2(sign * uy, sign * ux), walk_v)
