@@ -102,7 +102,7 @@ def main() -> None:
         f"dt {config.model_dt} s, model {config.model}, root {config.root}"
     )
     for method in ("bida", "mcts"):
-        model = make_model(single, config.model_dt, config.model)
+        model = make_model(single, config.model_dt, config.model, config.lane_change_braking)
         root = model.root(single)
         obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
         spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
@@ -125,7 +125,9 @@ def main() -> None:
             f"distinct new node states per decision: mean {np.mean(distinct):.1f}, "
             f"min {min(distinct)} of {config.simulations}"
         )
-        roots = make_model(batched, config.model_dt, config.model).root(batched)
+        roots = make_model(batched, config.model_dt, config.model, config.lane_change_braking).root(
+            batched
+        )
         policy.seconds = value.seconds = 0.0
         start = time.perf_counter()
         tree = search(model, roots, config, rule).tree

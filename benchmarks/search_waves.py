@@ -74,7 +74,7 @@ def main() -> None:
     env.reset(seed=0)
     single = scene_world(env)
     config = SearchConfig(model=args.model)
-    model = make_model(single, config.model_dt, config.model)
+    model = make_model(single, config.model_dt, config.model, config.lane_change_braking)
     root = model.root(single)
     obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
     torch.manual_seed(0)
@@ -94,7 +94,9 @@ def main() -> None:
     shares = collections.OrderedDict()
     for parallel in (1, config.parallel):
         wave_config = SearchConfig(model=args.model, parallel=parallel, gamma=0.95)
-        wave_model = make_model(world, wave_config.model_dt, wave_config.model)
+        wave_model = make_model(
+            world, wave_config.model_dt, wave_config.model, wave_config.lane_change_braking
+        )
         wave_rule = make_policy("bida", wave_config, module_prior(actor), module_value(value))
         result = search(wave_model, wave_model.root(world), wave_config, wave_rule, seed=7)
         visits = result.tree.child_visits[:, 0]

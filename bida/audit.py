@@ -73,7 +73,7 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     actor, value = load_agent(args.checkpoint)
     prior = module_prior(actor)
     config = SearchConfig(model=args.model, root=args.root, gamma=training_gamma(args.checkpoint))
-    model = make_model(world, config.model_dt, config.model)
+    model = make_model(world, config.model_dt, config.model, config.lane_change_braking)
     rule = make_policy(args.method, config, prior, module_value(value))
     decisions = round(args.horizon * params.policy_frequency)
     every = torch.arange(model.n_actions).expand(world.batch, -1)

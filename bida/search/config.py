@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum, auto
 
+from bida.envs.core.vehicle import MODEL
 from bida.errors import choice, require
 
 DEFAULT_GAMMA = 0.95
@@ -74,6 +75,13 @@ class SearchConfig:
     BIDA collided 8 times at the T (8 SVs) against cv's 23 (paired sign test p = 0.003) with 96
     against 86 successes, and alike on the highway (20 SVs: 1 and 1 collisions, 196 and 195
     successes), at 1.2-1.9x the decision time (docs/results.md)"""
+    safe_lane_changes: bool = False
+    """highway: the search considers a lane change only where MOBIL's safety criterion admits
+    it on the model's prediction (the new follower would brake no harder than highway-env's
+    ``LANE_CHANGE_MAX_BRAKING_IMPOSED``, 2 m/s^2, behind the ego), as the rule driver and the
+    world's vehicles do"""
+    max_braking_imposed: float | None = None
+    """safe_lane_changes' b_safe [m/s^2]; null: highway-env's"""
     model_dt: float = 0.125
     """transition model's ego integration step [s]; divides 1 / policy_frequency"""
     root: RootRule = RootRule.gumbel
@@ -125,7 +133,17 @@ class SearchConfig:
             "rollout_horizon",
             f"must be >= 0, got {self.rollout_horizon}",
         )
+        b_safe = self.max_braking_imposed
+        require(b_safe is None or b_safe >= 0, "max_braking_imposed", "must be >= 0 or null")
         require(self.model_dt > 0, "model_dt", f"must be > 0, got {self.model_dt}")
+
+    @property
+    def lane_change_braking(self) -> float | None:
+        """The braking [m/s^2] a lane change may impose on the new follower (None: any)."""
+        if not self.safe_lane_changes:
+            return None
+        b_safe = self.max_braking_imposed
+        return MODEL.lane_change_max_braking if b_safe is None else b_safe
 
     @property
     def discount(self) -> float:

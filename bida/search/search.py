@@ -76,7 +76,9 @@ def search(
         tree = Tree.empty(state, config.simulations + 1, model.n_actions, _float(state))
         seeds = _seeds(seed, tree.batch_size[0], state)
         run = _Run(model, config, policy, tree, root.context, seeds)
-        run.set_prior(torch.zeros_like(tree.n_nodes), model.legal(state[:, None])[:, 0], state)
+        run.set_prior(
+            torch.zeros_like(tree.n_nodes), model.legal(root.context, state[:, None])[:, 0], state
+        )
         if policy.first_play:
             run.value_root(state)
         run.start()
@@ -220,7 +222,7 @@ class _Run:
         t["reward"][b, slot] = step.reward[:, 0].to(t["reward"].dtype)
         terminal = step.terminal[:, 0]
         t["terminal"][b, slot] = terminal
-        self._set_prior(b, slot, self.model.legal(step.state)[:, 0], step.observation)
+        self._set_prior(b, slot, self.model.legal(context, step.state)[:, 0], step.observation)
         simulation = (wave * width + w)[:, None]
         leaf_value = self.policy.evaluate(
             self.model, context, step, self.seeds[b][:, None], simulation

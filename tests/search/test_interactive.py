@@ -6,6 +6,9 @@ import math
 
 import pytest
 import torch
+from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.kinematics import Vehicle
 
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
@@ -341,3 +344,27 @@ def test_a_wreck_is_predicted_to_slide_on_along_its_heading_as_the_worlds_does()
     assert float(torch.hypot(x - s["x"][0, 1], y - s["y"][0, 1])) < 0.2
     lane = torch.tensor(world.lanes.index[("Sj", "S", 0)])
     assert abs(float(world.lanes.local_coordinates(lane, s["x"][0, 1], s["y"][0, 1])[1])) > 1.0
+
+
+@pytest.mark.parametrize("prediction", list(Prediction))
+def test_a_lane_change_is_legal_only_where_mobils_safety_criterion_admits_it(prediction):
+    """highway-env's IDM of the new follower behind the ego decides, on both sides of b_safe."""
+    road = Road(RoadNetwork.straight_road_network(5))
+    verdicts = {}
+    for behind in (20.0, 50.0, 56.0, 62.0, 70.0, 120.0):
+        world = cut_in_scene()
+        s = world.state
+        s["x"][0, 1] = -behind
+        s["speed"][0, 1] = s["target_speed"][0, 1] = 22.0
+        world.positions_changed()
+        ego_v, w = float(s["speed"][0, 0]), world.p.lane_width
+        ego = Vehicle(road, [0.0, w], 0.0, ego_v)
+        follower = IDMVehicle(road, [-behind, 2 * w], 0.0, 22.0, target_speed=22.0)
+        safe = follower.acceleration(follower, ego) >= -MODEL.lane_change_max_braking
+        for braking in (None, MODEL.lane_change_max_braking):
+            model = make_model(world, 0.125, prediction, lane_change_braking=braking)
+            root = model.root(world)
+            legal = model.legal(root.context, root.state[:, None])[0, 0]
+            assert bool(legal[LANE_RIGHT]) == (braking is None or safe)
+        verdicts[behind] = safe
+    assert not verdicts[20.0] and verdicts[120.0] and len(set(verdicts.values())) == 2

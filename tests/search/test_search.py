@@ -57,7 +57,7 @@ class TableMDP:
     def observe(self, context: TensorDict, state: TensorDict) -> torch.Tensor:
         return torch.nn.functional.one_hot(state["s"], self.n_states).double()
 
-    def legal(self, state: TensorDict) -> torch.Tensor:
+    def legal(self, context: TensorDict, state: TensorDict) -> torch.Tensor:
         return self.allowed[state["s"]]
 
     def step(self, context: TensorDict, state: TensorDict, action: torch.Tensor) -> Step:
@@ -374,7 +374,8 @@ def test_the_models_legal_actions_drop_what_would_repeat_idle():
     s["speed_index"] = torch.tensor([top, 2])
     s["target_speed"][:, 0] = world.target_speeds[s["speed_index"]]
     model = HighwayModel(world, dt=0.125)
-    legal = model.legal(model.root(world).state[:, None])[:, 0]
+    root = model.root(world)
+    legal = model.legal(root.context, root.state[:, None])[:, 0]
     assert legal.tolist() == [[False, True, True, False, True], [True, True, True, True, True]]
     junction_world = junction_scene(sv_x=-150.0)
     js = junction_world.state
@@ -382,7 +383,8 @@ def test_the_models_legal_actions_drop_what_would_repeat_idle():
     js["speed_index"] = torch.zeros_like(js["speed_index"])
     js["target_speed"][:, 0] = junction_world.target_speeds[0]
     t_model = IntersectionModel(junction_world, dt=0.125)
-    legal = t_model.legal(t_model.root(junction_world).state[:, None])[0, 0]
+    t_root = t_model.root(junction_world)
+    legal = t_model.legal(t_root.context, t_root.state[:, None])[0, 0]
     assert legal.tolist() == [False, True, True]
 
 

@@ -58,6 +58,37 @@ def idm_acceleration(
     return free - torch.where(has_front, interaction, torch.zeros_like(interaction))
 
 
+def new_follower_acceleration(
+    others: tuple[Tensor, Tensor, Tensor, Tensor],
+    present: Tensor,
+    ego: tuple[Tensor, Tensor, Tensor],
+    lane_y: Tensor,
+    half_width: float,
+) -> Tensor:
+    """MOBIL's safety test for a lane change (highway-env's ``IDMVehicle.mobil``): the IDM
+    acceleration ``[...]`` of the nearest of the vehicles (x, y, heading, speed ``[..., M]``)
+    behind the ego (x, heading, speed ``[...]``) on the lane centred at `lane_y` ``[...]`` (on
+    it as in ``Road.neighbour_vehicles``), with the ego its leader; +inf where nobody follows.
+    Its desired speed (hidden in the world) is taken as its speed."""
+    x, y, heading, speed = others
+    ego_x, ego_heading, ego_speed = ego
+    on_lane = present & ((y - lane_y[..., None]).abs() <= half_width + NEIGHBOUR_MARGIN)
+    behind = ego_x[..., None] - x
+    gap = torch.where(on_lane & (behind >= 0), behind, torch.full_like(x, math.inf))
+    nearest, follower = gap.min(-1, keepdim=True)
+    v = speed.gather(-1, follower)
+    accel = idm_acceleration(
+        MODEL.delta,
+        v,
+        v,
+        nearest,
+        ego_speed[..., None],
+        ego_heading[..., None] - heading.gather(-1, follower),
+        nearest.isfinite(),
+    )[..., 0]
+    return torch.where(nearest[..., 0].isfinite(), accel, torch.full_like(accel, math.inf))
+
+
 def stop_line_acceleration(free: Tensor, speed: Tensor, distance: Tensor) -> Tensor:
     """IDM towards a stop line `distance` ahead (``JunctionRoad``'s crosswalk stops: a standing
     vehicle's rear there): the free-road acceleration `free` less the interaction term."""

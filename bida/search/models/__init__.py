@@ -19,10 +19,19 @@ MODELS: dict[tuple[str, Prediction], type] = {
 """(scenario name (the registry's), prediction of the others) -> the transition model."""
 
 
-def make_model(world: World, dt: float, prediction: Prediction = Prediction.cv) -> TransitionModel:
+def make_model(
+    world: World,
+    dt: float,
+    prediction: Prediction = Prediction.cv,
+    lane_change_braking: float | None = None,
+) -> TransitionModel:
     """The transition model of the scenario `world` simulates, at substep `dt` [s], with the
-    others predicted by `prediction`."""
-    return MODELS[scenario_spec(world.p).name, prediction](world, dt=dt)
+    others predicted by `prediction`; on the highway with a `lane_change_braking` [m/s^2],
+    lane changes only where MOBIL's safety criterion with that b_safe admits them
+    (:class:`HighwayModel`)."""
+    name = scenario_spec(world.p).name
+    options = {"lane_change_braking": lane_change_braking} if name == "highway" else {}
+    return MODELS[name, prediction](world, dt=dt, **options)
 
 
 __all__ = [

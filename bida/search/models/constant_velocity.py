@@ -131,7 +131,7 @@ class ConstantVelocityModel:
             self.p, own, others, present, task.features, task.heading
         ).float()
 
-    def legal(self, state: TensorDict) -> Tensor:
+    def legal(self, context: TensorDict, state: TensorDict) -> Tensor:
         """Actions ``[B, W, A]`` whose meta-action sets the ego's targets otherwise than IDLE
         does (a lane change off the road, FASTER at the top target speed: IDLE again), and
         IDLE: every action applied at once, along a last dimension."""

@@ -95,8 +95,10 @@ class Reactive:
 class InteractiveHighwayModel(Reactive, HighwayModel):
     """The highway model with :class:`~bida.envs.world.reactive.HighwayReaction`."""
 
-    def __init__(self, world: HighwayWorld, dt: float) -> None:
-        super().__init__(world, dt)
+    def __init__(
+        self, world: HighwayWorld, dt: float, lane_change_braking: float | None = None
+    ) -> None:
+        super().__init__(world, dt, lane_change_braking)
         self.reaction = HighwayReaction(world.p)
 
 

@@ -41,7 +41,8 @@ class TransitionModel(Protocol):
 
     def step(self, context: TensorDict, state: TensorDict, action: Tensor) -> Step: ...
 
-    def legal(self, state: TensorDict) -> Tensor:
-        """Actions ``[B, W, A]`` worth a node from states ``[B, W]``: one of each group that
-        would lead to the same state (e.g. a lane change off the road is IDLE again)."""
+    def legal(self, context: TensorDict, state: TensorDict) -> Tensor:
+        """Actions ``[B, W, A]`` worth a node from states ``[B, W]`` below roots of `context`
+        ``[B]``: one of each group that would lead to the same state (e.g. a lane change off
+        the road is IDLE again), less those the model rules out (see its own ``legal``)."""
         ...
