@@ -138,17 +138,31 @@ def make_search_policy(cfg: DictConfig, world: World) -> SearchPolicy:
 
 
 class WorldSearch:
-    """``bida`` / ``mcts`` on the scenes of a batched world: the search policy on its state."""
+    """``bida`` / ``mcts`` on the scenes of a batched world: the search policy on its state.
+    Scene ``i`` is episode ``cfg.eval.seed + i`` (as :func:`~bida.envs.core.registry.
+    seeded_world` draws it), and its roots are seeded by that episode's seed and the decision's
+    index as a scene search's are, so an episode's decisions do not depend on the batch it runs
+    in."""
 
     def __init__(self, cfg: DictConfig, world: World) -> None:
         self.module = make_search_policy(cfg, world)
+        episodes = torch.arange(world.batch, device=world.device) + int(cfg.eval.seed)
+        self.first_root_seeds = episodes * EPISODE_DECISIONS
 
     @property
     def last(self) -> SearchResult | None:
         return self.module.last
 
     def __call__(self, world: World, obs: torch.Tensor) -> torch.Tensor:
-        scenes = TensorDict(observation=obs, scene=world.state, batch_size=[world.batch])
+        decision = torch.round(world.state["time"] * world.p.policy_frequency).long()
+        scenes = TensorDict(
+            {
+                "observation": obs,
+                "scene": world.state,
+                ROOT_SEED_KEY: self.first_root_seeds + decision,
+            },
+            batch_size=[world.batch],
+        )
         return self.module(scenes)["action"].argmax(-1)
 
 

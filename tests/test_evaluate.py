@@ -267,3 +267,25 @@ def test_an_episodes_search_decisions_do_not_depend_on_the_episodes_before_it():
     decide = make_decider(cfg)
     decisions(decide, 3)
     assert decisions(decide, 5) == alone
+
+
+def test_a_batched_episodes_search_decisions_do_not_depend_on_its_batch():
+    """Scene i of a batched evaluation is episode eval.seed + i; its roots are seeded by that
+    episode's seed and decision index, so episode 8 decides the same as the second of three
+    scenes from seed 7 and alone (seeded by the scene's index in the batch, it did not)."""
+    from bida.config import compose
+    from bida.deciders import make_batched_decider
+    from bida.envs.core.registry import seeded_world
+    from bida.envs.make import scenario_params
+
+    def batched(first: int, batch: int, index: int) -> list:
+        cfg = compose(["env=highway", "env.vehicles_count=10", "method=mcts", f"eval.seed={first}"])
+        world = seeded_world(scenario_params(cfg), first, batch)
+        decide, made = make_batched_decider(cfg, world), []
+        for _ in range(3):
+            action = decide(world, world.observe())
+            made.append(decide.last.tree.child_visits[index, 0].tolist())
+            world.step(action)
+        return made
+
+    assert batched(7, 3, 1) == batched(8, 1, 0)
