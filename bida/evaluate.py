@@ -65,7 +65,7 @@ class EpisodeResult:
     mean_tree_nodes: float = math.nan  # search methods: nodes per decision's tree (root included)
     mean_tree_depth: float = math.nan  # search methods: depth of its deepest node
     collision_with: str = ""  # vehicle | pedestrian | offroad (bida.envs.core.collision)
-    collision_role: str = ""  # leader | follower | side | priority | crossing | pedestrian:<cw>
+    collision_role: str = ""  # leader, follower, side, priority, crossing, wreck, pedestrian:cw
     collision_phase: str = ""  # approach | at_line | arc | exit | lane_keeping | lane_change
     invasive_cut_in: int = 0  # invasive_actions by category (bida.envs.core.invasive)
     invasive_junction: int = 0

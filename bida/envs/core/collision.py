@@ -6,8 +6,9 @@ once, at the simulation step the ego first crashes, by the same rule in both bac
 * ``collision_role`` of a vehicle, from its pose in the ego's frame: ``leader`` (heading within
   45 degrees of the ego's, ahead of the ego's front half) and ``follower`` (behind), ``side``
   (alongside, or on the highway any other angle); at the T a vehicle at a larger angle is
-  ``priority`` when its lane outranks the ego's, else ``crossing``. A pedestrian's role is its
-  crosswalk, ``pedestrian:<name>``.
+  ``priority`` when its lane outranks the ego's, else ``crossing``; whatever its pose, a vehicle
+  that had crashed before the simulation step (a wreck, sliding on) is a ``wreck``. A
+  pedestrian's role is its crosswalk, ``pedestrian:<name>``.
 * ``collision_phase``: at the T ``approach``, ``at_line`` (within ``at_line_distance`` of the
   junction mouth on the side road: the crosswalk and the give-way line), ``arc`` (the turn),
   ``exit`` (the westbound lane); on the highway ``lane_change`` (the ego's lane is not its target
@@ -27,7 +28,7 @@ from torch import Tensor
 KEYS = ("collision_with", "collision_role", "collision_phase")
 """The three codes, in the order the world stores them and the info dicts name them."""
 WITH = ("", "vehicle", "pedestrian", "offroad")
-ROLES = ("", "leader", "follower", "side", "priority", "crossing")
+ROLES = ("", "leader", "follower", "side", "priority", "crossing", "wreck")
 PHASES = ("", "approach", "at_line", "arc", "exit", "lane_keeping", "lane_change")
 PEDESTRIAN_ROLE = len(ROLES)  # + the crosswalk's index
 ALIGNED = math.pi / 4  # [rad] a partner heading within this of the ego's drives along with it
@@ -71,6 +72,11 @@ def vehicle_role(
         )
         role = torch.where(aligned, role, across)
     return role
+
+
+def wreck_role(role: Tensor, wreck: Tensor) -> Tensor:
+    """`role` codes, ``wreck`` where the partner had crashed before the simulation step."""
+    return torch.where(wreck, ROLES.index("wreck"), role)
 
 
 def junction_phase(route_index: Tensor, to_mouth: Tensor, at_line: float) -> Tensor:

@@ -234,6 +234,7 @@ class Scenario(AbstractEnv):
         if action is not None:
             self.action_type.act(action)
         for _ in range(frames):
+            self._wrecks = {id(v) for v in self.road.vehicles if v.crashed}
             self.road.act()
             self.road.step(dt)
             self._after_road_step()
@@ -331,7 +332,7 @@ class Scenario(AbstractEnv):
 
     def _classify_collision(self, users: list, gaps: torch.Tensor, offroad: bool) -> tuple:
         """(with, role, phase) codes of the ego's collision now (:mod:`bida.envs.core.collision`,
-        the batched world's rule)."""
+        the batched world's rule; a wreck: crashed before this simulation step)."""
         ego = self.vehicle
         pedestrian = torch.tensor([isinstance(u, Pedestrian) for u in users] or [False])
         gaps = gaps if users else torch.full((1,), float("inf"), dtype=torch.float64)
@@ -352,6 +353,7 @@ class Scenario(AbstractEnv):
                 None if ego_priority is None else t(ego_priority),
                 ego.LENGTH,
             )
+            role = collision.wreck_role(role, torch.tensor(id(other) in self._wrecks))
         return int(kind), int(role), int(self._ego_phase())
 
     def _lane_priority(self, vehicle) -> float | None:

@@ -194,9 +194,10 @@ class World:
         acc.crashed = s["crashed"][:, 0].clone()
         running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
         for _ in range(frames):
+            wrecks = s["crashed"].clone()
             self._simulation_step(dt)
             s["sim_time"] = s["sim_time"] + dt * running
-            self._watch(acc, running)
+            self._watch(acc, running, wrecks)
             acc.crashed |= running & s["crashed"][:, 0]
             running = running & ~s["crashed"][:, 0] & ~s["success"]
         s["time"] = s["time"] + 1.0 / p.policy_frequency
@@ -293,9 +294,11 @@ class World:
             )
         return gaps.amin(-1)
 
-    def _classify_collision(self, gaps: Tensor, offroad: Tensor, phase: Tensor) -> Tensor:
+    def _classify_collision(
+        self, gaps: Tensor, offroad: Tensor, phase: Tensor, wrecks: Tensor
+    ) -> Tensor:
         """``[B, 3]`` codes (with, role, the ego's `phase`) of a collision now
-        (:mod:`bida.envs.core.collision`)."""
+        (:mod:`bida.envs.core.collision`; `wrecks` ``[B, N]``: crashed before this step)."""
         s = self.state
         vehicles = self.n - 1
         pedestrian = (torch.arange(gaps.shape[1], device=self.device) >= vehicles).expand_as(gaps)
@@ -315,6 +318,7 @@ class World:
             None if priority is None else priority[:, 0],
             MODEL.length,
         )
+        role = collision.wreck_role(role, wrecks.gather(1, other)[:, 0])
         walker = (index - vehicles).clamp(min=0)
         role = torch.where(
             kind == collision.WITH.index("pedestrian"), self._walker_role(walker), role
@@ -351,7 +355,7 @@ class World:
         """The ego's task in every scene (features, relative heading, off-road, complete)."""
         raise NotImplementedError
 
-    def _watch(self, acc: _Accumulator, running: Tensor) -> None:
+    def _watch(self, acc: _Accumulator, running: Tensor, wrecks: Tensor) -> None:
         s, p = self.state, self.p
         gaps = self._gaps()
         clearance = self._clearance(gaps)
@@ -387,7 +391,7 @@ class World:
         s["crashed"][:, 0] |= offroad & running
         first = running & s["crashed"][:, 0] & (s["collision"][:, 0] == 0)
         if self._work(first):
-            codes = self._classify_collision(gaps, offroad, phase)
+            codes = self._classify_collision(gaps, offroad, phase, wrecks)
             s["collision"] = torch.where(first[:, None], codes, s["collision"])
         complete = running & ~s["crashed"][:, 0] & task.complete
         s["task_time"] = torch.where(complete & ~s["success"], s["sim_time"], s["task_time"])

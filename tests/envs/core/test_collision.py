@@ -26,6 +26,9 @@ def test_vehicle_roles_from_the_partners_pose_in_the_ego_frame():
     assert role(2.0, 3.0, math.pi / 2, priority=3, ego_priority=0) == "priority"
     assert role(2.0, 3.0, -math.pi / 2, priority=0, ego_priority=2) == "crossing"
     assert role(4.0, 0.0, 2 * math.pi + 0.1, priority=3, ego_priority=0) == "leader"  # wrapped
+    codes = torch.tensor([collision.ROLES.index("leader"), collision.ROLES.index("crossing")])
+    wrecked = collision.wreck_role(codes, torch.tensor([False, True]))
+    assert [collision.ROLES[c] for c in wrecked.tolist()] == ["leader", "wreck"]
 
 
 def test_partner_is_the_touching_road_user_else_the_road_edge():

@@ -8,9 +8,10 @@ import pytest
 import torch
 from highway_env.utils import are_polygons_intersecting
 
+from bida.envs.convert import scene_world
 from bida.envs.core import collision
 from bida.envs.world.models import MODEL, rectangles_overlap
-from tests.helpers import twin
+from tests.helpers import bare_highway, put_on_lane, twin
 
 ACTIONS = {"highway": 5, "intersection": 3}
 
@@ -66,3 +67,26 @@ def test_the_swept_box_test_is_highway_envs_will_intersect():
         assert bool(ours) == will
         decided += will and not now
     assert decided > 100
+
+
+@pytest.mark.parametrize("wrecked", [False, True])
+def test_a_wreck_the_ego_runs_into_is_classified_as_one_in_both_backends(wrecked):
+    """A standing vehicle ahead in the ego's lane: a ``leader`` when it is only standing, a
+    ``wreck`` when it had crashed before (in highway-env and the batched world alike)."""
+    env = bare_highway()
+    lane = env.vehicle.lane_index
+    ahead = put_on_lane(
+        env, lane, env.vehicle.lane.local_coordinates(env.vehicle.position)[0] + 25.0, 0.0
+    )
+    ahead.crashed = wrecked
+    world = scene_world(env, torch.float64)
+    idle = env.unwrapped.action_type.actions_indexes["IDLE"]
+    for _ in range(20):
+        _, _, terminated, _, info = env.step(idle)
+        out = world.step(torch.tensor([idle]))
+        if terminated:
+            break
+    assert info["crashed"] and bool(out["crashed"][0])
+    codes = [int(info[key]) for key in collision.KEYS]
+    assert [int(out[key][0]) for key in collision.KEYS] == codes
+    assert collision.ROLES[codes[1]] == ("wreck" if wrecked else "leader")
