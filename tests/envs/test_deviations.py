@@ -127,3 +127,28 @@ def test_a_pedestrian_beside_a_vehicle_steps_away_from_it_not_towards_it(forward
     column = [w.crosswalk.name for w in env.road.pedestrians].index("west")
     assert (walker.along != 5.0) == walks
     assert float(world.state["walk_along"][0, column]) == pytest.approx(walker.along, abs=1e-9)
+
+
+def test_a_vehicle_turning_into_the_side_road_stops_for_its_crosswalk_from_the_main_road():
+    # a pedestrian walking on the side road's crosswalk, a vehicle 12 m before the junction at
+    # 14 m/s turning right into the side road: it sees the crosswalk two lanes ahead and stops
+    # before it (looking one lane ahead, it saw it only on the short turn and hit the
+    # pedestrian), in both backends
+    env = t_scene(pedestrians=1)
+    walker = next(w for w in env.road.pedestrians if w.crosswalk.name == "side")
+    cw = walker.crosswalk
+    for other in env.road.pedestrians:
+        other.along, other.wait = (cw.road_from + 1.0, 0.0) if other is walker else (0.0, 100.0)
+        other.position = other.crosswalk.point(other.along)
+    walker.speed = 0.5  # slow: still on the carriageway when the vehicle arrives
+    route = env.junction.routes["east_right_into_side"]
+    first = env.road.network.get_lane(route[0])
+    car = put_on_lane(env, route[0], first.length - 12.0, 14.0, cls=YieldingVehicle, route=route)
+    assert env.road.distance_to_occupied_crosswalk(car) is not None
+    world = scene_world(env, torch.float64)
+    for _ in range(8):
+        env.step(SLOWER)
+        world.step(torch.tensor([SLOWER]))
+    assert not car.crashed and not walker.hit
+    assert not bool(world.state["crashed"][0, 1]) and not bool(world.state["walk_hit"].any())
+    assert float(world.state["speed"][0, 1]) == pytest.approx(car.speed, abs=1e-6)

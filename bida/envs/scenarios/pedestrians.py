@@ -11,6 +11,12 @@ from highway_env.vehicle.objects import RoadObject
 
 from bida.envs.core.vehicle import DEVIATIONS
 
+CROSSWALK_LANES_AHEAD = 2
+"""Vehicles stop for a busy crosswalk on their current lane or the next this many lanes of
+their route. With one, a vehicle turning into the side road saw the side road's crosswalk only
+once on the short turn, too late to stop from the main road's speed: on development scenes (200,
+8 SVs, 30 s) vehicles hit 32 pedestrians, and the wrecks slid into a waiting ego."""
+
 
 @dataclass(frozen=True)
 class Crosswalk:

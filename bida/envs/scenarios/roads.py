@@ -16,7 +16,7 @@ from highway_env.road.regulation import RegulatedRoad
 from highway_env.road.road import RoadNetwork
 from highway_env.utils import are_polygons_intersecting
 
-from bida.envs.scenarios.pedestrians import Crosswalk, Pedestrian
+from bida.envs.scenarios.pedestrians import CROSSWALK_LANES_AHEAD, Crosswalk, Pedestrian
 
 LaneIndex = tuple[str, str, int]
 N, C, S = LineType.NONE, LineType.CONTINUOUS, LineType.STRIPED
@@ -204,14 +204,15 @@ class JunctionRoad(RegulatedRoad):
 
     def distance_to_occupied_crosswalk(self, vehicle) -> float | None:
         """Distance [m] from `vehicle`'s centre to the next stop line of an occupied crosswalk on
-        its current or next lane, or None when its way is clear."""
+        its current lane or the next ``CROSSWALK_LANES_AHEAD`` of its route, or None when its way
+        is clear."""
         lane_index = vehicle.lane_index
         s = vehicle.lane.local_coordinates(vehicle.position)[0]
         offset = -s
         candidates = [lane_index]
         route = getattr(vehicle, "route", None) or []
         ahead = route[route.index(lane_index) + 1 :] if lane_index in route else route
-        candidates.extend(ahead[:1])
+        candidates.extend(ahead[:CROSSWALK_LANES_AHEAD])
         for index in candidates:
             for cw, stop in self.crosswalk_stops.get(index, []):
                 distance = offset + stop

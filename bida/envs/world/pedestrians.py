@@ -12,7 +12,7 @@ from torch import Tensor
 
 from bida.envs.core.spawn import WAITS
 from bida.envs.core.vehicle import DEVIATIONS
-from bida.envs.scenarios.pedestrians import Pedestrian
+from bida.envs.scenarios.pedestrians import CROSSWALK_LANES_AHEAD, Pedestrian
 from bida.envs.world.lanes import ROUTE, LaneTable
 from bida.envs.world.models import MODEL, rectangles_overlap
 
@@ -114,29 +114,32 @@ class CrosswalkPedestrians:
         return x, y, torch.atan2(sign * uy, sign * ux)
 
     def _crosswalk_stop(self) -> tuple[Tensor, Tensor]:
-        """(distance to the stop line of the next occupied crosswalk on the current or next
-        lane of the route, whether there is one) [B, N], as ``JunctionRoad``."""
+        """(distance to the stop line of the next occupied crosswalk on the current lane or the
+        next ``CROSSWALK_LANES_AHEAD`` of the route, whether there is one) [B, N], as
+        ``JunctionRoad``."""
         s, lanes = self.state, self.lanes
         lane, route, pos = s["lane"], s["route"], s["route_pos"]
         slots = torch.arange(ROUTE, device=self.device)
         in_rest = (route == lane[..., None]) & (slots >= pos[..., None])
         k = torch.where(in_rest.any(-1), in_rest.long().argmax(-1) + 1, pos)
-        nxt = route.gather(-1, k.clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
-        has_next = k < ROUTE
         along, _ = self._lane_coordinates(lane)
         occupied = self._occupied_crosswalks()  # [B, C]
-        distance = torch.stack(
-            [
-                self.stops[lane] - along[..., None],
-                lanes.length[lane][..., None] - along[..., None] + self.stops[nxt],
-            ],
-            -2,
-        )  # [B, N, 2, C]
+        offset, current = -along, lane
+        distances, exists = (
+            [self.stops[lane] - along[..., None]],
+            [torch.ones_like(k, dtype=torch.bool)],
+        )
+        for ahead in range(CROSSWALK_LANES_AHEAD):
+            offset = offset + lanes.length[current]
+            current = route.gather(-1, (k + ahead).clamp(max=ROUTE - 1)[..., None]).squeeze(-1)
+            distances.append(offset[..., None] + self.stops[current])
+            exists.append(k + ahead < ROUTE)
+        distance = torch.stack(distances, -2)  # [B, N, 1 + lanes ahead, C]
         valid = (
             ~distance.isnan()
             & (distance > -MODEL.length / 2)
             & occupied[:, None, None, :]
-            & torch.stack([torch.ones_like(has_next), has_next], -1)[..., None]
+            & torch.stack(exists, -1)[..., None]
         )
         flat, ok = distance.flatten(-2), valid.flatten(-2)
         first = ok.long().argmax(-1, keepdim=True)

@@ -39,8 +39,8 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
 * a crashed vehicle (a wreck, observed) slides on along its heading, braking as the world's
   (highway-env's ``clip_actions``: no steering, deceleration equal to its speed);
 * vehicles stop for busy crosswalks as the world's (``JunctionRoad``): at the stop line of the
-  nearest crosswalk on their current or next lane with a pedestrian on it or walking up to it,
-  by the pedestrians as predicted.
+  nearest crosswalk on their current lane or the next two of their route with a pedestrian on
+  it or walking up to it, by the pedestrians as predicted.
 
 Not modelled: departing vehicles leaving the scene (they drive on past their route's end).
 
@@ -58,6 +58,7 @@ from torch import Tensor
 
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import braking_caused
+from bida.envs.scenarios.pedestrians import CROSSWALK_LANES_AHEAD
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
 from bida.envs.world.models import (
@@ -385,7 +386,8 @@ class IntersectionReaction:
         self, fixed: Fields, moving: Fields, segment: Tensor, desired: Tensor, accel: Tensor
     ) -> Tensor:
         """`accel` lowered, as the world's, for the stop line of the nearest busy crosswalk on
-        each vehicle's current or next lane (busy by the pedestrians as predicted)."""
+        each vehicle's current lane or the next ``CROSSWALK_LANES_AHEAD`` of its route (busy by
+        the pedestrians as predicted)."""
         s, v, cw = moving["s"], moving["speed"], fixed["cw"]
         along = moving["walk_along"]
         walking = (fixed["walk_speed"] > 0) & (along > 0) & (along < self.cw_length[cw])
@@ -401,7 +403,8 @@ class IntersectionReaction:
         )  # [..., C]
         distance = fixed["cw_stop"] - s[..., None, None]  # [..., M, ROUTE, C]
         slots = torch.arange(ROUTE, device=s.device)
-        near = (slots == segment[..., None]) | (slots == segment[..., None] + 1)
+        ahead_of = slots - segment[..., None]
+        near = (ahead_of >= 0) & (ahead_of <= CROSSWALK_LANES_AHEAD)
         valid = (distance > -MODEL.length / 2) & near[..., None] & busy[..., None, None, :]
         ahead = torch.where(valid, distance, math.inf).flatten(-2).amin(-1)
         stopping = ahead.isfinite()
