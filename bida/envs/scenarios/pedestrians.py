@@ -14,8 +14,8 @@ from bida.envs.core.vehicle import DEVIATIONS
 CROSSWALK_LANES_AHEAD = 2
 """Vehicles stop for a busy crosswalk on their current lane or the next this many lanes of
 their route. With one, a vehicle turning into the side road saw the side road's crosswalk only
-once on the short turn, too late to stop from the main road's speed: on development scenes (200,
-8 SVs, 30 s) vehicles hit 32 pedestrians, and the wrecks slid into a waiting ego."""
+once on the short turn, too late to stop from the main road's speed, hit the pedestrian, and the
+wreck slid on into an ego waiting in the side road (docs/results.md)."""
 
 
 @dataclass(frozen=True)
