@@ -7,13 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from highway_env.road.regulation import RegulatedRoad
 from highway_env.vehicle.controller import ControlledVehicle
 
 from bida.envs.convert import scene_world
 from bida.envs.core.vehicle import MODEL
+from bida.envs.scenarios.roads import JunctionRoad
 from bida.envs.scenarios.traffic import YieldingVehicle
 from tests.helpers import bare_intersection as t_scene
-from tests.helpers import place_ego, put_on_lane
+from tests.helpers import place_ego, put_on_lane, twin
 
 SLOWER = 0
 
@@ -152,3 +154,36 @@ def test_a_vehicle_turning_into_the_side_road_stops_for_its_crosswalk_from_the_m
     assert not car.crashed and not walker.hit
     assert not bool(world.state["crashed"][0, 1]) and not bool(world.state["walk_hit"].any())
     assert float(world.state["speed"][0, 1]) == pytest.approx(car.speed, abs=1e-6)
+
+
+def _sv_crashes(env) -> int:
+    u = env.unwrapped
+    return sum(v.crashed for v in u.road.vehicles if v is not u.vehicle)
+
+
+def test_a_vehicle_standing_in_anothers_path_makes_it_yield_whatever_the_priorities(monkeypatch):
+    # development scene (twin seed 5, 10 SVs, the ego holding back): under highway-env's rule a
+    # vehicle turning left across the main road yields on the main road's lane and is hit; with
+    # the vehicle in whose path it stands yielding instead, nobody crashes, in both backends
+    def decisions(env, world=None):
+        for _ in range(16):
+            env.step(SLOWER)
+            if world is not None:
+                world.step(torch.tensor([SLOWER]))
+
+    env, world = twin("intersection", 5, duration=20)
+    decisions(env, world)
+    assert _sv_crashes(env) == 0 and not bool(world.state["crashed"][0, 1:].any())
+    speeds = [v.speed for v in env.unwrapped.road.vehicles]
+    assert world.state["speed"][0, : len(speeds)].tolist() == pytest.approx(speeds, abs=1e-6)
+
+    def highway_envs_rule(self, v1, v2):
+        yielding = RegulatedRoad.respect_priorities(v1, v2)
+        if yielding is not None:
+            yielding.yield_to = v2 if yielding is v1 else v1
+        return yielding
+
+    monkeypatch.setattr(JunctionRoad, "respect_priorities", highway_envs_rule)
+    env, _ = twin("intersection", 5, duration=20)
+    decisions(env)
+    assert _sv_crashes(env) >= 2

@@ -14,13 +14,15 @@ import numpy as np
 from highway_env.road.lane import CircularLane, LineType, StraightLane
 from highway_env.road.regulation import RegulatedRoad
 from highway_env.road.road import RoadNetwork
-from highway_env.utils import are_polygons_intersecting
+from highway_env.utils import are_polygons_intersecting, rotated_rectangles_intersect
 
 from bida.envs.scenarios.pedestrians import CROSSWALK_LANES_AHEAD, Crosswalk, Pedestrian
 
 LaneIndex = tuple[str, str, int]
 N, C, S = LineType.NONE, LineType.CONTINUOUS, LineType.STRIPED
 _STILL = np.zeros(2)
+PREDICTION_STEP, PREDICTION_HORIZON = 0.25, 3.0
+"""``RegulatedRoad.is_conflict_possible``'s default prediction step and horizon [s]."""
 
 
 def highway_network(
@@ -222,7 +224,15 @@ class JunctionRoad(RegulatedRoad):
         return None
 
     def respect_priorities(self, v1, v2):
-        yielding = RegulatedRoad.respect_priorities(v1, v2)
+        """highway-env's rule, but for a deliberate deviation (both backends; the world's
+        :mod:`bida.envs.world.regulation` says why): of two vehicles on different lanes where
+        one already stands in the other's predicted path and not the other way round, the
+        other one yields."""
+        first_in_path, second_in_path = _in_path(v1, v2), _in_path(v2, v1)
+        if v1.lane_index != v2.lane_index and first_in_path != second_in_path:
+            yielding = v2 if first_in_path else v1
+        else:
+            yielding = RegulatedRoad.respect_priorities(v1, v2)
         if yielding is not None:
             yielding.yield_to = v2 if yielding is v1 else v1
         return yielding
@@ -236,6 +246,22 @@ class JunctionRoad(RegulatedRoad):
                 if _touching(vehicle, pedestrian):
                     vehicle.crashed = True
                     pedestrian.hit = True
+
+
+def _in_path(standing, moving) -> bool:
+    """Whether `standing`'s box now meets `moving`'s along its constant-speed prediction
+    (``RegulatedRoad.is_conflict_possible``'s times, boxes and pre-check)."""
+    times = np.arange(PREDICTION_STEP, PREDICTION_HORIZON, PREDICTION_STEP)
+    positions, headings = moving.predict_trajectory_constant_speed(times)
+    box = (standing.position, 1.5 * standing.LENGTH, 0.9 * standing.WIDTH, standing.heading)
+    for position, heading in zip(positions, headings, strict=True):
+        if np.linalg.norm(position - standing.position) > standing.LENGTH:
+            continue
+        if rotated_rectangles_intersect(
+            box, (position, 1.5 * moving.LENGTH, 0.9 * moving.WIDTH, heading)
+        ):
+            return True
+    return False
 
 
 def _touching(vehicle, pedestrian) -> bool:

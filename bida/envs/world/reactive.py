@@ -306,6 +306,7 @@ class IntersectionReaction:
             torch.cat([lanes.priority[ego_lane][..., None], lanes.priority[lane]], -1),
             torch.cat([ego_present, present], -1),
             torch.cat([~ego_present, torch.ones_like(present)], -1),
+            torch.cat([ego_lane[..., None], lane], -1),
         )
         moving["yielding"], moving["yield_to"] = yielding[..., 1:], to[..., 1:]
 
