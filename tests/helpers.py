@@ -35,10 +35,10 @@ def twin(scenario: str, seed: int, **config):
     return env, scene_world(env, torch.float64)
 
 
-def bare_highway() -> HighwayScenario:
+def bare_highway(**config) -> HighwayScenario:
     """The highway with only the ego (lane 2, 90 km/h) on the road, room for one more in its
-    world twin."""
-    env = HighwayScenario(config={"vehicles_count": 1, "ego_speed_kmh": 90.0})
+    world twin (`config`: more scenario keys)."""
+    env = HighwayScenario(config={"vehicles_count": 1, "ego_speed_kmh": 90.0, **config})
     env.reset(seed=0)
     env.road.vehicles = [env.vehicle]
     return env

@@ -176,6 +176,12 @@ class HighwayConfig(ScenarioConfig):
     """settled: within this of the target lane's heading [rad] (and settle_lateral)"""
     spawn_headway: float = 1.0
     """at reset, lane neighbours are spawn_gap + this * speed apart [s]; the window may grow"""
+    ego_safe_lane_changes: bool = False
+    """the ego's lane changes are carried out only where MOBIL's safety criterion admits them
+    (its new follower would brake no harder than highway-env's 2 m/s^2 behind it, the
+    follower's desired speed taken as its speed, as the search's model takes it); else the ego
+    keeps its lane. Off: highway-env's MDP. On: the MDP of ``search.safe_lane_changes``, to
+    train networks for it"""
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -55,6 +55,28 @@ class HighwayScenario(Scenario):
             vehicle.DELTA = delta
             self.road.vehicles.append(vehicle)
 
+    def _simulate(self, action=None) -> None:
+        name = None if action is None else self.action_type.actions.get(int(action))
+        if self.params.ego_safe_lane_changes and name in ("LANE_LEFT", "LANE_RIGHT"):
+            _from, _to, lane = self.vehicle.target_lane_index
+            lane = int(
+                np.clip(lane + (1 if name == "LANE_RIGHT" else -1), 0, self.params.lanes - 1)
+            )
+            if not self._ego_change_is_safe((_from, _to, lane)):
+                action = self.action_type.actions_indexes["IDLE"]
+        super()._simulate(action)
+
+    def _ego_change_is_safe(self, lane_index) -> bool:
+        """MOBIL's safety criterion for the ego heading for `lane_index`: its new follower
+        there, with its own IDM, brakes no harder than b_safe behind it (highway-env's
+        ``IDMVehicle.mobil``, as the SVs test their own changes)."""
+        ego = self.vehicle
+        _, rear = self.road.neighbour_vehicles(ego, lane_index)
+        if rear is None:
+            return True
+        braking = rear.acceleration(ego_vehicle=rear, front_vehicle=ego)
+        return bool(braking >= -rear.LANE_CHANGE_MAX_BRAKING_IMPOSED)
+
     def _manoeuvre_key(self) -> int:
         return int(self.vehicle.target_lane_index[2])
 

@@ -256,10 +256,23 @@ class HighwayWorld(World):
     def _apply_meta_action(self, action: Tensor) -> None:
         s, p = self.state, self.p
         lane = s["target_lane"][:, 0]
-        lane = torch.where(action == LANE_LEFT, (lane - 1).clamp(min=0), lane)
-        lane = torch.where(action == LANE_RIGHT, (lane + 1).clamp(max=p.lanes - 1), lane)
-        s["target_lane"][:, 0] = lane
+        new = torch.where(action == LANE_LEFT, (lane - 1).clamp(min=0), lane)
+        new = torch.where(action == LANE_RIGHT, (new + 1).clamp(max=p.lanes - 1), new)
+        if p.ego_safe_lane_changes:
+            new = torch.where(self._ego_change_is_safe(new), new, lane)
+        s["target_lane"][:, 0] = new
         self._apply_speed_action(action)
+
+    def _ego_change_is_safe(self, lane: Tensor) -> Tensor:
+        """[B] MOBIL's safety criterion for the ego heading for `lane` [B]: its new follower
+        there, with its own IDM, brakes no harder than b_safe behind it (``_mobil``'s test)."""
+        lanes = self.state["lane"].clone()
+        lanes[:, 0] = lane
+        rear_index = self._neighbours(lanes)[1][:, :1]
+        rear, me = self._vehicles(rear_index), self._vehicles()
+        me = {key: value[:, :1] for key, value in me.items()}
+        accel = self._accel(gather(self.state["delta"], rear_index), rear, me)[:, 0]
+        return accel >= -MODEL.lane_change_max_braking
 
     def _simulation_step(self, dt: float) -> None:
         steering, accel = self._act()

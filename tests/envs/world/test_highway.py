@@ -8,10 +8,10 @@ import pytest
 import torch
 
 import bida.envs  # noqa: F401
-from bida.envs.convert import load_scene, write_scene
+from bida.envs.convert import load_scene, scene_world, write_scene
 from bida.envs.core.config import HighwayConfig
 from bida.envs.world.highway import HighwayWorld
-from tests.helpers import INVASIVE_INFO, twin
+from tests.helpers import INVASIVE_INFO, bare_highway, put_on_lane, twin
 
 POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
 
@@ -123,3 +123,27 @@ def test_constant_velocity_prediction_is_the_search_transition_model():
     torch.testing.assert_close(
         y[:, 1, 0], s["y"][:, 1] + s["speed"][:, 1] * torch.sin(heading) * 0.5
     )
+
+
+def test_ego_safe_lane_changes_keep_the_lane_where_the_new_follower_would_brake_hard():
+    """``ego_safe_lane_changes``: LANE_LEFT with a follower on the left lane `behind` metres back
+    (at the ego's speed, wanting 5 m/s more) is carried out by both backends alike, only where
+    MOBIL's safety criterion holds; without the option, always."""
+    left, verdicts = 1, {}
+    for behind in (15.0, 40.0, 60.0, 80.0, 150.0):
+        for safe_only in (False, True):
+            env = bare_highway(ego_safe_lane_changes=safe_only)
+            ego = env.vehicle
+            lane = ego.lane_index
+            follower = put_on_lane(env, (*lane[:2], left), ego.position[0] - behind, ego.speed)
+            follower.target_speed = ego.speed + 5.0
+            world = scene_world(env, torch.float64)
+            env.step(0)
+            world.step(torch.tensor([0]))
+            changed = env.vehicle.target_lane_index[2] == left
+            assert int(world.state["target_lane"][0, 0]) == env.vehicle.target_lane_index[2]
+            if safe_only:
+                verdicts[behind] = changed
+            else:
+                assert changed
+    assert not verdicts[15.0] and verdicts[150.0] and len(set(verdicts.values())) == 2
