@@ -41,7 +41,7 @@ from bida.files import atomic_write
 from bida.motion.config import MotionConfig
 from bida.paths import CONF_DIR
 from bida.rl.configs import LoggerConfig, PPOConfig, SACConfig, TrainConfig, TRPOConfig
-from bida.rl.pretrained import shipped_run
+from bida.rl.pretrained import SAFE_LANE_CHANGES, shipped_run
 from bida.runtime import RuntimeConfig, apply_threads, resolve_threads, usable_cores
 from bida.search.config import SearchConfig
 
@@ -210,8 +210,24 @@ def validate(cfg: DictConfig) -> DictConfig:
         "recordings are of highway-env episodes: add env.backend=highway_env",
     )
     if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
-        shipped_run(cfg.env.name)  # the networks shipped for the scenario, or a ConfigError
+        shipped_networks(cfg)  # the networks shipped for the scenario, or a ConfigError
     return cfg
+
+
+def shipped_variant(cfg: DictConfig) -> str | None:
+    """Which of a scenario's shipped networks a run takes where ``checkpoint`` is unset: those
+    trained in the MDP its decider acts in. Where the scenario has the option (the highway),
+    SAC's is ``env.ego_safe_lane_changes``'s; BIDA's search with ``search.safe_lane_changes``
+    plans in that MDP too."""
+    if "ego_safe_lane_changes" not in cfg.env:
+        return None
+    safe = cfg.env.ego_safe_lane_changes or (cfg.method == "bida" and cfg.search.safe_lane_changes)
+    return SAFE_LANE_CHANGES if safe else None
+
+
+def shipped_networks(cfg: DictConfig) -> Path:
+    """The shipped run `cfg`'s method takes (:func:`shipped_variant`), or a ConfigError."""
+    return shipped_run(cfg.env.name, shipped_variant(cfg))
 
 
 def _reject_env_reward(cfg: DictConfig) -> None:

@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
 from bida.baselines.rule import RuleConfig, RuleDriver, take_over
+from bida.config import shipped_variant
 from bida.envs.convert import load_scene, write_scene
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario
@@ -89,7 +90,7 @@ def make_batched_decider(cfg: DictConfig, world: World) -> BatchedDecider:
 
 def _greedy_policy(cfg: DictConfig) -> Callable[[torch.Tensor], torch.Tensor]:
     """The SAC run's actor, greedy: observation ``[..., K + 1, F]`` -> action index ``[...]``."""
-    run = networks_run(cfg.checkpoint, cfg.env.name)
+    run = networks_run(cfg.checkpoint, cfg.env.name, shipped_variant(cfg))
     actor, _ = load_agent(run, env=cfg.env.name, algo="sac")
     probabilities = module_prior(actor)
     return lambda observation: probabilities(observation).argmax(-1)
@@ -127,7 +128,7 @@ def make_search_policy(cfg: DictConfig, world: World) -> SearchPolicy:
     config = SearchConfig(**OmegaConf.to_container(cfg.search))
     networks = ()
     if cfg.method == "bida":
-        run = networks_run(cfg.checkpoint, cfg.env.name)
+        run = networks_run(cfg.checkpoint, cfg.env.name, shipped_variant(cfg))
         actor, value = load_agent(run, env=cfg.env.name)
         networks = (module_prior(actor), module_value(value))
         if config.gamma is None:

@@ -26,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch import Tensor
 from tqdm import tqdm
 
-from bida.config import NEEDS_CHECKPOINT, Backend, hydra_main, record_run_config
+from bida.config import NEEDS_CHECKPOINT, Backend, hydra_main, record_run_config, shipped_networks
 from bida.deciders import make_batched_decider, make_decider
 from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world, seeded_world
@@ -36,7 +36,6 @@ from bida.memory import require_memory, row_bytes
 from bida.motion.closed_loop import LowerLevel
 from bida.recording import Recorder
 from bida.results_dir import ResultsDir, open_results_dir
-from bida.rl.pretrained import shipped_run
 from bida.search import SearchResult
 
 log = logging.getLogger(__name__)
@@ -320,7 +319,7 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
         "for the decision level, or env.backend=highway_env for the closed loop",
     )
     if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
-        cfg.checkpoint = str(shipped_run(cfg.env.name))
+        cfg.checkpoint = str(shipped_networks(cfg))
         log.info("method=%s on the shipped networks %s", cfg.method, cfg.checkpoint)
     with open_results_dir(out_dir, cfg, EpisodeResult, row_key) as store:
         if HydraConfig.initialized():

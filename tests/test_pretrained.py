@@ -12,7 +12,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from bida.config import compose
+from bida.config import compose, shipped_networks
 from bida.deciders import make_search_policy
 from bida.envs.core.registry import make_world
 from bida.envs.make import scenario_params
@@ -23,13 +23,17 @@ from bida.rl.checkpoint import read_checkpoint
 from tests.helpers import run_cli
 
 
-@pytest.mark.parametrize("env", ["highway", "intersection"])
-def test_the_shipped_networks_load_and_say_how_they_were_made(env):
-    run = pretrained.shipped_run(env)
+@pytest.mark.parametrize(
+    ("env", "variant"),
+    [("highway", None), ("highway", pretrained.SAFE_LANE_CHANGES), ("intersection", None)],
+)
+def test_the_shipped_networks_load_and_say_how_they_were_made(env, variant):
+    run = pretrained.shipped_run(env, variant)
     meta = json.loads((run / "checkpoints" / "meta.json").read_text())
     assert meta["env"] == env and meta["algo"] == "sac"
     assert meta["command"].startswith("python -m bida.train algo=sac")
     assert f"env={env}" in meta["command"]
+    assert ("env.ego_safe_lane_changes=true" in meta["command"]) == (variant is not None)
     actor, value = load_agent(run, env=env, algo="sac")
     obs = TensorDict(observation=torch.zeros(2, *meta["obs_shape"]), batch_size=[2])
     assert actor.get_dist(obs).probs.shape == (2, meta["n_actions"])
@@ -109,3 +113,20 @@ def test_bida_backs_up_with_the_discount_its_value_network_was_trained_with(tmp_
     del meta["gamma"]
     meta_path.write_text(json.dumps(meta))
     assert discount(f"checkpoint={run}") == 0.95
+
+
+@pytest.mark.parametrize(
+    ("overrides", "shipped"),
+    [
+        (["method=bida", "env=highway"], "highway_safe_lane_changes"),
+        (["method=bida", "env=highway", "search.safe_lane_changes=false"], "highway"),
+        (["method=sac", "env=highway"], "highway"),
+        (
+            ["method=sac", "env=highway", "env.ego_safe_lane_changes=true"],
+            "highway_safe_lane_changes",
+        ),
+        (["method=bida", "env=intersection"], "intersection"),
+    ],
+)
+def test_a_run_takes_the_networks_shipped_for_the_mdp_its_decider_acts_in(overrides, shipped):
+    assert shipped_networks(compose(overrides)).name == shipped

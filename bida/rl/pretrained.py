@@ -20,17 +20,23 @@ PRETRAINED = Path(__file__).resolve().parent.parent / "pretrained"
 """Where the shipped networks live: ``<scenario>/checkpoints/{last.pt,meta.json}``."""
 
 
-def shipped_run(env: str) -> Path:
-    """The shipped run dir of scenario `env`; a ConfigError naming ``checkpoint`` if none is."""
-    run = PRETRAINED / env
+SAFE_LANE_CHANGES = "safe_lane_changes"
+"""The variant trained with ``env.ego_safe_lane_changes=true``: ``<scenario>_safe_lane_changes``."""
+
+
+def shipped_run(env: str, variant: str | None = None) -> Path:
+    """The shipped run dir of scenario `env` (`variant`: the networks trained in another MDP,
+    e.g. :data:`SAFE_LANE_CHANGES`); a ConfigError naming ``checkpoint`` if none is."""
+    name = env if variant is None else f"{env}_{variant}"
+    run = PRETRAINED / name
     if not (run / "checkpoints" / "last.pt").is_file():
-        raise ConfigError("checkpoint", f"no networks are shipped for env={env}: train a run")
+        raise ConfigError("checkpoint", f"no networks are shipped as {name}: train a run")
     return run
 
 
-def networks_run(checkpoint: str | Path | None, env: str) -> Path:
-    """`checkpoint`, or the shipped run of `env` where it is unset."""
-    return Path(checkpoint) if checkpoint else shipped_run(env)
+def networks_run(checkpoint: str | Path | None, env: str, variant: str | None = None) -> Path:
+    """`checkpoint`, or the shipped run of `env` (and `variant`) where it is unset."""
+    return Path(checkpoint) if checkpoint else shipped_run(env, variant)
 
 
 def write_pretrained(run_dir: Path, command: str, out: Path | None = None) -> Path:

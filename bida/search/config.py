@@ -75,11 +75,16 @@ class SearchConfig:
     BIDA collided 8 times at the T (8 SVs) against cv's 23 (paired sign test p = 0.003) with 96
     against 86 successes, and alike on the highway (20 SVs: 1 and 1 collisions, 196 and 195
     successes), at 1.2-1.9x the decision time (docs/results.md)"""
-    safe_lane_changes: bool = False
+    safe_lane_changes: bool = True
     """highway: the search considers a lane change only where MOBIL's safety criterion admits
     it on the model's prediction (the new follower would brake no harder than highway-env's
     ``LANE_CHANGE_MAX_BRAKING_IMPOSED``, 2 m/s^2, behind the ego), as the rule driver and the
-    world's vehicles do"""
+    world's vehicles do; BIDA's shipped networks for it were trained with
+    ``env.ego_safe_lane_changes=true``. On by default: on development seeds 100000-100099
+    (highway, 10 / 20 / 30 SVs, 100 episodes each) BIDA's invasive actions fell from 81 / 130 /
+    148 to 4 / 14 / 18, below the rule driver's 12 / 40 / 43, with no collision and 92 / 64 /
+    37 successes against its 95 / 47 / 15 (docs/results.md); false: the paper's search, which
+    finishes more lane changes and cuts in"""
     max_braking_imposed: float | None = None
     """safe_lane_changes' b_safe [m/s^2]; null: highway-env's"""
     model_dt: float = 0.125
