@@ -81,7 +81,7 @@ class SearchConfig:
     ``LANE_CHANGE_MAX_BRAKING_IMPOSED``, 2 m/s^2, behind the ego), as the rule driver and the
     world's vehicles do; BIDA's shipped networks for it were trained with
     ``env.ego_safe_lane_changes=true``. On by default: on development seeds 100000-100099
-    (highway, 10 / 20 / 30 SVs, 100 episodes each) BIDA's invasive actions fell from 81 / 130 /
+    (highway, 10 / 20 / 30 SVs, 100 episodes each) BIDA's invasive actions fell from 83 / 132 /
     148 to 4 / 14 / 18, below the rule driver's 12 / 40 / 43, with no collision and 92 / 64 /
     37 successes against its 95 / 47 / 15 (docs/results.md); false: the paper's search, which
     finishes more lane changes and cuts in"""
