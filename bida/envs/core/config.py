@@ -178,10 +178,11 @@ class HighwayConfig(ScenarioConfig):
     """at reset, lane neighbours are spawn_gap + this * speed apart [s]; the window may grow"""
     ego_safe_lane_changes: bool = False
     """the ego's lane changes are carried out only where MOBIL's safety criterion admits them
-    (its new follower would brake no harder than highway-env's 2 m/s^2 behind it, the
-    follower's desired speed taken as its speed, as the search's model takes it); else the ego
-    keeps its lane. Off: highway-env's MDP. On: the MDP of ``search.safe_lane_changes``, to
-    train networks for it"""
+    (its new follower, by its own IDM, would brake no harder than highway-env's 2 m/s^2 behind
+    it: the test highway-env's vehicles make of their own changes); else the ego keeps its
+    lane. Off: highway-env's MDP. On: the MDP ``search.safe_lane_changes`` plans in (whose
+    model, not seeing the follower's desired speed, takes it as its speed), to train its
+    networks"""
 
     def __post_init__(self) -> None:
         super().__post_init__()
