@@ -7,7 +7,7 @@ Networks: an untrained PolicyNet / StateValueNet of the default hidden sizes (ti
 network share is the time spent in their forward passes (``bida``).
 
     python benchmarks/search_latency.py [--env highway|intersection] [--model cv|interactive]
-        [--decisions 20]
+        [--decisions 20] [--any-lane-change]
 """
 
 from __future__ import annotations
@@ -84,6 +84,11 @@ def main() -> None:
     parser.add_argument("--hidden", type=int, nargs="+", default=AlgoConfig().hidden_sizes)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--model", choices=[p.value for p in Prediction], default="cv")
+    parser.add_argument(
+        "--any-lane-change",
+        action="store_true",
+        help="highway: without search.safe_lane_changes (the paper's search)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     env_id, config_class = SCENARIOS[args.env]
@@ -95,11 +100,14 @@ def main() -> None:
     batched = make_world(params, args.batch, seed=1)
     overrides = {"simulations": args.simulations, "parallel": args.parallel}
     config = SearchConfig(
-        model=args.model, **{key: value for key, value in overrides.items() if value}
+        model=args.model,
+        safe_lane_changes=not args.any_lane_change,
+        **{key: value for key, value in overrides.items() if value},
     )
     print(
         f"search: {config.simulations} simulations, waves of {config.parallel}, "
-        f"dt {config.model_dt} s, model {config.model}, root {config.root}"
+        f"dt {config.model_dt} s, model {config.model}, root {config.root}, "
+        f"safe lane changes {config.safe_lane_changes}"
     )
     for method in ("bida", "mcts"):
         model = make_model(single, config.model_dt, config.model, config.lane_change_braking)
