@@ -10,8 +10,13 @@ another first action (the policy after it) is collision-free, and how many of th
 *doomed* (after the top action, holding any one action collides as well) and how many of those
 the search overrules.
 
+Every action is taken as the search may take it: an action the search holds illegal at a state
+(with ``search.safe_lane_changes``, a lane change MOBIL's safety criterion refuses) is IDLE, as
+the MDP with ``env.ego_safe_lane_changes`` carries it out, and the world that draws the scenes
+is that MDP; the policy's top action is its top legal one.
+
     python -m bida.audit --env highway --checkpoint <run dir> [--scenes 50] [--seed 5000]
-        [--model cv|interactive] [--root gumbel|puct] [--method bida|mcts]
+        [--model cv|interactive] [--root gumbel|puct] [--method bida|mcts] [--any-lane-change]
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import time
 from collections.abc import Callable
 
 import torch
+from tensordict import TensorDict
 from torch import Tensor
 
 from bida.cli import Parser, count, one_line_errors
@@ -41,50 +47,72 @@ from bida.search import (
 from bida.search.config import Prediction, RootRule
 
 
+def legalised(model: TransitionModel, root: Root, state: TensorDict, action: Tensor) -> Tensor:
+    """`action` ``[B, K]`` where the search may take it at `state` ``[B, K]``, else IDLE."""
+    legal = model.legal(root.context, state).gather(-1, action[..., None])[..., 0]
+    return torch.where(legal, action, torch.full_like(action, model.idle))
+
+
+def top_legal(model: TransitionModel, root: Root, state: TensorDict, logits: Tensor) -> Tensor:
+    """The policy's top action ``[B, K]`` among those legal at `state` (`logits` ``[B, K, A]``)."""
+    legal = model.legal(root.context, state)
+    return torch.where(legal, logits, torch.finfo(logits.dtype).min).argmax(-1)
+
+
 def rollout_crashes(
     model: TransitionModel,
     root: Root,
     first: Tensor,
-    then: Callable[[Step, Tensor], Tensor],
+    then: Callable[[Root, Step, Tensor], Tensor],
     decisions: int,
 ) -> Tensor:
-    """Whether `first` ``[B, K]`` (K first actions per root), then ``then(step, first)`` at
-    every later state, collides within `decisions` decisions under `model` ``[B, K]``."""
+    """Whether `first` ``[B, K]`` (K first actions per root), then ``then(root, step, first)`` at
+    every later state, each :func:`legalised`, collides within `decisions` decisions under
+    `model` ``[B, K]``."""
     b, k = first.shape
     state = root.state[:, None].expand(b, k).clone()
     crashed = torch.zeros(b, k, dtype=torch.bool)
     alive = torch.ones_like(crashed)
     action = first
     for _ in range(decisions):
-        out = model.step(root.context, state, action)
+        out = model.step(root.context, state, legalised(model, root, state, action))
         crashed |= alive & out.terminal & (out.reward < 0)
         alive &= ~out.terminal
         state = out.state
-        action = then(out, first)
+        action = then(root, out, first)
     return crashed
 
 
 def audit(args: argparse.Namespace) -> dict[str, float]:
     torch.manual_seed(args.seed)
+    config = SearchConfig(
+        model=args.model,
+        root=args.root,
+        gamma=training_gamma(args.checkpoint),
+        safe_lane_changes=not args.any_lane_change,
+    )
     overrides = {"vehicles_count": args.vehicles} if args.vehicles else {}
+    if args.env == "highway":
+        overrides["ego_safe_lane_changes"] = config.safe_lane_changes
     params = build_config(scenario_spec(args.env).config, overrides)
     world = make_world(params, args.batch, seed=args.seed)
     world.reset()
     actor, value = load_agent(args.checkpoint)
     prior = module_prior(actor)
-    config = SearchConfig(model=args.model, root=args.root, gamma=training_gamma(args.checkpoint))
     model = make_model(world, config.model_dt, config.model, config.lane_change_braking)
     rule = make_policy(args.method, config, prior, module_value(value))
     decisions = round(args.horizon * params.policy_frequency)
     every = torch.arange(model.n_actions).expand(world.batch, -1)
-    follow_policy = lambda out, first: prior(out.observation).argmax(-1)  # noqa: E731
-    hold_the_second = lambda out, first: every  # noqa: E731
+    follow_policy = lambda root, out, first: top_legal(  # noqa: E731
+        model, root, out.state, prior(out.observation)
+    )
+    hold_the_second = lambda root, out, first: every  # noqa: E731
     audited = torch.zeros(world.batch, dtype=torch.bool)
     counts = dict.fromkeys(("scenes", "overruled", "escapable", "doomed", "doomed_overruled"), 0)
     seconds = 0.0
     while counts["scenes"] < args.scenes:
-        top = prior(world.observe()).argmax(-1)
         root = model.root(world)
+        top = top_legal(model, root, root.state[:, None], prior(world.observe())[:, None])[:, 0]
         crashes = rollout_crashes(model, root, every, follow_policy, decisions)
         qualifies = crashes[torch.arange(world.batch), top] & ~audited
         if qualifies.any():
@@ -124,11 +152,17 @@ def main() -> None:
     parser.add_argument("--model", choices=[p.value for p in Prediction], default="cv")
     parser.add_argument("--root", choices=[r.value for r in RootRule], default="gumbel")
     parser.add_argument("--method", choices=["bida", "mcts"], default="bida")
+    parser.add_argument(
+        "--any-lane-change",
+        action="store_true",
+        help="highway: without search.safe_lane_changes (the paper's search)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     r = audit(args)
     print(
-        f"{args.env} model={args.model} root={args.root} {args.method}: {r['scenes']} scenes "
+        f"{args.env} model={args.model} root={args.root} {args.method} "
+        f"safe_lane_changes={not args.any_lane_change}: {r['scenes']} scenes "
         f"where the policy's top action, the policy after it, collides within {args.horizon} s; "
         f"the search picks another action in {r['overruled']} of them; "
         f"another first action avoids it (policy after) in {r['escapable']}; doomed (the top "

@@ -13,10 +13,12 @@ import torch
 import bida.envs  # noqa: F401  (registers the gymnasium ids)
 from bida.envs.convert import scene_world
 from bida.envs.core import invasive
+from bida.envs.core.config import HighwayConfig
 from bida.envs.scenarios.highway import HighwayScenario
 from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.traffic import SurroundingVehicle, YieldingVehicle
+from bida.envs.world.highway import HighwayWorld
 
 TWIN_CONFIGS = {
     "highway": ("bida/highway-v0", {"vehicles_count": 30, "spawn_headway": 0.3}),
@@ -25,6 +27,26 @@ TWIN_CONFIGS = {
 """Dense scenes of each scenario for the twin-agreement tests."""
 INVASIVE_INFO = ("invasive_actions", *invasive.KEYS, "hard_braking_onsets")
 """The info keys of the invasive-action counts, the diagnostic one included."""
+
+
+def cut_in_scene(faster: float = 0.0, **config) -> HighwayWorld:
+    """A one-scene world: the ego on lane 1 at x = 0, one vehicle on lane 2 12 m behind it, at
+    the ego's target speed plus `faster` [m/s] (`config`: more scenario keys)."""
+    world = HighwayWorld(HighwayConfig(vehicles_count=1, **config), batch=1, seed=0)
+    world.reset()
+    s, w = world.state, world.p.lane_width
+    v = float(s["target_speed"][0, 0])
+    for key, values in (
+        ("x", [0.0, -12.0]),
+        ("y", [w, 2 * w]),
+        ("heading", [0.0, 0.0]),
+        ("speed", [v, v + faster]),
+        ("target_speed", [v, v + faster]),
+    ):
+        s[key][0] = torch.tensor(values, dtype=s[key].dtype)
+    s["lane"][0] = s["target_lane"][0] = torch.tensor([1, 2])
+    world.positions_changed()
+    return world
 
 
 def twin(scenario: str, seed: int, **config):

@@ -17,26 +17,7 @@ from bida.envs.world.intersection import FASTER, SLOWER, IntersectionWorld
 from bida.envs.world.models import MODEL
 from bida.search import make_model
 from bida.search.config import Prediction
-
-
-def cut_in_scene(**config) -> HighwayWorld:
-    """The ego on lane 1 at x = 0, one vehicle on lane 2 12 m behind it, both at the ego's
-    target speed."""
-    world = HighwayWorld(HighwayConfig(vehicles_count=1, **config), batch=1, seed=0)
-    world.reset()
-    s, w = world.state, world.p.lane_width
-    v = float(s["target_speed"][0, 0])
-    for key, values in (
-        ("x", [0.0, -12.0]),
-        ("y", [w, 2 * w]),
-        ("heading", [0.0, 0.0]),
-        ("speed", [v, v]),
-        ("target_speed", [v, v]),
-    ):
-        s[key][0] = torch.tensor(values, dtype=s[key].dtype)
-    s["lane"][0] = s["target_lane"][0] = torch.tensor([1, 2])
-    world.positions_changed()
-    return world
+from tests.helpers import cut_in_scene
 
 
 def roll(model, root, actions: list[int]):

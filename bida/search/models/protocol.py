@@ -34,6 +34,8 @@ class TransitionModel(Protocol):
     """What :func:`bida.search.search` needs of a model. `step` must not modify its inputs."""
 
     n_actions: int
+    idle: int
+    """the action that keeps the ego's targets (IDLE)"""
 
     def root(self, *args, **kwargs) -> Root: ...
 
