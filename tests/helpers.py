@@ -145,3 +145,15 @@ def rrd(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [str(RERUN), "rrd", *args], capture_output=True, text=True, timeout=120, check=False
     )
+
+
+def waiting_at_the_line():
+    """The ego standing 8 m before the T's mouth, a side-road vehicle 22 m behind it at 9 m/s."""
+    env = bare_intersection()
+    approach = env.junction.ego_route[0]
+    length = env.road.network.get_lane(approach).length
+    place_ego(env, approach, length - 8.0)
+    env.vehicle.speed = 0.0
+    route = list(env.junction.routes["side_right_out"])
+    put_on_lane(env, approach, length - 30.0, 9.0, cls=YieldingVehicle, route=route)
+    return env

@@ -3,6 +3,7 @@ sequences, then scenes of both scenarios where highway-env and the batched world
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from bida.envs.convert import scene_world
@@ -10,8 +11,12 @@ from bida.envs.core import invasive
 from bida.envs.core.collision import PHASES
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import count_onsets
-from bida.envs.scenarios.traffic import YieldingVehicle
-from tests.helpers import INVASIVE_INFO, bare_highway, bare_intersection, place_ego, put_on_lane
+from tests.helpers import (
+    INVASIVE_INFO,
+    bare_highway,
+    put_on_lane,
+    waiting_at_the_line,
+)
 
 P = HighwayConfig()
 T = torch.tensor
@@ -91,15 +96,15 @@ def test_manoeuvres_advance_when_the_key_changes():
     assert manoeuvre.tolist() == [0, 1] and start.tolist() == [0.0, 5.0]
 
 
-def both_count(env, actions) -> list[tuple[dict, dict]]:
-    """Step a hand-built highway-env scene and its world twin alike; their counts per step."""
+def both_count(env, actions, keys=INVASIVE_INFO) -> list[tuple[dict, dict]]:
+    """Step a hand-built highway-env scene and its world twin alike; their `keys` of the info
+    per step (the counts unless told)."""
     world = scene_world(env, torch.float64)
-    keys = INVASIVE_INFO
     steps = []
     for action in actions:
         *_, info = env.step(action)
         out = world.step(T([action]))
-        steps.append(({k: int(info[k]) for k in keys}, {k: int(out[k][0]) for k in keys}))
+        steps.append(({k: float(info[k]) for k in keys}, {k: float(out[k][0]) for k in keys}))
     return steps
 
 
@@ -116,19 +121,15 @@ def test_a_cut_in_is_counted_alike_in_both_backends():
 
 
 def test_followers_of_an_ego_at_the_give_way_line_brake_without_invasive_actions():
-    env = bare_intersection()
-    approach = env.junction.ego_route[0]
-    length = env.road.network.get_lane(approach).length
-    place_ego(env, approach, length - 8.0)
-    env.vehicle.speed = 0.0
-    route = list(env.junction.routes["side_right_out"])
-    put_on_lane(env, approach, length - 30.0, 9.0, cls=YieldingVehicle, route=route)
-    steps = both_count(env, [0] * 4)  # the ego waits: SLOWER to a standstill
+    """... and without eq. 8's charge: its braking is not the ego's doing."""
+    keys = (*INVASIVE_INFO, "reward_interaction")
+    steps = both_count(waiting_at_the_line(), [0] * 4, keys)  # the ego waits: SLOWER
     for ours, theirs in steps:
-        assert ours == theirs
+        assert ours == pytest.approx(theirs)
     last = steps[-1][0]
     assert last["hard_braking_onsets"] >= 1  # the follower brakes hard behind the ego ...
     assert last["invasive_actions"] == 0  # ... which gives way: no invasive action
+    assert all(ours["reward_interaction"] == 0.0 for ours, _ in steps)
 
 
 def test_a_follower_of_a_braking_ego_is_counted_alike_in_both_backends():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
@@ -10,6 +11,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from bida.envs.convert import scene_world
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.reward import RewardConfig
 from bida.envs.world.highway import IDLE, LANE_RIGHT, HighwayWorld
@@ -17,7 +19,7 @@ from bida.envs.world.intersection import FASTER, SLOWER, IntersectionWorld
 from bida.envs.world.models import MODEL
 from bida.search import make_model
 from bida.search.config import Prediction
-from tests.helpers import cut_in_scene
+from tests.helpers import cut_in_scene, waiting_at_the_line
 
 
 def roll(model, root, actions: list[int]):
@@ -349,3 +351,23 @@ def test_a_lane_change_is_legal_only_where_mobils_safety_criterion_admits_it(pre
             assert bool(legal[LANE_RIGHT]) == (braking is None or safe)
         verdicts[behind] = safe
     assert not verdicts[20.0] and verdicts[120.0] and len(set(verdicts.values())) == 2
+
+
+def test_the_search_model_charges_no_follower_of_an_ego_giving_way():
+    """The interactive model predicts the follower braking behind the waiting ego, and its
+    reward is the same with eq. 8 weighted 0."""
+    env = waiting_at_the_line()
+    world = scene_world(env, torch.float64)
+    rewards = []
+    for weight in (None, 0.0):
+        if weight is not None:
+            world.p = replace(world.p, reward=replace(world.p.reward, interaction=weight))
+        model = make_model(world, 0.125, Prediction.interactive)
+        root = model.root(world)
+        state, total = root.state[:, None], 0.0
+        for _ in range(3):
+            step = model.step(root.context, state, torch.tensor([[SLOWER]]))
+            state, total = step.state, total + float(step.reward)
+        rewards.append(total)
+    assert float(state["o_speed"][0, 0, 0]) < 9.0 - 3.0  # it brakes behind the ego
+    assert rewards[0] == pytest.approx(rewards[1], abs=1e-9)

@@ -94,13 +94,20 @@ def category(forcing: Forcing, ego: Ego) -> Tensor:
     return torch.where(forcing.pedestrian, CATEGORIES.index("crosswalk"), code)
 
 
+def giving_way(phase: Tensor) -> Tensor:
+    """Whether the ego in `phase` (codes ``[...]``) gives way on its approach to the T's
+    junction, where the give-way line and the crosswalk may make it stop: the braking of its
+    followers is then not its doing (no invasive action, and not in eq. 8's sum)."""
+    return _phase_in(phase, GIVING_WAY_PHASES)
+
+
 def excluded(forcing: Forcing, ego: Ego) -> Tensor:
     """Road users ``[..., M]`` whose onsets now are no invasive action: followers of an ego
     giving way on its approach, or of an ego that does no manoeuvre."""
-    giving_way = _phase_in(ego.phase, GIVING_WAY_PHASES)
+    giving = giving_way(ego.phase)
     on_turn = ego.phase == PHASES.index("arc")
     manoeuvring = ego.braking | ego.recent | on_turn
-    return forcing.follower & (giving_way | ~manoeuvring)[..., None]
+    return forcing.follower & (giving | ~manoeuvring)[..., None]
 
 
 def count(

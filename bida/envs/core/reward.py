@@ -69,8 +69,10 @@ def reward_terms(
     """The five normalised terms of eq. 4-8, each of the inputs' batch shape.
 
     `interaction_accel` is the sum of the negative accelerations of the road users the ego
-    affects (eq. 8); `delta_accel` / `delta_steering` are the changes of the ego's longitudinal
-    acceleration and steering angle since the previous decision (eq. 7).
+    affects (eq. 8: vehicles yielding to it and its followers, not those behind an ego that
+    gives way on its approach to the T's junction); `delta_accel` / `delta_steering` are the
+    changes of the ego's longitudinal acceleration and steering angle since the previous
+    decision (eq. 7).
     """
     zero = torch.zeros_like(min_distance)
     success = torch.where(

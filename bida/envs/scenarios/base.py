@@ -261,6 +261,7 @@ class Scenario(AbstractEnv):
         ep.min_distance = min(ep.min_distance, distance)
 
         braking = 0.0
+        giving_way = bool(invasive.giving_way(torch.tensor(self._ego_phase())))
         hard_now: set[int] = set()
         forcing: list[tuple] = []  # (road user, hard, holding, pedestrian, yielding, follower)
         for v in self.road.vehicles:
@@ -271,7 +272,8 @@ class Scenario(AbstractEnv):
                 continue
             yields, follows = self._ego_relation(v)
             if yields or follows:
-                braking += a
+                if not (follows and giving_way):
+                    braking += a
                 hard = a < p.invasive_decel
                 if hard:
                     hard_now.add(id(v))

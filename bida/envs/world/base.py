@@ -381,7 +381,8 @@ class World:
         self._count_invasive(braking, yields, follows, phase, running & ~touched)
         zero = torch.zeros_like(s["accel"])
         live = running.to(self.dtype)
-        acc.interaction += torch.where(braking, s["accel"], zero).sum(-1) * live
+        charged = braking & ~(follows & invasive.giving_way(phase)[:, None])
+        acc.interaction += torch.where(charged, s["accel"], zero).sum(-1) * live
         acc.accel += s["accel"][:, 0] * live
         acc.steering += s["steering"][:, 0] * live
         acc.speed += s["speed"][:, 0] * live

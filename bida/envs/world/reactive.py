@@ -354,7 +354,11 @@ class IntersectionReaction:
         moving["x"], moving["y"], moving["heading"], moving["speed"] = pose
         moving["s"] = s + v * dt
         moving["walk_along"] = self._walk(fixed, moving, ego, dt)
-        caused = behind_ego | (moving["yielding"] & (moving["yield_to"] == 0))
+        # the ego's followers while it gives way on its side road are not its doing (the
+        # worlds' eq. 8, as the invasive-action count)
+        giving_way = (self.ego_route == ego["lane"][..., None]).long().argmax(-1) == 0
+        to_ego = moving["yielding"] & (moving["yield_to"] == 0)
+        caused = (behind_ego | to_ego) & ~(behind_ego & giving_way[..., None])
         radius = self.p.interaction_radius
         return braking_sum(accel, caused, x, y, ego, fixed["present"], radius)
 
