@@ -30,15 +30,17 @@ COMPARED_COLUMNS = ("seed", "outcome", "task_time", "invasive_actions")
 
 
 def load_runs(dirs: list[Path], root: Path | None) -> dict[str, dict[int, dict]]:
-    """Each run's episodes by seed, labelled by its directory relative to `root`."""
-    base = root or Path(os.path.commonpath([d.resolve() for d in dirs]))
+    """Each run's episodes by seed, labelled by its directory relative to `root` (links kept:
+    a run linked under `root` is labelled by its link)."""
+    absolute = [os.path.abspath(d) for d in dirs]
+    base = os.path.abspath(root) if root else os.path.commonpath(absolute)
     if len(dirs) == 1 and root is None:
-        base = dirs[0].resolve().parent
+        base = os.path.dirname(absolute[0])
     runs = {}
-    for d in dirs:
+    for d, full in zip(dirs, absolute, strict=True):
         path = d / "episodes.csv"
         if path.exists():
-            label = str(d.resolve().relative_to(base))
+            label = os.path.relpath(full, base)
             rows = read_episodes(path, COMPARED_COLUMNS)
             runs[label] = {int(row["seed"]): row for row in rows}
     return runs

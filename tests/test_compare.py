@@ -40,3 +40,12 @@ def test_paired_comparison_counts_the_seeds_where_only_one_run_collided(tmp_path
     assert "paired difference -1.88" in out
     with pytest.raises(SystemExit):
         main([str(tmp_path / "a"), "--paired", "a", "c"])
+
+
+def test_runs_linked_under_the_root_are_labelled_by_their_links(tmp_path, capsys):
+    write_run(tmp_path / "elsewhere" / "run0", ["success", "collision"], [0, 1])
+    (tmp_path / "table").mkdir()
+    (tmp_path / "table" / "bida").symlink_to(tmp_path / "elsewhere" / "run0")
+    root = tmp_path / "table"
+    main(["--root", str(root), str(root / "bida")])
+    assert "| bida | 2 | 1 [" in capsys.readouterr().out
