@@ -85,6 +85,7 @@ def rollout_crashes(
 
 def audit(args: argparse.Namespace) -> dict[str, float]:
     torch.manual_seed(args.seed)
+    actor, value = load_agent(args.checkpoint)
     config = SearchConfig(
         model=args.model,
         root=args.root,
@@ -97,7 +98,6 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     params = build_config(scenario_spec(args.env).config, overrides)
     world = make_world(params, args.batch, seed=args.seed)
     world.reset()
-    actor, value = load_agent(args.checkpoint)
     prior = module_prior(actor)
     model = make_model(world, config.model_dt, config.model, config.lane_change_braking)
     rule = make_policy(args.method, config, prior, module_value(value))
