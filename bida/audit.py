@@ -26,7 +26,6 @@ import time
 from collections.abc import Callable
 
 import torch
-from tensordict import TensorDict
 from torch import Tensor
 
 from bida.cli import Parser, count, one_line_errors
@@ -47,15 +46,14 @@ from bida.search import (
 from bida.search.config import Prediction, RootRule
 
 
-def legalised(model: TransitionModel, root: Root, state: TensorDict, action: Tensor) -> Tensor:
-    """`action` ``[B, K]`` where the search may take it at `state` ``[B, K]``, else IDLE."""
-    legal = model.legal(root.context, state).gather(-1, action[..., None])[..., 0]
-    return torch.where(legal, action, torch.full_like(action, model.idle))
+def legalised(action: Tensor, legal: Tensor, idle: int) -> Tensor:
+    """`action` ``[B, K]`` where `legal` ``[B, K, A]`` admits it, else `idle`."""
+    admitted = legal.gather(-1, action[..., None])[..., 0]
+    return torch.where(admitted, action, torch.full_like(action, idle))
 
 
-def top_legal(model: TransitionModel, root: Root, state: TensorDict, logits: Tensor) -> Tensor:
-    """The policy's top action ``[B, K]`` among those legal at `state` (`logits` ``[B, K, A]``)."""
-    legal = model.legal(root.context, state)
+def top_legal(logits: Tensor, legal: Tensor) -> Tensor:
+    """The policy's top action ``[B, K]`` among the `legal` ones (both ``[B, K, A]``)."""
     return torch.where(legal, logits, torch.finfo(logits.dtype).min).argmax(-1)
 
 
@@ -63,23 +61,25 @@ def rollout_crashes(
     model: TransitionModel,
     root: Root,
     first: Tensor,
-    then: Callable[[Root, Step, Tensor], Tensor],
+    then: Callable[[Step, Tensor, Tensor], Tensor],
     decisions: int,
 ) -> Tensor:
-    """Whether `first` ``[B, K]`` (K first actions per root), then ``then(root, step, first)`` at
-    every later state, each :func:`legalised`, collides within `decisions` decisions under
-    `model` ``[B, K]``."""
+    """Whether `first` ``[B, K]`` (K first actions per root), then ``then(step, legal, first)``
+    at every later state (`legal`: the model's legal actions there), each :func:`legalised`,
+    collides within `decisions` decisions under `model` ``[B, K]``."""
     b, k = first.shape
     state = root.state[:, None].expand(b, k).clone()
+    legal = model.legal(root.context, state)
     crashed = torch.zeros(b, k, dtype=torch.bool)
     alive = torch.ones_like(crashed)
     action = first
     for _ in range(decisions):
-        out = model.step(root.context, state, legalised(model, root, state, action))
+        out = model.step(root.context, state, legalised(action, legal, model.idle))
         crashed |= alive & out.terminal & (out.reward < 0)
         alive &= ~out.terminal
         state = out.state
-        action = then(root, out, first)
+        legal = model.legal(root.context, state)
+        action = then(out, legal, first)
     return crashed
 
 
@@ -103,16 +103,15 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     rule = make_policy(args.method, config, prior, module_value(value))
     decisions = round(args.horizon * params.policy_frequency)
     every = torch.arange(model.n_actions).expand(world.batch, -1)
-    follow_policy = lambda root, out, first: top_legal(  # noqa: E731
-        model, root, out.state, prior(out.observation)
-    )
-    hold_the_second = lambda root, out, first: every  # noqa: E731
+    follow_policy = lambda out, legal, first: top_legal(prior(out.observation), legal)  # noqa: E731
+    hold_the_second = lambda out, legal, first: every  # noqa: E731
     audited = torch.zeros(world.batch, dtype=torch.bool)
     counts = dict.fromkeys(("scenes", "overruled", "escapable", "doomed", "doomed_overruled"), 0)
     seconds = 0.0
     while counts["scenes"] < args.scenes:
         root = model.root(world)
-        top = top_legal(model, root, root.state[:, None], prior(world.observe())[:, None])[:, 0]
+        legal = model.legal(root.context, root.state[:, None])
+        top = top_legal(prior(world.observe())[:, None], legal)[:, 0]
         crashes = rollout_crashes(model, root, every, follow_policy, decisions)
         qualifies = crashes[torch.arange(world.batch), top] & ~audited
         if qualifies.any():

@@ -27,7 +27,7 @@ def test_a_rollout_into_the_oncoming_vehicle_crashes_and_braking_does_not():
     model = make_model(world, 0.125)
     root = model.root(world)
     first = torch.tensor([[FASTER, SLOWER]])
-    held = lambda root, out, first: first  # noqa: E731
+    held = lambda out, legal, first: first  # noqa: E731
     assert rollout_crashes(model, root, first, held, decisions=6).tolist() == [[True, False]]
     assert rollout_crashes(model, root, first, held, decisions=1).tolist() == [[False, False]]
 
@@ -38,7 +38,7 @@ def test_a_lane_change_the_criterion_refuses_is_rolled_out_as_idle():
     lane change out (the search's ``safe_lane_changes``), the audit holds the lane instead."""
     world = cut_in_scene(faster=8.0)
     first = torch.tensor([[LANE_RIGHT]])
-    held = lambda root, out, first: first  # noqa: E731
+    held = lambda out, legal, first: first  # noqa: E731
     crashes = {}
     for braking in (None, MODEL.lane_change_max_braking):
         model = make_model(world, 0.125, Prediction.cv, lane_change_braking=braking)

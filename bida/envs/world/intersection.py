@@ -28,7 +28,7 @@ from bida.envs.core.units import KMH
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.roads import JunctionRoad, TJunction
 from bida.envs.world.base import EgoTask, World
-from bida.envs.world.lanes import ROUTE, LaneTable
+from bida.envs.world.lanes import ROUTE, LaneTable, route_index
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
@@ -361,7 +361,7 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
     def _route_index(self) -> Tensor:
         """The ego's lane along its route ``[B]``: 0 the side road (or off the route), 1 the
         turn, 2 the exit."""
-        return (self.ego_route == self.state["lane"][:, :1]).long().argmax(-1)
+        return route_index(self.ego_route, self.state["lane"][:, 0])
 
     def _manoeuvre_key(self) -> Tensor:
         return self._route_index()
@@ -441,8 +441,7 @@ def route_task(
     (as the scenario's ``task_features``); off-road; the task complete (``exit_distance`` into
     the route's last lane)."""
     along, lateral = lanes.local_coordinates(lane, x, y)
-    on_route = route == lane[..., None]
-    k = torch.where(on_route.any(-1), on_route.long().argmax(-1), 0)
+    k = route_index(route, lane)
     before = torch.cat([torch.zeros_like(lanes.length[:1]), lanes.length[route].cumsum(0)])
     route_s, _ = lanes.local_coordinates(route[k], x, y)
     travelled = before[k] + route_s

@@ -128,6 +128,12 @@ class LaneTable:
         return (r.abs() + beyond + angle).argmin(-1)
 
 
+def route_index(route: Tensor, lane: Tensor) -> Tensor:
+    """Where lanes `lane` ``[...]`` are along `route` ``[R]`` (0 for a lane off the route: at
+    the T the side road, the turn, the exit are 0, 1, 2)."""
+    return (route == lane[..., None]).long().argmax(-1)
+
+
 def _heading(
     s: Tensor, radius: Tensor, phase: Tensor, sense: Tensor, arc: Tensor, heading0: Tensor
 ) -> Tensor:

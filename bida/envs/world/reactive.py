@@ -60,7 +60,7 @@ from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import braking_caused
 from bida.envs.scenarios.pedestrians import CROSSWALK_LANES_AHEAD
 from bida.envs.world.intersection import IntersectionWorld
-from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable
+from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable, route_index
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
@@ -356,7 +356,7 @@ class IntersectionReaction:
         moving["walk_along"] = self._walk(fixed, moving, ego, dt)
         # the ego's followers while it gives way on its side road are not its doing (the
         # worlds' eq. 8, as the invasive-action count)
-        giving_way = (self.ego_route == ego["lane"][..., None]).long().argmax(-1) == 0
+        giving_way = route_index(self.ego_route, ego["lane"]) == 0  # the side road
         to_ego = moving["yielding"] & (moving["yield_to"] == 0)
         caused = (behind_ego | to_ego) & ~(behind_ego & giving_way[..., None])
         radius = self.p.interaction_radius
@@ -501,7 +501,7 @@ class IntersectionReaction:
     def _ego_on_route(self, ego: Fields) -> tuple[Tensor, Tensor]:
         """The ego's coordinate along its route and its lane there."""
         lane = ego["lane"]
-        k = (self.ego_route == lane[..., None]).long().argmax(-1)
+        k = route_index(self.ego_route, lane)
         along, _ = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
         return self.ego_starts[k] + along, lane
 
