@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import os
 import signal
@@ -296,6 +297,118 @@ def test_the_shared_q_sac_loss_equals_torchrls_discrete_sac_loss():
     for key in sac.loss_keys:
         torch.testing.assert_close(shared_out[key], torchrl_out[key], rtol=1e-6, atol=1e-8)
     assert shared_out["loss_qvalue"] > 0 and shared_out["loss_actor"] != 0
+
+
+def test_sacs_one_adam_steps_as_three_did_and_resumes_their_checkpoints():
+    """One Adam with a group each for the actor, the critics and the temperature takes the
+    steps three Adams took, and a state saved with three (checkpoints before the change)
+    resumes into it: the next steps are the same."""
+    from bida.envs import make_env
+    from bida.rl.algorithms import make_algorithm
+    from bida.train import network_spec
+
+    cfg = compose(["algo=sac", "env=highway", "env.vehicles_count=6"], "training")
+    env = make_env(cfg, num_envs=8, seed=1)
+    spec = network_spec(env, cfg)
+    batch = env.rollout(32, break_when_any_done=False).reshape(-1)
+
+    def fresh():
+        torch.manual_seed(0)
+        return make_algorithm(cfg.algo, spec, env.action_spec_unbatched)
+
+    one, three = fresh(), fresh()
+    adams = [
+        torch.optim.Adam(group["params"], lr=cfg.algo.lr, fused=True)
+        for group in three.optimizer.param_groups
+    ]
+
+    def three_adams_step(sample):
+        out = three.loss(sample)
+        for adam in adams:
+            adam.zero_grad()
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        for adam in adams:
+            adam.step()
+        three.target_update.step()
+
+    samples = batch.split(64)
+    for sample in samples[:3]:
+        one.gradient_step(sample.clone())
+        three_adams_step(sample.clone())
+    for a, b in zip(one.loss.parameters(), three.loss.parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    saved = {
+        "loss": three.loss.state_dict(),
+        "optimizers": {
+            name: adam.state_dict()
+            for name, adam in zip(("actor", "critic", "alpha"), adams, strict=True)
+        },
+    }
+    resumed = fresh()
+    resumed.load_state_dict(copy.deepcopy(saved))  # a state of its own, as read from disk
+    for sample in samples[3:]:
+        resumed.gradient_step(sample.clone())
+        three_adams_step(sample.clone())
+    moved = [
+        (a, b, c)
+        for a, b, c in zip(
+            resumed.loss.parameters(),
+            three.loss.parameters(),
+            one.loss.parameters(),
+            strict=True,
+        )
+    ]
+    for a, b, _ in moved:
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert any(not torch.equal(a, c) for a, _, c in moved)  # the later steps moved them
+
+
+def test_sacs_soft_update_equals_torchrls_and_follows_a_loaded_state():
+    """``ForeachSoftUpdate`` moves the target critics as TorchRL's ``SoftUpdate`` does, and
+    after the loss loads a state (a resumed run) it moves the loaded tensors."""
+    from torchrl.objectives import SoftUpdate
+
+    from bida.rl.sac import SAC
+
+    cfg = compose(["algo=sac", "env=highway"], "training").algo
+    spec, actions = NetworkSpec((3, 2), 4, (16,)), OneHot(4)
+
+    def fresh():
+        torch.manual_seed(0)
+        return SAC(cfg, spec, actions)
+
+    def jolt(*sacs):
+        torch.manual_seed(1)
+        noise = [
+            0.1 * torch.randn_like(p) for p in sacs[0].loss.qvalue_network_params.values(True, True)
+        ]
+        with torch.no_grad():
+            for sac in sacs:
+                for p, n in zip(
+                    sac.loss.qvalue_network_params.values(True, True), noise, strict=True
+                ):
+                    p.add_(n)
+
+    def targets(sac):
+        return [t.clone() for t in sac.loss.target_qvalue_network_params.values(True, True)]
+
+    ours, torchrls = fresh(), fresh()
+    reference = SoftUpdate(torchrls.loss, tau=cfg.tau)
+    before = targets(ours)
+    jolt(ours, torchrls)
+    for _ in range(3):
+        ours.target_update.step()
+        reference.step()
+    for a, b, c in zip(targets(ours), targets(torchrls), before, strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+        assert not torch.equal(a, c)
+    jolt(torchrls)
+    loaded = fresh()
+    loaded.loss.load_state_dict(copy.deepcopy(torchrls.loss.state_dict()))
+    loaded.target_update.step()
+    reference.step()
+    for a, b in zip(targets(loaded), targets(torchrls), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
 def test_trpo_step_stays_in_the_trust_region_and_improves_the_surrogate():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import functools
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -32,14 +31,15 @@ class SharedQDiscreteSACLoss(DiscreteSACLoss):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         key = self.qvalue_network.in_keys[0]
         observation, next_observation = tensordict.get(key), tensordict.get(("next", key))
+        # the actor's module holds the loss's actor parameters themselves (TorchRL stores one
+        # network's parameters without a copy), so it is called as it is
         actor = self.actor_network.module[0].module
-        actor_params = _torso_params(self.actor_network_params["module", "0", "module"])
         q = self._each_critic(self.qvalue_network_params, observation)
-        log_prob = functional_call(actor, actor_params, (observation,)).log_softmax(-1)
+        log_prob = actor(observation).log_softmax(-1)
         alpha = self._alpha
         with torch.no_grad():
             next_q = self._each_critic(self.target_qvalue_network_params, next_observation)
-            next_prob = functional_call(actor, actor_params, (next_observation,)).softmax(-1)
+            next_prob = actor(next_observation).softmax(-1)
             next_log_prob = torch.log(torch.where(next_prob == 0, 1e-8, next_prob))
             next_value = next_prob * (next_q.min(0)[0] - alpha * next_log_prob)
             target = td0_return_estimate(
@@ -84,6 +84,27 @@ def _torso_params(params: TensorDictBase) -> dict[str, torch.Tensor]:
     return dict(params.flatten_keys(".").items())
 
 
+class ForeachSoftUpdate(SoftUpdate):
+    """TorchRL's ``SoftUpdate`` (the targets initialised from the sources, then moved towards
+    them by `tau` a step) with each step one ``_foreach_lerp_`` over the parameter tensors,
+    listed once, instead of a lerp over TensorDicts: the same arithmetic, without their
+    overhead. The loss's parameters are updated in place (optimisers, ``load_state_dict``),
+    so the lists stay theirs."""
+
+    def __init__(self, loss_module: DiscreteSACLoss, tau: float) -> None:
+        super().__init__(loss_module, tau=tau)
+        self._target_tensors, self._source_tensors = [], []
+        for name in self._target_names:
+            targets = getattr(loss_module, name).flatten_keys()
+            sources = getattr(loss_module, name.removeprefix("target_")).flatten_keys()
+            for key, target in targets.items():
+                self._target_tensors.append(target.data)
+                self._source_tensors.append(sources[key].data)
+
+    def step(self) -> None:
+        torch._foreach_lerp_(self._target_tensors, self._source_tensors, 1 - self.eps)
+
+
 class SAC:
     """``DiscreteSACLoss`` with twin Q-networks, soft target updates and a replay buffer.
 
@@ -102,13 +123,18 @@ class SAC:
             self.policy, make_action_value(spec), **loss_settings(cfg, spec, action_spec)
         )
         self.loss.make_value_estimator(gamma=cfg.gamma)
-        self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
-        adam = functools.partial(torch.optim.Adam, lr=cfg.lr, fused=True)  # one kernel a step
-        self.optimizers = {
-            "actor": adam(list(self.loss.actor_network_params.flatten_keys().values())),
-            "critic": adam(list(self.loss.qvalue_network_params.flatten_keys().values())),
-            "alpha": adam([self.loss.log_alpha]),
-        }
+        self.target_update = ForeachSoftUpdate(self.loss, tau=cfg.tau)
+        # one Adam, a parameter group each for the actor, the critics and the temperature (the
+        # same updates as three Adams, one step call); fused: one kernel per group
+        self.optimizer = torch.optim.Adam(
+            [
+                {"params": list(self.loss.actor_network_params.flatten_keys().values())},
+                {"params": list(self.loss.qvalue_network_params.flatten_keys().values())},
+                {"params": [self.loss.log_alpha]},
+            ],
+            lr=cfg.lr,
+            fused=True,
+        )
         self.buffer = TensorDictReplayBuffer(
             storage=LazyTensorStorage(cfg.buffer_size), batch_size=cfg.batch_size
         )
@@ -140,11 +166,9 @@ class SAC:
         """One step of the actor, the critics and the temperature on `sample`, then the soft
         update of the target critics; the losses."""
         out = self.loss(sample)
-        for optimizer in self.optimizers.values():
-            optimizer.zero_grad()
+        self.optimizer.zero_grad()
         (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
-        for optimizer in self.optimizers.values():
-            optimizer.step()
+        self.optimizer.step()
         self.target_update.step()
         return out
 
@@ -153,14 +177,15 @@ class SAC:
         run samples the transitions the uninterrupted one would."""
         return {
             "loss": self.loss.state_dict(),
-            "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()},
+            "optimizer": self.optimizer.state_dict(),
             "buffer": _filled_part(self.buffer.state_dict()),
         }
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state["optimizers"][k])
+        if "optimizers" in state:  # checkpoints of three Adams, one per group
+            state = {**state, "optimizer": _one_optimizer(state["optimizers"])}
+        self.optimizer.load_state_dict(state["optimizer"])
         if "buffer" in state:  # checkpoints before the buffer was saved resume with it empty
             self.buffer.load_state_dict(_full_size(state["buffer"], self.cfg.buffer_size))
 
@@ -189,6 +214,19 @@ def loss_settings(cfg: SACConfig, spec: NetworkSpec, action_spec: TensorSpec) ->
         "alpha_init": cfg.alpha_init,
         "delay_qvalue": True,
     }
+
+
+def _one_optimizer(states: dict[str, dict]) -> dict:
+    """The ``state_dict`` of one optimiser with a parameter group per optimiser of `states`
+    (actor, critic, alpha: the order of :class:`SAC`'s groups), parameters renumbered."""
+    merged: dict = {"state": {}, "param_groups": []}
+    offset = 0
+    for name in ("actor", "critic", "alpha"):
+        (group,) = states[name]["param_groups"]
+        merged["param_groups"].append({**group, "params": [offset + i for i in group["params"]]})
+        merged["state"].update({offset + i: v for i, v in states[name]["state"].items()})
+        offset += len(group["params"])
+    return merged
 
 
 def _filled_part(buffer_state: dict) -> dict:
