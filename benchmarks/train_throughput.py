@@ -58,9 +58,9 @@ def reference_sac_step(algo, cfg, spec, action_spec):
 
 def compare_sac_updates(algo, cfg, spec, action_spec, batch, repeats: int) -> None:
     """Gradient steps/s of SAC's update of a collected `batch` (``SharedQDiscreteSACLoss``,
-    fused Adam, the round's batches in one draw) against the update it made before (a draw
-    and a ``reference_sac_step`` per gradient step: the same losses and gradients), on the same
-    replay buffer, the two alternating so that load hits both."""
+    one fused Adam, ``ForeachSoftUpdate``, the round's batches in one draw) against the update
+    it made before (a draw and a ``reference_sac_step`` per gradient step: the same losses and
+    gradients), on the same replay buffer, the two alternating so that load hits both."""
     reference = reference_sac_step(algo, cfg, spec, action_spec)
     steps = max(1, round(cfg.updates_per_frame * batch.numel()))
 

@@ -33,10 +33,10 @@ def curves(args: argparse.Namespace) -> None:
     root = Path(args.run_dir)
     png = Path(args.out) if args.out else root / "curves.png"
     png.parent.mkdir(parents=True, exist_ok=True)
-    rows = plot_curves(root, png, png.with_suffix(".csv"), bins=args.bins)
-    groups = sorted({(r["scenario"], r["algo"], r["seeds"]) for r in rows})
-    for scenario, algo, seeds in groups:
-        print(f"{scenario} {algo}: {seeds} seeds")
+    rows = plot_curves(root, png, png.with_suffix(".csv"), args.bins, args.by_folder)
+    groups = sorted({(r["scenario"], r["algo"], r["group"], r["seeds"]) for r in rows})
+    for scenario, algo, group, seeds in groups:
+        print(f"{scenario} {algo} {group}".strip() + f": {seeds} seeds")
     print(f"wrote {png} and {png.with_suffix('.csv')}")
     if args.final_scenes:
         finals = final_returns(root, args.final_scenes, args.final_seed)
@@ -60,6 +60,11 @@ def main() -> None:
     c.add_argument("run_dir")
     c.add_argument("--out", help="PNG path (default: <run_dir>/curves.png); the CSV goes beside it")
     c.add_argument("--bins", type=count(1), default=50)
+    c.add_argument(
+        "--by-folder",
+        action="store_true",
+        help="a curve per algorithm and top folder under run_dir (sweeps side by side)",
+    )
     c.add_argument(
         "--final-scenes",
         type=count(0),

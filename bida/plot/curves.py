@@ -22,9 +22,11 @@ from omegaconf import OmegaConf  # noqa: E402
 from bida.errors import InputError  # noqa: E402
 
 
-def read_runs(root: Path) -> dict[tuple[str, str], list[np.ndarray]]:
-    """(scenario, algorithm) -> one ``[n, 2]`` array (step, episode_reward) per seed."""
-    runs: dict[tuple[str, str], list[np.ndarray]] = defaultdict(list)
+def read_runs(root: Path, by_folder: bool = False) -> dict[tuple[str, str, str], list[np.ndarray]]:
+    """(scenario, algorithm, group) -> one ``[n, 2]`` array (step, episode_reward) per seed; the
+    group is the run's top folder under `root` where `by_folder` (two sweeps side by side),
+    else empty."""
+    runs: dict[tuple[str, str, str], list[np.ndarray]] = defaultdict(list)
     for metrics in sorted(root.rglob("metrics.csv")):
         config = metrics.parent / ".hydra" / "config.yaml"
         if not config.exists():
@@ -37,7 +39,8 @@ def read_runs(root: Path) -> dict[tuple[str, str], list[np.ndarray]]:
                 if r.get("episode_reward")
             ]
         if rows:
-            runs[(cfg.env.name, cfg.algo.name)].append(np.array(rows))
+            group = metrics.relative_to(root).parts[0] if by_folder else ""
+            runs[(cfg.env.name, cfg.algo.name, group)].append(np.array(rows))
     return runs
 
 
@@ -73,10 +76,11 @@ def bootstrap_band(
     return np.percentile(means, tail, axis=0), np.percentile(means, 100 - tail, axis=0)
 
 
-def reward_curves(root: Path, bins: int = 50) -> list[dict]:
-    """Rows (scenario, algo, step, mean, low, high, seeds) of every curve below `root`."""
+def reward_curves(root: Path, bins: int = 50, by_folder: bool = False) -> list[dict]:
+    """Rows (scenario, algo, group, step, mean, low, high, seeds) of every curve below `root`
+    (see :func:`read_runs` for the group)."""
     rows = []
-    for (scenario, algo), runs in sorted(read_runs(root).items()):
+    for (scenario, algo, group), runs in sorted(read_runs(root, by_folder).items()):
         top = max(run[:, 0].max() for run in runs)
         edges = np.linspace(0.0, top, bins + 1)
         values = np.stack([binned(run, edges) for run in runs])
@@ -87,6 +91,7 @@ def reward_curves(root: Path, bins: int = 50) -> list[dict]:
                 {
                     "scenario": scenario,
                     "algo": algo,
+                    "group": group,
                     "step": float(step),
                     "mean": float(mean),
                     "low": float(lo),
@@ -97,9 +102,12 @@ def reward_curves(root: Path, bins: int = 50) -> list[dict]:
     return rows
 
 
-def plot_curves(root: Path, out_png: Path, out_csv: Path, bins: int = 50) -> list[dict]:
-    """Draw Fig. 3 (one panel per scenario) and write the CSV it is drawn from."""
-    rows = reward_curves(root, bins)
+def plot_curves(
+    root: Path, out_png: Path, out_csv: Path, bins: int = 50, by_folder: bool = False
+) -> list[dict]:
+    """Draw Fig. 3 (one panel per scenario; a curve per algorithm, and per top folder under
+    `root` where `by_folder`) and write the CSV it is drawn from."""
+    rows = reward_curves(root, bins, by_folder)
     if not rows:
         raise InputError(f"no training runs (metrics.csv + .hydra/config.yaml) under {root}")
     with out_csv.open("w", newline="") as f:
@@ -109,13 +117,16 @@ def plot_curves(root: Path, out_png: Path, out_csv: Path, bins: int = 50) -> lis
     scenarios = sorted({r["scenario"] for r in rows})
     fig, axes = plt.subplots(1, len(scenarios), figsize=(6 * len(scenarios), 4), squeeze=False)
     for ax, scenario in zip(axes[0], scenarios, strict=True):
-        for algo in sorted({r["algo"] for r in rows if r["scenario"] == scenario}):
-            curve = [r for r in rows if r["scenario"] == scenario and r["algo"] == algo]
+        for algo, group in sorted(
+            {(r["algo"], r["group"]) for r in rows if r["scenario"] == scenario}
+        ):
+            curve = [
+                r for r in rows if (r["scenario"], r["algo"], r["group"]) == (scenario, algo, group)
+            ]
             steps = [r["step"] for r in curve]
+            name = f"{algo.upper()} {group}".strip()
             (line,) = ax.plot(
-                steps,
-                [r["mean"] for r in curve],
-                label=f"{algo.upper()} ({curve[0]['seeds']} seeds)",
+                steps, [r["mean"] for r in curve], label=f"{name} ({curve[0]['seeds']} seeds)"
             )
             ax.fill_between(
                 steps,

@@ -39,6 +39,21 @@ def test_seed_sweep_and_reward_curves(tmp_path):
     assert {r["algo"] for r in rows} == {"ppo"} and {r["seeds"] for r in rows} == {"2"}
     assert all(float(r["low"]) <= float(r["mean"]) <= float(r["high"]) for r in rows)
     assert rows == [{k: str(v) for k, v in r.items()} for r in reward_curves(tmp_path)]
+    # the sweep's two job folders side by side: a curve each, one seed each, and their mean
+    # is the sweep's curve
+    plot = run_cli(
+        "bida.plot", "curves", str(tmp_path), "--by-folder", "--final-scenes", "0", timeout=120
+    )
+    assert plot.returncode == 0, plot.stderr
+    folders = sorted(p.name for p in jobs)
+    assert [f"intersection ppo {f}: 1 seeds" in plot.stdout for f in folders] == [True, True]
+    with (tmp_path / "curves.csv").open() as f:
+        apart = list(csv.DictReader(f))
+    assert sorted({r["group"] for r in apart}) == folders and {r["seeds"] for r in apart} == {"1"}
+    each = [[float(r["mean"]) for r in apart if r["group"] == f] for f in folders]
+    together = [float(r["mean"]) for r in rows]
+    assert each[0] != each[1]
+    assert [(a + b) / 2 for a, b in zip(*each, strict=True)] == pytest.approx(together)
 
 
 def test_submitit_local_launcher(tmp_path):

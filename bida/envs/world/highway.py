@@ -43,9 +43,6 @@ class HighwayWorld(World):
     p: HighwayConfig
 
     def _setup(self) -> None:
-        self._inf = torch.full(
-            (self.batch, self.n, self.n), float("inf"), dtype=self.dtype, device=self.device
-        )
         self._cache: dict[str, Tensor] | None = None
 
     # --- state -----------------------------------------------------------------------------
@@ -104,31 +101,44 @@ class HighwayWorld(World):
 
     # --- neighbours, IDM, MOBIL ------------------------------------------------------------
     def _geometry(self) -> dict[str, Tensor]:
-        """Pairwise quantities of the current positions, computed once per simulation step:
-        ``ahead`` / ``behind`` (x_j - x_i where j is ahead of / behind i, else inf) and
-        ``on_lane`` [B, lanes, N] (who is on each lane, with highway-env's margin)."""
+        """Where each vehicle stands along the road, computed once per simulation step: the
+        vehicles sorted by x (``order`` [B, N], ``rank`` its inverse), and per lane, from each
+        sorted position, the sorted position of the next vehicle on that lane at or after it
+        (``next_on`` [B, lanes, N + 1], N: none) and of the last one before it (``last_before``
+        [B, lanes, N], -1: none); on a lane means highway-env's margin."""
         if self._cache is None:
-            s, w = self.state, self.p.lane_width
-            dx = s["x"][:, None, :] - s["x"][:, :, None]  # [B, i, j] = x_j - x_i
-            dx = dx.masked_fill(self._eye, float("inf"))
+            s, w, n = self.state, self.p.lane_width, self.n
+            order = s["x"].argsort(dim=-1, stable=True)
+            positions = torch.arange(n, device=self.device).expand_as(order)
+            rank = torch.empty_like(order).scatter_(1, order, positions)
             lanes = torch.arange(self.p.lanes, device=self.device, dtype=self.dtype) * w
-            on_lane = (s["y"][:, None, :] - lanes[None, :, None]).abs() <= w / 2 + NEIGHBOUR_MARGIN
+            y = s["y"].gather(1, order)
+            on_lane = (y[:, None, :] - lanes[None, :, None]).abs() <= w / 2 + NEIGHBOUR_MARGIN
+            at = positions[:, None, :].expand_as(on_lane)
+            ahead = torch.where(on_lane, at, n).flip(-1).cummin(-1).values.flip(-1)
+            before = torch.where(on_lane, at, -1).cummax(-1).values
             self._cache = {
-                "ahead": torch.where(dx >= 0, dx, self._inf),
-                "behind": torch.where(dx < 0, -dx, self._inf),
-                "on_lane": on_lane,
+                "order": order,
+                "rank": rank,
+                "next_on": torch.nn.functional.pad(ahead, (0, 1), value=n),
+                "last_before": torch.nn.functional.pad(before[..., :-1], (1, 0), value=-1),
             }
             self._cache["current"] = self._neighbours(s["lane"])
         return self._cache
 
     def _neighbours(self, lane: Tensor) -> tuple[Tensor, Tensor]:
         """Front and rear vehicle of each vehicle on `lane` [B, N] (index, -1 when none), as
-        highway-env's ``Road.neighbour_vehicles`` on a straight lane."""
+        highway-env's ``Road.neighbour_vehicles`` on a straight lane: the nearest ahead (x at
+        least its own) and behind (x below its own) among those on `lane`. Of vehicles at the
+        very same x, the later in index order counts as ahead."""
         g = self._cache if self._cache is not None else self._geometry()
-        on = g["on_lane"].gather(1, lane[..., None].expand(-1, -1, self.n))  # [B, i, j]
-        ahead, front = torch.where(on, g["ahead"], self._inf).min(-1)
-        behind, rear = torch.where(on, g["behind"], self._inf).min(-1)
-        return torch.where(ahead.isfinite(), front, -1), torch.where(behind.isfinite(), rear, -1)
+        n = self.n
+        rank = g["rank"]
+        after = g["next_on"].flatten(1).gather(1, lane * (n + 1) + rank + 1)
+        before = g["last_before"].flatten(1).gather(1, lane * n + rank)
+        front = torch.where(after < n, g["order"].gather(1, after.clamp(max=n - 1)), -1)
+        rear = torch.where(before >= 0, g["order"].gather(1, before.clamp(min=0)), -1)
+        return front, rear
 
     def _current_neighbours(self) -> tuple[Tensor, Tensor]:
         """Neighbours on the current lanes, cached until the vehicles move."""

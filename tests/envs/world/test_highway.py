@@ -147,3 +147,31 @@ def test_ego_safe_lane_changes_keep_the_lane_where_the_new_follower_would_brake_
             else:
                 assert changed
     assert not verdicts[15.0] and verdicts[150.0] and len(set(verdicts.values())) == 2
+
+
+def test_neighbours_on_every_lane_are_highway_envs():
+    """Front and rear of every vehicle on every lane, against highway-env's own
+    ``Road.neighbour_vehicles``, over scenes with vehicles between lanes (lane changes under
+    way: on two lanes by the margin) and at both ends of the traffic."""
+    checked = between = 0
+    for seed in range(3):
+        env, world = twin("highway", seed)
+        u = env.unwrapped
+        for action in [3, 1, 4, 1, 1, 0, 1, 1]:
+            _, _, terminated, truncated, _ = env.step(action)
+            world.step(torch.tensor([action]))
+            if terminated or truncated:  # highway-env's scene stops here
+                break
+            vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+            index = {id(v): i for i, v in enumerate(vehicles)}
+            lane_of = world.state["lane"][0]
+            for lane in range(world.p.lanes):
+                front, rear = world._neighbours(torch.full_like(lane_of, lane)[None])
+                for i, v in enumerate(vehicles):
+                    ref = u.road.neighbour_vehicles(v, ("0", "1", lane))
+                    expected = [-1 if r is None else index[id(r)] for r in ref]
+                    assert [int(front[0, i]), int(rear[0, i])] == expected, (seed, lane, i)
+                    checked += 1
+            off_centre = (world.state["y"][0] / world.p.lane_width - lane_of).abs()
+            between += int((off_centre > 0.2).sum())
+    assert checked > 2000 and between > 0
