@@ -153,6 +153,23 @@ class World:
     def _speed_index(self, speed: Tensor) -> Tensor:
         return speed_index(self.target_speeds, speed)
 
+    def _where(self, condition: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The (scene, vehicle) entries where `condition` [B, N] holds, as flat indices `b`,
+        `i` and a mask of those that hold: on the CPU only those (all true), on an accelerator
+        every entry (asking which would synchronise the device)."""
+        if self.device.type == "cpu":
+            b, i = condition.nonzero(as_tuple=True)
+            return b, i, torch.ones_like(b, dtype=torch.bool)
+        b, i = (
+            index.flatten()
+            for index in torch.meshgrid(
+                torch.arange(self.batch, device=self.device),
+                torch.arange(self.n, device=self.device),
+                indexing="ij",
+            )
+        )
+        return b, i, condition.flatten()
+
     def _work(self, condition: Tensor) -> bool:
         """Whether optional work is needed: on the CPU skip it when `condition` is all false; on
         an accelerator always do it (asking would synchronise the device)."""

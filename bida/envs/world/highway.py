@@ -44,6 +44,8 @@ class HighwayWorld(World):
 
     def _setup(self) -> None:
         self._cache: dict[str, Tensor] | None = None
+        self._rows = torch.arange(self.batch, device=self.device)[:, None]  # [B, 1]
+        self._columns = torch.arange(self.n, device=self.device)  # [N]
 
     # --- state -----------------------------------------------------------------------------
     def empty_state(self, batch: int | None = None) -> TensorDict:
@@ -126,35 +128,43 @@ class HighwayWorld(World):
             self._cache["current"] = self._neighbours(s["lane"])
         return self._cache
 
-    def _neighbours(self, lane: Tensor) -> tuple[Tensor, Tensor]:
+    def _neighbours(
+        self, lane: Tensor, b: Tensor | None = None, i: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
         """Front and rear vehicle of each vehicle on `lane` [B, N] (index, -1 when none), as
         highway-env's ``Road.neighbour_vehicles`` on a straight lane: the nearest ahead (x at
         least its own) and behind (x below its own) among those on `lane`. Of vehicles at the
-        very same x, the later in index order counts as ahead."""
+        very same x, the later in index order counts as ahead. With `b`, `i` (flat scene and
+        vehicle indices) those vehicles' only, `lane` theirs."""
         g = self._cache if self._cache is not None else self._geometry()
-        n = self.n
-        rank = g["rank"]
-        after = g["next_on"].flatten(1).gather(1, lane * (n + 1) + rank + 1)
-        before = g["last_before"].flatten(1).gather(1, lane * n + rank)
-        front = torch.where(after < n, g["order"].gather(1, after.clamp(max=n - 1)), -1)
-        rear = torch.where(before >= 0, g["order"].gather(1, before.clamp(min=0)), -1)
+        n, lanes = self.n, self.p.lanes
+        if b is None:
+            b, i = self._rows, self._columns
+        rank = g["rank"].take(b * n + i)
+        after = g["next_on"].take((b * lanes + lane) * (n + 1) + rank + 1)
+        before = g["last_before"].take((b * lanes + lane) * n + rank)
+        front = torch.where(after < n, g["order"].take(b * n + after.clamp(max=n - 1)), -1)
+        rear = torch.where(before >= 0, g["order"].take(b * n + before.clamp(min=0)), -1)
         return front, rear
 
     def _current_neighbours(self) -> tuple[Tensor, Tensor]:
         """Neighbours on the current lanes, cached until the vehicles move."""
         return self._geometry()["current"]
 
-    def _vehicles(self, index: Tensor | None = None) -> dict[str, Tensor]:
+    def _vehicles(self, index: Tensor | None = None, b: Tensor | None = None) -> dict[str, Tensor]:
         """The IDM inputs of the vehicles `index` [B, N] points at (None: each vehicle itself;
-        -1: nobody), gathered once so that several IDM evaluations share them."""
+        -1: nobody), gathered once so that several IDM evaluations share them. With `b` (flat
+        scene indices) `index` is flat too: the vehicles of those scenes."""
         s = self.state
         keys = ("x", "speed", "heading", "target_speed")
         if index is None:
             fields = {key: s[key] for key in keys}
             fields["exists"] = torch.ones_like(s["crashed"])
-        else:
-            fields = {key: gather(s[key], index) for key in keys}
-            fields["exists"] = index >= 0
+            return fields
+        exists = index >= 0
+        at = (self._rows if b is None else b) * self.n + index.clamp(min=0)
+        fields = {key: s[key].take(at) * exists for key in keys}
+        fields["exists"] = exists
         return fields
 
     def _accel(self, delta: Tensor, ego: dict[str, Tensor], front: dict[str, Tensor]) -> Tensor:
@@ -171,13 +181,16 @@ class HighwayWorld(World):
         )
         return torch.where(ego["exists"], a, torch.zeros_like(a))
 
-    def _mobil(self, me: dict, lane: Tensor, front_old: dict, rear_old: dict) -> Tensor:
-        """MOBIL's verdict for each vehicle moving to `lane` (highway-env's ``IDMVehicle.mobil``,
-        no route: the acceleration-gain branch); every IDM call uses the deciding vehicle's
-        parameters, as highway-env's do."""
-        front_index, rear_index = self._neighbours(lane)
-        front_new, rear_new = self._vehicles(front_index), self._vehicles(rear_index)
-        delta = self.state["delta"]
+    def _mobil(self, b: Tensor, i: Tensor, lane: Tensor, front: Tensor, rear: Tensor) -> Tensor:
+        """MOBIL's verdict for vehicles `i` of scenes `b` (flat) moving to `lane`, their front
+        and rear now `front`, `rear` (highway-env's ``IDMVehicle.mobil``, no route: the
+        acceleration-gain branch); every IDM call uses the deciding vehicle's parameters, as
+        highway-env's do."""
+        front_index, rear_index = self._neighbours(lane, b, i)
+        me = self._vehicles(i, b)
+        front_old, rear_old = self._vehicles(front, b), self._vehicles(rear, b)
+        front_new, rear_new = self._vehicles(front_index, b), self._vehicles(rear_index, b)
+        delta = self.state["delta"][b, i]
         limit = -MODEL.lane_change_max_braking
         new_following_pred = self._accel(delta, rear_new, me)
         new_following = self._accel(delta, rear_new, front_new)
@@ -198,39 +211,37 @@ class HighwayWorld(World):
         """Lane decisions, steering and accelerations of every vehicle (highway-env's act)."""
         s, p, w = self.state, self.p, self.p.lane_width
         front_index, rear_index = self._current_neighbours()
-        me, front, rear = (
-            self._vehicles(),
-            self._vehicles(front_index),
-            self._vehicles(rear_index),
-        )
+        me, front = self._vehicles(), self._vehicles(front_index)
         sv = self._sv
         active = sv & ~s["crashed"]
         changing = s["lane"] != s["target_lane"]
         if self._work(active & changing):
             # an ongoing change is aborted if someone else heads for the same lane just ahead
-            same_target = (s["target_lane"][:, None, :] == s["target_lane"][:, :, None]) & (
-                s["lane"][:, None, :] != s["target_lane"][:, :, None]
-            )
-            d = s["x"][:, None, :] - s["x"][:, :, None]
+            b, i, selected = self._where(active & changing)
+            target = s["target_lane"][b, i][:, None]
+            same_target = (s["target_lane"][b] == target) & (s["lane"][b] != target)
+            d = s["x"][b] - s["x"][b, i][:, None]
             d_star = desired_gap(
-                s["speed"][:, :, None],
-                s["speed"][:, None, :],
-                s["heading"][:, None, :] - s["heading"][:, :, None],
+                s["speed"][b, i][:, None],
+                s["speed"][b],
+                s["heading"][b] - s["heading"][b, i][:, None],
             )
-            conflict = same_target & ~self._eye & (d > 0) & (d < d_star)
-            abort = active & changing & conflict.any(-1)
-            s["target_lane"] = torch.where(abort, s["lane"], s["target_lane"])
+            others = self._columns != i[:, None]
+            conflict = same_target & others & (d > 0) & (d < d_star)
+            abort = selected & conflict.any(-1)
+            s["target_lane"][b, i] = torch.where(abort, s["lane"][b, i], target[:, 0])
         # MOBIL, every LANE_CHANGE_DELAY seconds, left then right (right wins)
         decide = active & ~changing & (s["timer"] > MODEL.lane_change_delay)
         s["timer"] = torch.where(decide, torch.zeros_like(s["timer"]), s["timer"])
         candidate = decide & s["lane_changes"] & (s["speed"].abs() >= 1)
         if self._work(candidate):
+            b, i, selected = self._where(candidate)
             for step in (-1, 1):
-                lane = s["lane"] + step
-                valid = candidate & (lane >= 0) & (lane < p.lanes)
+                lane = s["lane"][b, i] + step
+                valid = selected & (lane >= 0) & (lane < p.lanes)
                 lane = lane.clamp(0, p.lanes - 1)
-                ok = valid & self._mobil(me, lane, front, rear)
-                s["target_lane"] = torch.where(ok, lane, s["target_lane"])
+                ok = valid & self._mobil(b, i, lane, front_index[b, i], rear_index[b, i])
+                s["target_lane"][b, i] = torch.where(ok, lane, s["target_lane"][b, i])
         steering = lane_keeping_steering(
             s["y"] - s["target_lane"] * w, wrap_to_pi(s["heading"]), s["speed"]
         )
