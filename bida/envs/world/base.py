@@ -65,6 +65,8 @@ class World:
         pairs = self._upper.nonzero(as_tuple=True)
         scenes = torch.arange(batch, device=self.device)[:, None].expand(-1, pairs[0].numel())
         self._all_pairs = (scenes, pairs[0].expand_as(scenes), pairs[1].expand_as(scenes))
+        entries = torch.arange(batch * self.n, device=self.device)
+        self._entries = (entries // self.n, entries % self.n)
         self._setup()
         self.state = self.empty_state()
         self.reset(seeds=scene_seeds)
@@ -156,18 +158,15 @@ class World:
     def _where(self, condition: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """The (scene, vehicle) entries where `condition` [B, N] holds, as flat indices `b`,
         `i` and a mask of those that hold: on the CPU only those (all true), on an accelerator
-        every entry (asking which would synchronise the device)."""
+        :meth:`_every_entry` (asking which would synchronise the device)."""
         if self.device.type == "cpu":
             b, i = condition.nonzero(as_tuple=True)
             return b, i, torch.ones_like(b, dtype=torch.bool)
-        b, i = (
-            index.flatten()
-            for index in torch.meshgrid(
-                torch.arange(self.batch, device=self.device),
-                torch.arange(self.n, device=self.device),
-                indexing="ij",
-            )
-        )
+        return self._every_entry(condition)
+
+    def _every_entry(self, condition: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Every (scene, vehicle) entry as flat indices, `condition` [B, N] their mask."""
+        b, i = self._entries
         return b, i, condition.flatten()
 
     def _work(self, condition: Tensor) -> bool:

@@ -175,3 +175,23 @@ def test_neighbours_on_every_lane_are_highway_envs():
             off_centre = (world.state["y"][0] / world.p.lane_width - lane_of).abs()
             between += int((off_centre > 0.2).sum())
     assert checked > 2000 and between > 0
+
+
+def test_the_accelerator_path_of_the_lane_decisions_drives_as_the_cpu_path():
+    """MOBIL and the lane-change abort test run on the deciding vehicles only on the CPU and
+    on every entry, masked, on an accelerator: forced onto the latter here, the same
+    trajectories bit for bit over 5 s of random ego actions, lane changes among them."""
+    config = HighwayConfig(vehicles_count=20)
+    worlds = [HighwayWorld(config, batch=32, seed=4) for _ in range(2)]
+    worlds[1]._where = worlds[1]._every_entry
+    generator = torch.Generator().manual_seed(0)
+    changes = 0
+    for _ in range(10):
+        action = torch.randint(0, 5, (32,), generator=generator)
+        before = worlds[0].state["target_lane"][:, 1:].clone()
+        for world in worlds:
+            world.step(action)
+        changes += int((worlds[0].state["target_lane"][:, 1:] != before).sum())
+        for key in ("x", "y", "speed", "heading", "target_lane"):
+            assert torch.equal(worlds[0].state[key], worlds[1].state[key]), key
+    assert changes > 10
