@@ -181,14 +181,13 @@ class HighwayWorld(World):
         )
         return torch.where(ego["exists"], a, torch.zeros_like(a))
 
-    def _mobil(self, b: Tensor, i: Tensor, lane: Tensor, front: Tensor, rear: Tensor) -> Tensor:
-        """MOBIL's verdict for vehicles `i` of scenes `b` (flat) moving to `lane`, their front
-        and rear now `front`, `rear` (highway-env's ``IDMVehicle.mobil``, no route: the
-        acceleration-gain branch); every IDM call uses the deciding vehicle's parameters, as
-        highway-env's do."""
+    def _mobil(self, b: Tensor, i: Tensor, lane: Tensor, now: tuple[dict, dict, dict]) -> Tensor:
+        """MOBIL's verdict for vehicles `i` of scenes `b` (flat) moving to `lane`; `now`: their
+        IDM inputs, their front's and their rear's (:meth:`_vehicles`), which every lane asked
+        about shares (highway-env's ``IDMVehicle.mobil``, no route: the acceleration-gain
+        branch); every IDM call uses the deciding vehicle's parameters, as highway-env's do."""
+        me, front_old, rear_old = now
         front_index, rear_index = self._neighbours(lane, b, i)
-        me = self._vehicles(i, b)
-        front_old, rear_old = self._vehicles(front, b), self._vehicles(rear, b)
         front_new, rear_new = self._vehicles(front_index, b), self._vehicles(rear_index, b)
         delta = self.state["delta"][b, i]
         limit = -MODEL.lane_change_max_braking
@@ -236,11 +235,16 @@ class HighwayWorld(World):
         candidate = decide & s["lane_changes"] & (s["speed"].abs() >= 1)
         if self._work(candidate):
             b, i, selected = self._where(candidate)
+            now = (
+                self._vehicles(i, b),
+                self._vehicles(front_index[b, i], b),
+                self._vehicles(rear_index[b, i], b),
+            )
             for step in (-1, 1):
                 lane = s["lane"][b, i] + step
                 valid = selected & (lane >= 0) & (lane < p.lanes)
                 lane = lane.clamp(0, p.lanes - 1)
-                ok = valid & self._mobil(b, i, lane, front_index[b, i], rear_index[b, i])
+                ok = valid & self._mobil(b, i, lane, now)
                 s["target_lane"][b, i] = torch.where(ok, lane, s["target_lane"][b, i])
         steering = lane_keeping_steering(
             s["y"] - s["target_lane"] * w, wrap_to_pi(s["heading"]), s["speed"]
@@ -287,13 +291,12 @@ class HighwayWorld(World):
     def _ego_change_is_safe(self, lane: Tensor) -> Tensor:
         """[B] MOBIL's safety criterion for the ego heading for `lane` [B]: its new follower
         there, with its own IDM, brakes no harder than b_safe behind it (``_mobil``'s test)."""
-        lanes = self.state["lane"].clone()
-        lanes[:, 0] = lane
-        rear_index = self._neighbours(lanes)[1][:, :1]
-        rear, me = self._vehicles(rear_index), self._vehicles()
-        me = {key: value[:, :1] for key, value in me.items()}
-        accel = self._accel(gather(self.state["delta"], rear_index), rear, me)[:, 0]
-        return accel >= -MODEL.lane_change_max_braking
+        scenes = self._rows[:, 0]
+        ego = torch.zeros_like(scenes)
+        rear_index = self._neighbours(lane, scenes, ego)[1]
+        rear, me = self._vehicles(rear_index, scenes), self._vehicles(ego, scenes)
+        delta = gather(self.state["delta"], rear_index[:, None])[:, 0]
+        return self._accel(delta, rear, me) >= -MODEL.lane_change_max_braking
 
     def _simulation_step(self, dt: float) -> None:
         steering, accel = self._act()
