@@ -138,6 +138,7 @@ class LowerLevel:
             lane_offset=self._lane_offset(ego, path),
             prediction=prediction,
             continuing=self._continuing(env.sim_time),
+            commit=1.0 / env.params.policy_frequency,
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
         self.trace.plan_tiers[result.tier] += 1

@@ -32,6 +32,18 @@ class LatticeConfig:
     """sampled end offsets around the target lane's centre [m]"""
     speed_offsets: list[float] = field(default_factory=lambda: [-2.0, 0.0, 2.0])
     """sampled end speeds around the target speed [m/s]"""
+    follow_leader: bool = True
+    """sample end speeds around the nearest leader's on the path too, where it is slower than
+    the target (Werling's following): a lane change or lane keeping behind a slower vehicle
+    adapts to it instead of falling back to braking in the ego's lane"""
+    fail_safe: bool = True
+    """a candidate that meets someone only after the next replan is kept when braking from then
+    on at comfort_decel meets no one (Pek & Althoff's fail-safe trajectories): the ego holds the
+    decided speed behind a slower vehicle while it can still brake for it, as the decision
+    level's does, instead of slowing for what the next decision may avoid"""
+    follower_heading: float = 0.785
+    """a road user behind the ego, overlapping it sideways and heading within this of it [rad]
+    follows it: keeping its distance from a fail-safe braking ego is its part (as in RSS)"""
     max_speed: float = 36.0
     """reject faster plans [m/s]"""
     speed_reach: float = 0.6
@@ -121,6 +133,7 @@ class LatticeConfig:
         )
         require(self.lane_tolerance >= 0, "lane_tolerance", "must be >= 0")
         require(self.circles >= 1, "circles", "must be >= 1")
+        require(0 < self.follower_heading < 1.571, "follower_heading", "must lie in (0, pi / 2)")
         require(self.replan_tolerance >= 0, "replan_tolerance", "must be >= 0")
         require(self.proximity_scale > 0, "proximity_scale", "must be > 0")
         weights = ("lateral_jerk", "longitudinal_jerk", "time", "lateral_offset", "speed")

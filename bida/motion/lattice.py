@@ -1,7 +1,8 @@
 """Frenet lattice planner (Werling et al. 2010): the lower level's trajectory for a meta-action.
 
 From the ego's Frenet state on a :class:`~bida.motion.frenet.ReferencePath` it samples end states
-(lateral offset around the target, end time, end speed around the target speed), joins them with
+(lateral offset around the target, end time, end speed around the target speed and, behind a
+slower leader on the path, around the leader's: following), joins them with
 quintic lateral ``d(t)`` and quartic longitudinal ``s(t)`` polynomials (velocity keeping), holds
 each end state to a common horizon, and maps every candidate to Cartesian coordinates at once
 (arrays ``[candidates, times]``). Given a stop line, quintic ``s(t)`` stops short of it are
@@ -9,7 +10,11 @@ sampled too (position keeping), and candidates crossing it are rejected. Candida
 speed, acceleration, curvature or lateral acceleration limits, or within ``safety_margin`` of
 another road user's predicted pose at the same time (:mod:`bida.motion.prediction`: constant
 velocity, or reacting to each candidate), are rejected; the cheapest of the rest (jerk, end
-time, deviation from the target, proximity) is the plan.
+time, deviation from the target, proximity) is the plan. Given the time of the next replan (the
+decision period), a candidate that meets someone only after it is kept when it has a fail-safe
+(Pek and Althoff 2018): braking at ``comfort_decel`` from then on meets no one but its followers.
+The decision level's meta-action holds its speed until the next decision; the plan does too, as
+long as it can still brake for what is ahead.
 
 When none is left, the fallback: lane-keeping candidates (the target lane's or the ego's own)
 that hold the speed or brake to a stop (``fallback_decels``), checked against every road user,
@@ -21,7 +26,7 @@ someone is nothing feasible.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -231,6 +236,10 @@ class _Candidates:
     def __len__(self) -> int:
         return len(self.d1)
 
+    def take(self, index: np.ndarray) -> _Candidates:
+        """The candidates at `index`."""
+        return _Candidates(*(getattr(self, f.name)[index] for f in fields(self)))
+
 
 class _Scene(NamedTuple):
     """What one planning call checks its candidates against and ranks them by."""
@@ -243,6 +252,7 @@ class _Scene(NamedTuple):
     prediction: Prediction
     ego_size: tuple[float, float]
     time: float
+    commit: float | None  # the next replan [s from now]: fail-safe candidates after it
 
 
 @dataclass(frozen=True)
@@ -298,6 +308,7 @@ class LatticePlanner:
         lane_offset: float | None = None,
         prediction: Prediction | None = None,
         continuing: float | None = None,
+        commit: float | None = None,
     ) -> PlanResult:
         """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
         `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
@@ -313,7 +324,12 @@ class LatticePlanner:
         `continuing` [s] is what is left of the manoeuvre under way (the previous plan's
         ``end_time`` minus `time`): sampled beside ``end_times``, so that a replan can finish
         it on time instead of starting it over (receding-horizon replanning is then time
-        consistent: the previous plan's remainder is a candidate)."""
+        consistent: the previous plan's remainder is a candidate).
+
+        `commit` [s] is when the next plan replaces this one (the decision period): with
+        ``fail_safe``, a candidate that meets someone only after it is kept when braking from
+        then on at ``comfort_decel`` along its path meets no one (None: the whole horizon is
+        checked as it is)."""
         cfg = self.cfg
         prediction = users.constant_velocity(self.t) if prediction is None else prediction
         offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
@@ -327,7 +343,12 @@ class LatticePlanner:
             remaining = round(continuing / cfg.dt) * cfg.dt
             if np.abs(end_times - remaining).min() > 1e-9:
                 sampled = np.append(end_times, remaining)
-        speeds = np.unique(np.clip(goal + np.asarray(cfg.speed_offsets), 0.0, cfg.max_speed))
+        around = np.array([goal])
+        leader = self.leader_speed(path, start, target_offset, users, ego_size[1])
+        if cfg.follow_leader and leader is not None and leader < goal:
+            around = np.array([goal, leader])
+        speeds = around[:, None] + np.asarray(cfg.speed_offsets)
+        speeds = np.unique(np.clip(speeds, 0.0, cfg.max_speed))
         T, v1 = (a.ravel() for a in np.meshgrid(sampled, speeds, indexing="ij"))
         reach = np.asarray(cfg.accel_limits) * cfg.speed_reach
         v1 = np.clip(v1, v0 + reach[0] * T, v0 + reach[1] * T)
@@ -342,7 +363,8 @@ class LatticePlanner:
         regular = _Candidates.paired(
             offsets, tuple(np.concatenate(parts) for parts in zip(*longitudinal, strict=True))
         )
-        scene = _Scene(path, start, target_offset, goal, users, prediction, ego_size, time)
+        commit = commit if cfg.fail_safe else None
+        scene = _Scene(path, start, target_offset, goal, users, prediction, ego_size, time, commit)
         result = self._best(regular, limit, scene)
         if result.feasible:
             return result
@@ -378,9 +400,11 @@ class LatticePlanner:
         paths = self._trajectories(c, scene)
         clearance = self._clearance(paths, scene, followers=not cfg.ignore_followers)
         failed = self._kinematics(paths)
-        failed["collision"] = (paths.v > cfg.low_speed) & (clearance < cfg.safety_margin)
+        failed["collision"] = self._touching(paths, clearance)
         failed["stop_line"] = paths.s > limit + 1e-6
         failed = {k: m.any(axis=1) for k, m in failed.items()}
+        if scene.commit is not None:
+            failed["collision"] = self._without_fail_safe(c, paths, clearance, scene)
         ok = ~np.logical_or.reduce(list(failed.values()))
         rejected = {k: int(m.sum()) for k, m in failed.items()}
         if not ok.any():
@@ -397,6 +421,27 @@ class LatticePlanner:
             rejected,
             end_time=scene.time + float(c.lateral_time[k]),
         )
+
+    def _touching(self, p: _Paths, clearance: np.ndarray) -> np.ndarray:
+        """``[C, K]``: the moving ego within ``safety_margin`` of a road user."""
+        return (p.v > self.cfg.low_speed) & (clearance < self.cfg.safety_margin)
+
+    def _without_fail_safe(
+        self, c: _Candidates, p: _Paths, clearance: np.ndarray, scene: _Scene
+    ) -> np.ndarray:
+        """``[C]``: the candidates that touch someone before the commit time, or after it
+        and again when they brake from the commit time on (their fail-safe). Behind a braking
+        ego, keeping the distance is the follower's part (as in RSS), so the fail-safe is
+        checked against everyone but the ego's followers."""
+        touching = self._touching(p, clearance)
+        late = self.t > scene.commit + 1e-9
+        unsafe = touching[:, ~late].any(axis=1)
+        check = np.flatnonzero(~unsafe & touching[:, late].any(axis=1))
+        if len(check):
+            braked = self._trajectories(c.take(check), scene, brake_after=scene.commit)
+            braked_clearance = self._clearance(braked, scene, followers=False, following=False)
+            unsafe[check] = self._touching(braked, braked_clearance).any(axis=1)
+        return unsafe
 
     def _fallback(self, c: _Candidates, scene: _Scene) -> PlanResult:
         """The fallback among `c` within the kinematic limits: the latest first contact with
@@ -420,8 +465,11 @@ class LatticePlanner:
         tier = "emergency" if emergency[k] else "comfort"
         return PlanResult(paths.trajectory(k, scene.time), float(cost[k]), len(c), tier=tier)
 
-    def _trajectories(self, c: _Candidates, scene: _Scene) -> _Paths:
-        """Candidates `c` from the scene's start as Frenet and Cartesian arrays ``[C, K]``."""
+    def _trajectories(
+        self, c: _Candidates, scene: _Scene, brake_after: float | None = None
+    ) -> _Paths:
+        """Candidates `c` from the scene's start as Frenet and Cartesian arrays ``[C, K]``;
+        with `brake_after` [s], each brakes from then on at ``comfort_decel`` to a stop."""
         path, start = scene.path, scene.start
         t = self.t[None, :]
         lateral_time, longitudinal_time = c.lateral_time[:, None], c.longitudinal_time[:, None]
@@ -433,6 +481,8 @@ class LatticePlanner:
         s, s_dot, s_ddot, s_jerk = _polynomial(c.s_coeffs, tau)
         s = s + c.hold_speed[:, None] * (t - tau)
         s_ddot = np.where(t <= longitudinal_time, s_ddot, 0.0)  # held: no acceleration
+        if brake_after is not None:
+            s, s_dot, s_ddot = self._braked(s, s_dot, s_ddot, brake_after)
         x, y, heading, v, curvature, accel = self._cartesian(
             path, s, s_dot, s_ddot, d, d_dot, d_ddot
         )
@@ -441,6 +491,19 @@ class LatticePlanner:
         return _Paths(
             s, s_dot, x, y, heading, v, curvature, accel, lateral_jerk, longitudinal_jerk, self.t
         )
+
+    def _braked(self, s, s_dot, s_ddot, after: float) -> tuple[np.ndarray, ...]:
+        """Arc length, speed and acceleration ``[C, K]`` braking at ``comfort_decel`` to a stop
+        from time `after` [s] on (as they are before it)."""
+        k = int(round(after / self.cfg.dt))
+        brake = -self.cfg.comfort_decel
+        s0, v0 = s[:, k : k + 1], s_dot[:, k : k + 1]
+        tau = np.minimum(self.t[k:][None, :] - self.t[k], v0 / max(brake, 1e-9))
+        s, s_dot, s_ddot = s.copy(), s_dot.copy(), s_ddot.copy()
+        s[:, k:] = s0 + v0 * tau - 0.5 * brake * tau**2
+        s_dot[:, k:] = np.maximum(v0 - brake * tau, 0.0)
+        s_ddot[:, k:] = np.where(s_dot[:, k:] > 0, -brake, 0.0)
+        return s, s_dot, s_ddot
 
     def _kinematics(self, p: _Paths) -> dict[str, np.ndarray]:
         """``[C, K]`` masks of the speed, acceleration, curvature and lateral-acceleration
@@ -468,6 +531,26 @@ class LatticePlanner:
             + cfg.w_proximity * proximity
         )
 
+    @staticmethod
+    def leader_speed(
+        path: ReferencePath,
+        start: FrenetState,
+        target_offset: float,
+        users: RoadUsers,
+        ego_width: float,
+    ) -> float | None:
+        """Speed along `path` [m/s] of the nearest road user ahead of the ego whose body overlaps
+        the ego's corridor at `target_offset`, None when there is none."""
+        nearest, speed = np.inf, None
+        for k in range(len(users)):
+            s, d = path.project(users.x[k], users.y[k])
+            ahead = s - start.s
+            if 0 < ahead < nearest and abs(d - target_offset) < (ego_width + users.width[k]) / 2:
+                _, _, psi, _ = path.sample(np.array(s))
+                nearest = ahead
+                speed = max(float(users.speed[k] * np.cos(users.heading[k] - psi)), 0.0)
+        return speed
+
     def curve_speed(self, path: ReferencePath, s0: float, speed: float) -> float:
         """The speed at which the sharpest curve within reach of the horizon is taken with
         ``curve_lateral_accel``."""
@@ -493,10 +576,14 @@ class LatticePlanner:
         curvature = np.where(v > self.cfg.low_speed, curvature, kappa)  # slow: along the path
         return x, y, heading, v, curvature, accel
 
-    def _clearance(self, p: _Paths, scene: _Scene, followers: bool) -> np.ndarray:
+    def _clearance(
+        self, p: _Paths, scene: _Scene, followers: bool, following: bool = True
+    ) -> np.ndarray:
         """Smallest gap ``[C, K]`` between the ego's and the road users' covering circles, the
         users where the scene's prediction puts them beside each candidate; without
-        `followers`, those right behind the ego in its lane are left out."""
+        `followers`, those right behind the ego in its lane now are left out; without
+        `following`, so is each user at the times it follows the ego (behind it, overlapping
+        it sideways, heading within ``follower_heading`` of it)."""
         users = scene.users
         keep = np.ones(len(users), dtype=bool)
         if not followers:
@@ -517,7 +604,19 @@ class LatticePlanner:
         dx = ex[:, :, :, None, None] - cx.transpose(0, 2, 1, 3)[:, :, None, :, :]
         dy = ey[:, :, :, None, None] - cy.transpose(0, 2, 1, 3)[:, :, None, :, :]
         gap = np.hypot(dx, dy) - ego_r - user_r[None, None, None, :, None]
+        if not following:
+            behind = self._following(p, ux, uy, uh, users.width[keep], scene.ego_size[1])
+            gap = np.where(behind.transpose(0, 2, 1)[:, :, None, :, None], np.inf, gap)
         return gap.min(axis=(2, 3, 4))
+
+    def _following(self, p: _Paths, ux, uy, uh, width: np.ndarray, ego_width: float) -> np.ndarray:
+        """``[C, M, K]``: the users (poses ``[C|1, M, K]``) behind the ego of each candidate,
+        overlapping it sideways and heading its way, at each time."""
+        cos, sin = np.cos(p.heading)[:, None], np.sin(p.heading)[:, None]
+        dx, dy = ux - p.x[:, None], uy - p.y[:, None]
+        ahead, side = dx * cos + dy * sin, -dx * sin + dy * cos
+        aligned = np.cos(uh - p.heading[:, None]) > np.cos(self.cfg.follower_heading)
+        return (ahead < 0) & (np.abs(side) < (ego_width + width[:, None]) / 2) & aligned
 
     @staticmethod
     def _followers(x, y, heading, users: RoadUsers, ego_size) -> np.ndarray:

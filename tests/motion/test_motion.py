@@ -135,6 +135,58 @@ def test_planner_avoids_the_blocked_candidates_only(cfg, lane_path):
     assert near.feasible and near.cost > free.cost  # proximity costs
 
 
+def test_a_lane_change_behind_a_slower_leader_follows_it_instead_of_falling_back(lane_path):
+    """The target lane's leader, 21 m ahead, drives 6 m/s below the ego and 9 below the target
+    speed: every end speed around the target closes on it within the horizon. Without
+    following the planner falls back to braking in a lane; with it the lane change is a
+    regular plan that slows to the leader's speed and stays behind it."""
+    leader = RoadUsers(*(np.array([v]) for v in (321.0, LANE_WIDTH, 0.0, 24.0, 5.0, 2.0)))
+    start = lane_change_start(lane_path)
+    plans = {
+        follow: LatticePlanner(load_motion_config(lattice={"follow_leader": follow}).lattice).plan(
+            lane_path, start, 0.0, 33.3, leader, EGO_SIZE
+        )
+        for follow in (False, True)
+    }
+    assert plans[False].tier in ("comfort", "emergency")
+    assert plans[False].rejected["collision"] == plans[False].candidates
+    follow = plans[True]
+    assert follow.tier == "regular"
+    tr = follow.trajectory
+    assert abs(tr.y[-1] - LANE_WIDTH) <= 0.25 + 1e-9  # in the target lane
+    assert tr.v[-1] <= 24.0 + max(load_motion_config().lattice.speed_offsets) + 1e-6
+    gap = 321.0 + 24.0 * (tr.t - tr.t[0]) - tr.x  # centre to centre, the leader at 24 m/s
+    assert gap.min() > Vehicle.LENGTH
+
+
+@pytest.mark.parametrize("gap", [25.0, 8.0])
+def test_the_decided_speed_is_held_while_a_fail_safe_brake_is_left(cfg, lane_path, gap):
+    """A leader 6 m/s slower, `gap` m ahead (bumper to bumper), the target speed the ego's.
+    At 25 m holding the speed meets it in ~4 s, but braking at comfort_decel after the next
+    decision (0.5 s) still stops short of it: with the commit time the plan holds the speed,
+    checked over the whole horizon it slows at once. At 8 m the brake would not be in time:
+    the plan slows at once either way."""
+    start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, SPEED, 0.0, 0.0)
+    leader = RoadUsers(
+        *(np.array([v]) for v in (300.0 + Vehicle.LENGTH + gap, LANE_WIDTH, 0.0, 24.0, 5.0, 2.0))
+    )
+    planner = LatticePlanner(cfg.lattice)
+    plans = {
+        commit: planner.plan(
+            lane_path, start, 0.0, SPEED, leader, EGO_SIZE, lateral=False, commit=commit
+        )
+        for commit in (None, 0.5)
+    }
+    assert all(p.tier == "regular" for p in plans.values())
+    speed = {commit: float(p.trajectory.at(0.5)["v"]) for commit, p in plans.items()}
+    assert speed[None] < SPEED - 0.3
+    if gap == 25.0:
+        assert plans[None].rejected["collision"] > plans[0.5].rejected["collision"]
+        assert speed[0.5] > SPEED - 0.1
+    else:
+        assert speed[0.5] < SPEED - 0.3
+
+
 def test_target_speed_zero_with_a_stop_line_stops_at_or_before_it(cfg, lane_path):
     lat = cfg.lattice
     start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, 5.0, 0.0, 0.0)
@@ -400,7 +452,11 @@ def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(predic
     # the interactive prediction of the turning vehicle (column 0), beside an ego at rest
     still = [torch.full((1, 13), float(v)) for v in (*ego.position, ego.heading, 0.0)]
     predicted = Forecast(world).roll(*still, 0.25)
-    lower = LowerLevel(load_motion_config(prediction=prediction))
+    # compared beside an ego at rest: plans without the fail-safe slow the ego for the vehicle
+    # sooner (down to 0.6 m/s); with it the ego passes faster and the vehicle brakes more for it
+    # (the forecast beside the ego as it drove is up to 0.85 m off: it reacts more strongly to
+    # a moving ego than highway-env does; docs/results.md)
+    lower = LowerLevel(load_motion_config(prediction=prediction, lattice={"fail_safe": False}))
     lower.attach(env)
     info, errors = {}, []
     for k in range(8):
