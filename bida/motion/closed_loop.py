@@ -139,6 +139,7 @@ class LowerLevel:
             prediction=prediction,
             continuing=self._continuing(env.sim_time),
             commit=1.0 / env.params.policy_frequency,
+            edges=env.road_edges(ego.target_lane_index),
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
         self.trace.plan_tiers[result.tier] += 1

@@ -26,7 +26,7 @@ class LatticeConfig:
     """time step of the planned trajectories [s]"""
     path_spacing: float = 0.5
     """reference paths (lane centrelines) are sampled this often [m]"""
-    end_times: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0])
+    end_times: list[float] = field(default_factory=lambda: [1.0, 2.0, 2.5, 3.0, 4.0, 5.0])
     """sampled manoeuvre durations [s]; the horizon is the longest"""
     lateral_offsets: list[float] = field(default_factory=lambda: [-0.25, 0.0, 0.25])
     """sampled end offsets around the target lane's centre [m]"""
@@ -38,7 +38,8 @@ class LatticeConfig:
     adapts to it instead of falling back to braking in the ego's lane"""
     fail_safe: bool = True
     """a candidate that meets someone only after the next replan is kept when braking from then
-    on at comfort_decel meets no one (Pek & Althoff's fail-safe trajectories): the ego holds the
+    on at comfort_decel meets no one but its followers, the others at constant velocity (Pek &
+    Althoff's fail-safe trajectories): the ego holds the
     decided speed behind a slower vehicle while it can still brake for it, as the decision
     level's does, instead of slowing for what the next decision may avoid"""
     follower_heading: float = 0.785
@@ -58,6 +59,9 @@ class LatticeConfig:
     """the target speed is capped to take curves ahead with this [m/s^2]"""
     low_speed: float = 1.0
     """below this [m/s] curvature is not checked, heading follows the path"""
+    standstill_speed: float = 0.1
+    """below this [m/s] the ego stands: a road user it touches then ran into it (a creeping ego
+    that touches someone collides)"""
     safety_margin: float = 0.5
     """reject plans closer than this to a predicted road user [m]"""
     stop_margin: float = 0.5
@@ -76,8 +80,9 @@ class LatticeConfig:
     """users right behind the ego in its lane keep their own distance"""
     replan_tolerance: float = 0.5
     """replan from the previous plan while the ego is this close to it [m]"""
-    w_lateral_jerk: float = 1.0
-    """cost: integral of squared lateral jerk"""
+    w_lateral_jerk: float = 0.05
+    """cost: integral of squared lateral jerk (a lane change takes 2.5 s, the quickest the
+    lateral acceleration limit leaves among end_times: the decision level's takes ~1.3 s)"""
     w_longitudinal_jerk: float = 0.03
     """cost: integral of squared longitudinal jerk (a speed step is reached in 1-2 s)"""
     w_time: float = 10.0
@@ -116,6 +121,11 @@ class LatticeConfig:
             "must lie in (0, max_lateral_accel]",
         )
         require(self.low_speed > 0, "low_speed", "must be > 0")
+        require(
+            0 <= self.standstill_speed <= self.low_speed,
+            "standstill_speed",
+            "must lie in [0, low_speed]",
+        )
         require(self.safety_margin >= 0, "safety_margin", "must be >= 0")
         require(self.stop_margin >= 0, "stop_margin", "must be >= 0")
         require(len(self.stop_offsets) >= 1, "stop_offsets", "needs at least one value")

@@ -12,7 +12,8 @@ another road user's predicted pose at the same time (:mod:`bida.motion.predictio
 velocity, or reacting to each candidate), are rejected; the cheapest of the rest (jerk, end
 time, deviation from the target, proximity) is the plan. Given the time of the next replan (the
 decision period), a candidate that meets someone only after it is kept when it has a fail-safe
-(Pek and Althoff 2018): braking at ``comfort_decel`` from then on meets no one but its followers.
+(Pek and Althoff 2018): braking at ``comfort_decel`` from then on meets no one but its followers,
+the others at constant velocity (a fail-safe does not count on anyone braking for it).
 The decision level's meta-action holds its speed until the next decision; the plan does too, as
 long as it can still brake for what is ahead.
 
@@ -42,6 +43,7 @@ CHECKS = (
     "lateral_acceleration",
     "collision",
     "stop_line",
+    "road_edge",
 )
 TIERS = ("regular", "comfort", "emergency", "none")
 """How a plan was found: a regular candidate, a fallback braking within comfort, an emergency
@@ -253,15 +255,19 @@ class _Scene(NamedTuple):
     ego_size: tuple[float, float]
     time: float
     commit: float | None  # the next replan [s from now]: fail-safe candidates after it
+    edges: tuple[float, float] | None  # the carriageway's offsets from the path [m]
 
 
 @dataclass(frozen=True)
 class _Paths:
     """Candidate trajectories as arrays ``[C, K]`` at the planner's times `t` ``[K]``: arc
-    length and its rate, pose, speed, curvature, acceleration, the polynomials' jerks."""
+    length and its rate, offset and heading relative to the path, pose, speed, curvature,
+    acceleration, the polynomials' jerks."""
 
     s: np.ndarray
     s_dot: np.ndarray
+    d: np.ndarray
+    yaw: np.ndarray  # heading relative to the path's direction
     x: np.ndarray
     y: np.ndarray
     heading: np.ndarray
@@ -309,6 +315,7 @@ class LatticePlanner:
         prediction: Prediction | None = None,
         continuing: float | None = None,
         commit: float | None = None,
+        edges: tuple[float, float] | None = None,
     ) -> PlanResult:
         """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
         `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
@@ -329,7 +336,10 @@ class LatticePlanner:
         `commit` [s] is when the next plan replaces this one (the decision period): with
         ``fail_safe``, a candidate that meets someone only after it is kept when braking from
         then on at ``comfort_decel`` along its path meets no one (None: the whole horizon is
-        checked as it is)."""
+        checked as it is).
+
+        `edges` (lower, upper) [m] are the carriageway's edges as offsets from `path`:
+        candidates on which a corner of the ego leaves them are rejected (None: not checked)."""
         cfg = self.cfg
         prediction = users.constant_velocity(self.t) if prediction is None else prediction
         offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
@@ -364,7 +374,9 @@ class LatticePlanner:
             offsets, tuple(np.concatenate(parts) for parts in zip(*longitudinal, strict=True))
         )
         commit = commit if cfg.fail_safe else None
-        scene = _Scene(path, start, target_offset, goal, users, prediction, ego_size, time, commit)
+        scene = _Scene(
+            path, start, target_offset, goal, users, prediction, ego_size, time, commit, edges
+        )
         result = self._best(regular, limit, scene)
         if result.feasible:
             return result
@@ -402,6 +414,7 @@ class LatticePlanner:
         failed = self._kinematics(paths)
         failed["collision"] = self._touching(paths, clearance)
         failed["stop_line"] = paths.s > limit + 1e-6
+        failed["road_edge"] = self._off_road(paths, scene)
         failed = {k: m.any(axis=1) for k, m in failed.items()}
         if scene.commit is not None:
             failed["collision"] = self._without_fail_safe(c, paths, clearance, scene)
@@ -422,24 +435,36 @@ class LatticePlanner:
             end_time=scene.time + float(c.lateral_time[k]),
         )
 
+    @staticmethod
+    def _off_road(p: _Paths, scene: _Scene) -> np.ndarray:
+        """``[C, K]``: a corner of the ego outside the scene's road edges."""
+        if scene.edges is None:
+            return np.zeros(p.d.shape, dtype=bool)
+        length, width = scene.ego_size
+        reach = width / 2 * np.abs(np.cos(p.yaw)) + length / 2 * np.abs(np.sin(p.yaw))
+        return (p.d - reach < scene.edges[0]) | (p.d + reach > scene.edges[1])
+
     def _touching(self, p: _Paths, clearance: np.ndarray) -> np.ndarray:
-        """``[C, K]``: the moving ego within ``safety_margin`` of a road user."""
-        return (p.v > self.cfg.low_speed) & (clearance < self.cfg.safety_margin)
+        """``[C, K]``: the moving ego (faster than ``standstill_speed``) within
+        ``safety_margin`` of a road user."""
+        return (p.v > self.cfg.standstill_speed) & (clearance < self.cfg.safety_margin)
 
     def _without_fail_safe(
         self, c: _Candidates, p: _Paths, clearance: np.ndarray, scene: _Scene
     ) -> np.ndarray:
         """``[C]``: the candidates that touch someone before the commit time, or after it
-        and again when they brake from the commit time on (their fail-safe). Behind a braking
-        ego, keeping the distance is the follower's part (as in RSS), so the fail-safe is
-        checked against everyone but the ego's followers."""
+        and again when they brake from the commit time on (their fail-safe). The fail-safe
+        must not count on anyone braking for it, so the others keep their velocity in its
+        check; behind a braking ego, keeping the distance is the follower's part (as in RSS),
+        so it is checked against everyone but the ego's followers."""
         touching = self._touching(p, clearance)
         late = self.t > scene.commit + 1e-9
         unsafe = touching[:, ~late].any(axis=1)
         check = np.flatnonzero(~unsafe & touching[:, late].any(axis=1))
         if len(check):
             braked = self._trajectories(c.take(check), scene, brake_after=scene.commit)
-            braked_clearance = self._clearance(braked, scene, followers=False, following=False)
+            alone = scene._replace(prediction=scene.users.constant_velocity(self.t))
+            braked_clearance = self._clearance(braked, alone, followers=False, following=False)
             unsafe[check] = self._touching(braked, braked_clearance).any(axis=1)
         return unsafe
 
@@ -454,7 +479,7 @@ class LatticePlanner:
         paths = self._trajectories(c, scene)
         clearance = self._clearance(paths, scene, followers=reacts)
         ok = ~np.logical_or.reduce([m.any(axis=1) for m in self._kinematics(paths).values()])
-        touching = (clearance < 0.0) & (reacts | (paths.v > cfg.low_speed))
+        touching = (clearance < 0.0) & (reacts | (paths.v > cfg.standstill_speed))
         ttc = np.where(touching.any(axis=1), self.t[touching.argmax(axis=1)], np.inf)
         decel = np.asarray(cfg.fallback_decels, dtype=float)[c.longitudinal_index]
         emergency = decel < cfg.comfort_decel
@@ -483,13 +508,25 @@ class LatticePlanner:
         s_ddot = np.where(t <= longitudinal_time, s_ddot, 0.0)  # held: no acceleration
         if brake_after is not None:
             s, s_dot, s_ddot = self._braked(s, s_dot, s_ddot, brake_after)
-        x, y, heading, v, curvature, accel = self._cartesian(
+        x, y, heading, yaw, v, curvature, accel = self._cartesian(
             path, s, s_dot, s_ddot, d, d_dot, d_ddot
         )
         lateral_jerk = np.where(t <= lateral_time, d_jerk, 0.0)
         longitudinal_jerk = np.where(t <= longitudinal_time, s_jerk, 0.0)
         return _Paths(
-            s, s_dot, x, y, heading, v, curvature, accel, lateral_jerk, longitudinal_jerk, self.t
+            s,
+            s_dot,
+            d,
+            yaw,
+            x,
+            y,
+            heading,
+            v,
+            curvature,
+            accel,
+            lateral_jerk,
+            longitudinal_jerk,
+            self.t,
         )
 
     def _braked(self, s, s_dot, s_ddot, after: float) -> tuple[np.ndarray, ...]:
@@ -559,8 +596,9 @@ class LatticePlanner:
         return float(np.sqrt(self.cfg.curve_lateral_accel / max(kappa, 1e-9)))
 
     def _cartesian(self, path, s, s_dot, s_ddot, d, d_dot, d_ddot) -> tuple[np.ndarray, ...]:
-        """Pose, speed, curvature and tangential acceleration of Frenet trajectories: the
-        velocity is ``A t + B n`` in the path's moving frame (t tangent, n normal)."""
+        """Pose, heading relative to the path, speed, curvature and tangential acceleration of
+        Frenet trajectories: the velocity is ``A t + B n`` in the path's moving frame (t
+        tangent, n normal)."""
         xr, yr, psi, kappa = path.sample(s)
         x, y = xr - d * np.sin(psi), yr + d * np.cos(psi)
         a_t = (1.0 - kappa * d) * s_dot
@@ -569,12 +607,13 @@ class LatticePlanner:
         da_t = (1.0 - kappa * d) * s_ddot - kappa * d_dot * s_dot - b_n * psi_dot
         db_n = d_ddot + a_t * psi_dot
         v = np.hypot(a_t, b_n)
-        heading = psi + np.arctan2(b_n, np.maximum(a_t, self.cfg.low_speed))
+        yaw = np.arctan2(b_n, np.maximum(a_t, self.cfg.low_speed))
+        heading = psi + yaw
         safe = np.maximum(v, 1e-6)
         accel = (a_t * da_t + b_n * db_n) / safe
         curvature = (a_t * db_n - b_n * da_t) / safe**3
         curvature = np.where(v > self.cfg.low_speed, curvature, kappa)  # slow: along the path
-        return x, y, heading, v, curvature, accel
+        return x, y, heading, yaw, v, curvature, accel
 
     def _clearance(
         self, p: _Paths, scene: _Scene, followers: bool, following: bool = True

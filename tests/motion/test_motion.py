@@ -86,14 +86,15 @@ def test_lane_change_plan_is_continuous_and_within_limits(cfg, lane_path):
 
 
 def test_a_replan_finishes_the_lane_change_under_way_on_time(cfg, lane_path):
-    """Half a second into a lane change, the replan (from the plan's state) ends it when the
-    first plan did, on the first plan's path: the remainder is a candidate. Without it the
-    replan starts a fresh manoeuvre of one of ``end_times`` and the lane change drifts later."""
+    """0.3 s into a lane change (a remainder that is none of ``end_times``), the replan (from
+    the plan's state) ends it when the first plan did, on the first plan's path: the remainder
+    is a candidate. Without it the replan starts a fresh manoeuvre of one of ``end_times`` and
+    the lane change drifts later."""
     planner = LatticePlanner(cfg.lattice)
     first = planner.plan(
         lane_path, lane_change_start(lane_path), 0.0, SPEED, RoadUsers.none(), EGO_SIZE
     )
-    period = 0.5
+    period = 0.3
     assert period < first.end_time - period
     assert not np.isclose(cfg.lattice.end_times, first.end_time - period).any()
     p = first.trajectory.at(period)
@@ -185,6 +186,22 @@ def test_the_decided_speed_is_held_while_a_fail_safe_brake_is_left(cfg, lane_pat
         assert speed[0.5] > SPEED - 0.1
     else:
         assert speed[0.5] < SPEED - 0.3
+
+
+def test_candidates_that_leave_the_carriageway_are_rejected(cfg, lane_path):
+    """An edge 1.2 m beside the lane's centre: the end offset sampled towards it (-0.25 m) puts
+    a corner of the 2 m wide ego past it, the others do not."""
+    start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, SPEED, 0.0, 0.0)
+    planner = LatticePlanner(cfg.lattice)
+    free = planner.plan(lane_path, start, 0.0, SPEED, RoadUsers.none(), EGO_SIZE)
+    edged = planner.plan(
+        lane_path, start, 0.0, SPEED, RoadUsers.none(), EGO_SIZE, edges=(-1.2, 10.0)
+    )
+    assert free.rejected["road_edge"] == 0
+    per_offset = edged.candidates // len(cfg.lattice.lateral_offsets)
+    assert edged.rejected["road_edge"] == per_offset  # every candidate ending at -0.25 m
+    lowest = edged.trajectory.y - LANE_WIDTH - Vehicle.WIDTH / 2
+    assert edged.tier == "regular" and lowest.min() >= -1.2
 
 
 def test_target_speed_zero_with_a_stop_line_stops_at_or_before_it(cfg, lane_path):

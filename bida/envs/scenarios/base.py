@@ -180,6 +180,11 @@ class Scenario(AbstractEnv):
         lower level may plan lateral offsets from it."""
         raise NotImplementedError
 
+    def road_edges(self, lane_index) -> tuple[float, float] | None:
+        """The carriageway's edges as lateral offsets [m] from the centre of `lane_index`
+        (lower, upper), where the road is one straight carriageway; None elsewhere."""
+        return None
+
     def view_window(self, ahead: float = 210.0) -> tuple[float, float, float, float]:
         """The part of the road worth showing, (x min, x max, y min, y max) [m]: where the
         episode plays, or up to `ahead` metres in front of the ego where the road is long (a

@@ -88,6 +88,13 @@ class HighwayScenario(Scenario):
         """The target lane's centreline, with lateral offsets."""
         return [self.vehicle.target_lane_index], True
 
+    def road_edges(self, lane_index) -> tuple[float, float]:
+        """The edges of the straight carriageway (as :meth:`offroad` tests them) from the centre
+        of `lane_index`."""
+        p = self.params
+        centre = lane_index[2] * p.lane_width
+        return -p.lane_width / 2 - centre, (p.lanes - 0.5) * p.lane_width - centre
+
     def view_window(self, ahead: float = 210.0) -> tuple[float, float, float, float]:
         """From 60 m behind the ego to `ahead` in front of it."""
         x0, p = float(self.vehicle.position[0]), self.params
