@@ -335,8 +335,8 @@ class LatticePlanner:
 
         `commit` [s] is when the next plan replaces this one (the decision period): with
         ``fail_safe``, a candidate that meets someone only after it is kept when braking from
-        then on at ``comfort_decel`` along its path meets no one (None: the whole horizon is
-        checked as it is).
+        then on at ``comfort_decel`` along its path meets no one but its followers, the others
+        at constant velocity (None: the whole horizon is checked as it is).
 
         `edges` (lower, upper) [m] are the carriageway's edges as offsets from `path`:
         candidates on which a corner of the ego leaves them are rejected (None: not checked)."""
@@ -354,8 +354,12 @@ class LatticePlanner:
             if np.abs(end_times - remaining).min() > 1e-9:
                 sampled = np.append(end_times, remaining)
         around = np.array([goal])
-        leader = self.leader_speed(path, start, target_offset, users, ego_size[1])
-        if cfg.follow_leader and leader is not None and leader < goal:
+        leader = (
+            self.leader_speed(path, start, target_offset, users, ego_size[1])
+            if cfg.follow_leader
+            else None
+        )
+        if leader is not None and leader < goal:
             around = np.array([goal, leader])
         speeds = around[:, None] + np.asarray(cfg.speed_offsets)
         speeds = np.unique(np.clip(speeds, 0.0, cfg.max_speed))
