@@ -7,10 +7,13 @@ simulation step. A target speed of 0 stops the ego before the next crosswalk sto
 its front on its route (the scenario's ``road.crosswalk_stops``), where there is one. The others
 are predicted as ``motion.prediction`` says: reacting to each candidate (the envs layer's
 :class:`~bida.envs.world.forecast.Forecast` on a one-scene world twin of the scene, loaded at
-every decision from what the ego observes) or at constant velocity. When no regular candidate
-is feasible the ego follows the planner's lane-keeping fallback (comfort or emergency tier);
-only when every fallback touches someone within the horizon is the scenario told
-(``no_feasible_plan``: an outcome that ends the episode), and the ego brakes along its lane.
+every decision from what the ego observes) or at constant velocity. In a scene without
+pedestrians a plan need only keep a fail-safe after the decision period (the planner's
+``fail_safe``); pedestrians stop within a vehicle's touching distance, which no prediction here
+models, so in a scene with them every plan keeps its clearance for the whole horizon. When no
+regular candidate is feasible the ego follows the planner's lane-keeping fallback (comfort or
+emergency tier); only when every fallback touches someone within the horizon is the scenario
+told (``no_feasible_plan``: an outcome that ends the episode), and the ego brakes along its lane.
 The trace counts the plans of each tier.
 Every simulation step is recorded (:class:`StepRecord`): the tracking error to the plan, the
 controls, the solver status.
@@ -138,7 +141,7 @@ class LowerLevel:
             lane_offset=self._lane_offset(ego, path),
             prediction=prediction,
             continuing=self._continuing(env.sim_time),
-            commit=1.0 / env.params.policy_frequency,
+            commit=None if env.pedestrians else 1.0 / env.params.policy_frequency,
             edges=env.road_edges(ego.target_lane_index),
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
