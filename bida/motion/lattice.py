@@ -201,6 +201,14 @@ def quartic(p0: float, v0: float, a0: float, v1: np.ndarray, T: np.ndarray) -> n
     return np.stack([p0 * one, v0 * one, 0.5 * a0 * one, c3, c4, 0 * one], axis=1)
 
 
+def _behind(dx, dy, heading, width, ego_width: float) -> np.ndarray:
+    """Whether road users of `width` at offsets (dx, dy) from an ego heading `heading` are behind
+    it and overlap it sideways (arrays broadcast)."""
+    ahead = dx * np.cos(heading) + dy * np.sin(heading)
+    side = -dx * np.sin(heading) + dy * np.cos(heading)
+    return (ahead < 0) & (np.abs(side) < (ego_width + width) / 2)
+
+
 def _grid(*sizes: int) -> tuple[np.ndarray, ...]:
     """Flat indices of every combination of ``range(size)`` for each of `sizes`."""
     return tuple(a.ravel() for a in np.meshgrid(*map(np.arange, sizes), indexing="ij"))
@@ -655,16 +663,12 @@ class LatticePlanner:
     def _following(self, p: _Paths, ux, uy, uh, width: np.ndarray, ego_width: float) -> np.ndarray:
         """``[C, M, K]``: the users (poses ``[C|1, M, K]``) behind the ego of each candidate,
         overlapping it sideways and heading its way, at each time."""
-        cos, sin = np.cos(p.heading)[:, None], np.sin(p.heading)[:, None]
+        heading = p.heading[:, None]
+        aligned = np.cos(uh - heading) > np.cos(self.cfg.follower_heading)
         dx, dy = ux - p.x[:, None], uy - p.y[:, None]
-        ahead, side = dx * cos + dy * sin, -dx * sin + dy * cos
-        aligned = np.cos(uh - p.heading[:, None]) > np.cos(self.cfg.follower_heading)
-        return (ahead < 0) & (np.abs(side) < (ego_width + width[:, None]) / 2) & aligned
+        return _behind(dx, dy, heading, width[:, None], ego_width) & aligned
 
     @staticmethod
     def _followers(x, y, heading, users: RoadUsers, ego_size) -> np.ndarray:
         """Users behind the ego and overlapping it sideways: their distance is theirs to keep."""
-        dx, dy = users.x - x, users.y - y
-        ahead = dx * np.cos(heading) + dy * np.sin(heading)
-        side = -dx * np.sin(heading) + dy * np.cos(heading)
-        return (ahead < 0) & (np.abs(side) < (ego_size[1] + users.width) / 2)
+        return _behind(users.x - x, users.y - y, heading, users.width, ego_size[1])
