@@ -363,7 +363,7 @@ class LatticePlanner:
                 sampled = np.append(end_times, remaining)
         around = np.array([goal])
         leader = (
-            self.leader_speed(path, start, target_offset, users, ego_size[1])
+            self._leader_speed(path, start, target_offset, users, ego_size[1])
             if cfg.follow_leader
             else None
         )
@@ -424,12 +424,13 @@ class LatticePlanner:
         paths = self._trajectories(c, scene)
         clearance = self._clearance(paths, scene, followers=not cfg.ignore_followers)
         failed = self._kinematics(paths)
-        failed["collision"] = self._touching(paths, clearance)
+        touching = self._touching(paths, clearance)
+        failed["collision"] = touching
         failed["stop_line"] = paths.s > limit + 1e-6
         failed["road_edge"] = self._off_road(paths, scene)
         failed = {k: m.any(axis=1) for k, m in failed.items()}
         if scene.commit is not None:
-            failed["collision"] = self._without_fail_safe(c, paths, clearance, scene)
+            failed["collision"] = self._without_fail_safe(c, touching, scene)
         ok = ~np.logical_or.reduce(list(failed.values()))
         rejected = {k: int(m.sum()) for k, m in failed.items()}
         if not ok.any():
@@ -461,15 +462,13 @@ class LatticePlanner:
         ``safety_margin`` of a road user."""
         return (p.v > self.cfg.standstill_speed) & (clearance < self.cfg.safety_margin)
 
-    def _without_fail_safe(
-        self, c: _Candidates, p: _Paths, clearance: np.ndarray, scene: _Scene
-    ) -> np.ndarray:
-        """``[C]``: the candidates that touch someone before the commit time, or after it
-        and again when they brake from the commit time on (their fail-safe). The fail-safe
+    def _without_fail_safe(self, c: _Candidates, touching: np.ndarray, scene: _Scene) -> np.ndarray:
+        """``[C]``: of candidates `c` touching someone as ``[C, K]`` says, those that do before
+        the commit time, or after it and again when they brake from the commit time on (their
+        fail-safe). The fail-safe
         must not count on anyone braking for it, so the others keep their velocity in its
         check; behind a braking ego, keeping the distance is the follower's part (as in RSS),
         so it is checked against everyone but the ego's followers."""
-        touching = self._touching(p, clearance)
         late = self.t > scene.commit + 1e-9
         unsafe = touching[:, ~late].any(axis=1)
         check = np.flatnonzero(~unsafe & touching[:, late].any(axis=1))
@@ -581,7 +580,7 @@ class LatticePlanner:
         )
 
     @staticmethod
-    def leader_speed(
+    def _leader_speed(
         path: ReferencePath,
         start: FrenetState,
         target_offset: float,
