@@ -64,13 +64,21 @@ class ReferencePath:
 
     def project(self, x: float, y: float) -> tuple[float, float]:
         """Frenet coordinates (s, d) of the point (x, y): its foot on the nearest segment."""
+        s, d = self.project_points(np.array([x], dtype=float), np.array([y], dtype=float))
+        return float(s[0]), float(d[0])
+
+    def project_points(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Frenet coordinates (s, d) ``[M]`` of the points (x, y) ``[M]``, all at once."""
         px, py = self.x[:-1], self.y[:-1]
         ex, ey = np.diff(self.x), np.diff(self.y)
         seg2 = np.maximum(ex**2 + ey**2, 1e-12)
-        u = np.clip(((x - px) * ex + (y - py) * ey) / seg2, 0.0, 1.0)
+        x, y = x[:, None], y[:, None]
+        u = np.clip(((x - px) * ex + (y - py) * ey) / seg2, 0.0, 1.0)  # [M, segments]
         fx, fy = px + u * ex, py + u * ey
-        k = int(np.argmin((x - fx) ** 2 + (y - fy) ** 2))
-        s = float(self.s[k] + u[k] * (self.s[k + 1] - self.s[k]))
-        _, _, heading, _ = self.sample(np.array(s))
-        d = -(x - fx[k]) * np.sin(heading) + (y - fy[k]) * np.cos(heading)
-        return s, float(d)
+        k = np.argmin((x - fx) ** 2 + (y - fy) ** 2, axis=1)
+        rows = np.arange(len(k))
+        s = self.s[k] + u[rows, k] * (self.s[k + 1] - self.s[k])
+        _, _, heading, _ = self.sample(s)
+        x, y = x[:, 0], y[:, 0]
+        d = -(x - fx[rows, k]) * np.sin(heading) + (y - fy[rows, k]) * np.cos(heading)
+        return s, d

@@ -589,15 +589,16 @@ class LatticePlanner:
     ) -> float | None:
         """Speed along `path` [m/s] of the nearest road user ahead of the ego whose body overlaps
         the ego's corridor at `target_offset`, None when there is none."""
-        nearest, speed = np.inf, None
-        for k in range(len(users)):
-            s, d = path.project(users.x[k], users.y[k])
-            ahead = s - start.s
-            if 0 < ahead < nearest and abs(d - target_offset) < (ego_width + users.width[k]) / 2:
-                _, _, psi, _ = path.sample(np.array(s))
-                nearest = ahead
-                speed = max(float(users.speed[k] * np.cos(users.heading[k] - psi)), 0.0)
-        return speed
+        if not len(users):
+            return None
+        s, d = path.project_points(users.x, users.y)
+        ahead = s - start.s
+        leading = (ahead > 0) & (np.abs(d - target_offset) < (ego_width + users.width) / 2)
+        if not leading.any():
+            return None
+        k = int(np.argmin(np.where(leading, ahead, np.inf)))
+        _, _, psi, _ = path.sample(np.array(s[k]))
+        return max(float(users.speed[k] * np.cos(users.heading[k] - psi)), 0.0)
 
     def curve_speed(self, path: ReferencePath, s0: float, speed: float) -> float:
         """The speed at which the sharpest curve within reach of the horizon is taken with
