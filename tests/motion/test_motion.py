@@ -470,9 +470,9 @@ def test_a_vehicle_turning_into_the_side_road_is_predicted_along_its_turn(predic
     still = [torch.full((1, 13), float(v)) for v in (*ego.position, ego.heading, 0.0)]
     predicted = Forecast(world).roll(*still, 0.25)
     # compared beside an ego at rest: plans without the fail-safe slow the ego for the vehicle
-    # sooner (down to 0.6 m/s); with it the ego passes faster and the vehicle brakes more for it
-    # (the forecast beside the ego as it drove is up to 0.85 m off: it reacts more strongly to
-    # a moving ego than highway-env does; docs/results.md)
+    # sooner; with it the ego passes faster and the vehicle brakes more for it (beside the ego
+    # as it drove the forecast is further off still: it reacts more strongly to a moving ego
+    # than highway-env does, a known gap of the reactive prediction)
     lower = LowerLevel(load_motion_config(prediction=prediction, lattice={"fail_safe": False}))
     lower.attach(env)
     info, errors = {}, []
