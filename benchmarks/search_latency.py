@@ -7,13 +7,17 @@ Networks: an untrained PolicyNet / StateValueNet of the default hidden sizes (ti
 network share is the time spent in their forward passes (``bida``).
 
     python benchmarks/search_latency.py [--env highway|intersection] [--model cv|interactive]
-        [--decisions 20] [--any-lane-change]
+        [--decisions 20] [--any-lane-change] [--compile]
+
+``--compile``: each method also with ``search.compile`` (torch.compile), after the eager runs,
+with the compile's seconds (the first search) and the compiled / eager speed-up of this run.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import dataclass, replace
 
 import gymnasium as gym
 import numpy as np
@@ -89,6 +93,9 @@ def main() -> None:
         action="store_true",
         help="highway: without search.safe_lane_changes (the paper's search)",
     )
+    parser.add_argument(
+        "--compile", action="store_true", help="each method with search.compile as well"
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     env_id, config_class = SCENARIOS[args.env]
@@ -110,42 +117,80 @@ def main() -> None:
         f"safe lane changes {config.safe_lane_changes}"
     )
     for method in ("bida", "mcts"):
-        model = make_model(single, config.model_dt, config.model, config.lane_change_braking)
-        root = model.root(single)
-        obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
-        spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
-        agent = Agent.from_networks(PolicyNet(spec).eval(), StateValueNet(spec).eval())
-        policy, value = Timed(module_prior(agent.actor)), Timed(module_value(agent.value))
-        rule = make_policy(method, config, policy, value)
-        search(model, root, config, rule)  # warm-up
-        policy.seconds = value.seconds = 0.0
-        latencies, distinct = [], []
-        for decision in range(args.decisions):
-            start = time.perf_counter()
-            result = search(model, root, config, rule, seed=decision)
-            latencies.append(time.perf_counter() - start)
-            distinct.append(distinct_states(result.tree))
-        p50, p99 = np.percentile(latencies, [50, 99])
-        share = (policy.seconds + value.seconds) / sum(latencies)
-        print(
-            f"{method}: one root: p50 {p50 * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms "
-            f"= {p50 / peer:.2f} highway-env steps; network share {share:.0%}; "
-            f"distinct new node states per decision: mean {np.mean(distinct):.1f}, "
-            f"min {min(distinct)} of {config.simulations}"
-        )
-        roots = make_model(batched, config.model_dt, config.model, config.lane_change_braking).root(
-            batched
-        )
-        policy.seconds = value.seconds = 0.0
+        eager = None
+        for compiled in (False, True) if args.compile else (False,):
+            figures = measure(method, replace(config, compile=compiled), single, batched, args)
+            label = f"{method}{' compiled' if compiled else ''}"
+            report(label, figures, peer, config.simulations, args.batch)
+            if compiled:
+                print(
+                    f"{label}: compile {figures.compile_seconds:.0f} s; speed-up over eager: "
+                    f"one root {eager.p50 / figures.p50:.2f}x, "
+                    f"B={args.batch} {figures.rate / eager.rate:.2f}x"
+                )
+            eager = figures
+
+
+@dataclass
+class Figures:
+    p50: float
+    p99: float
+    share: float
+    distinct: list[int]
+    rate: float
+    batch_share: float
+    compile_seconds: float
+
+
+def measure(method: str, config: SearchConfig, single, batched, args) -> Figures:
+    """One method's one-root latencies and batched throughput (after a warm-up search of each,
+    which compiles under ``config.compile``)."""
+    model = make_model(
+        single, config.model_dt, config.model, config.lane_change_braking, config.compile
+    )
+    root = model.root(single)
+    obs_shape = tuple(model.observe(root.context, root.state[:, None]).shape[2:])
+    spec = NetworkSpec(obs_shape, model.n_actions, tuple(args.hidden))
+    agent = Agent.from_networks(PolicyNet(spec).eval(), StateValueNet(spec).eval())
+    policy, value = Timed(module_prior(agent.actor)), Timed(module_value(agent.value))
+    rule = make_policy(method, config, policy, value)
+    roots = make_model(batched, config.model_dt, config.model, config.lane_change_braking).root(
+        batched
+    )
+    start = time.perf_counter()
+    search(model, root, config, rule)  # warm-up (and compile)
+    search(model, roots, config, rule)
+    compile_seconds = time.perf_counter() - start
+    policy.seconds = value.seconds = 0.0
+    latencies, distinct = [], []
+    for decision in range(args.decisions):
         start = time.perf_counter()
-        tree = search(model, roots, config, rule).tree
-        seconds = time.perf_counter() - start
-        rate = float((tree.n_nodes - 1).sum()) / seconds
-        print(
-            f"{method}: B={args.batch}: {rate:,.0f} simulations/s "
-            f"({rate * peer:,.0f} simulations per highway-env step); "
-            f"network share {(policy.seconds + value.seconds) / seconds:.0%}"
-        )
+        result = search(model, root, config, rule, seed=decision)
+        latencies.append(time.perf_counter() - start)
+        distinct.append(distinct_states(result.tree))
+    p50, p99 = np.percentile(latencies, [50, 99])
+    share = (policy.seconds + value.seconds) / sum(latencies)
+    policy.seconds = value.seconds = 0.0
+    start = time.perf_counter()
+    tree = search(model, roots, config, rule).tree
+    seconds = time.perf_counter() - start
+    rate = float((tree.n_nodes - 1).sum()) / seconds
+    batch_share = (policy.seconds + value.seconds) / seconds
+    return Figures(p50, p99, share, distinct, rate, batch_share, compile_seconds)
+
+
+def report(label: str, f: Figures, peer: float, simulations: int, batch: int) -> None:
+    print(
+        f"{label}: one root: p50 {f.p50 * 1e3:.1f} ms, p99 {f.p99 * 1e3:.1f} ms "
+        f"= {f.p50 / peer:.2f} highway-env steps; network share {f.share:.0%}; "
+        f"distinct new node states per decision: mean {np.mean(f.distinct):.1f}, "
+        f"min {min(f.distinct)} of {simulations}"
+    )
+    print(
+        f"{label}: B={batch}: {f.rate:,.0f} simulations/s "
+        f"({f.rate * peer:,.0f} simulations per highway-env step); "
+        f"network share {f.batch_share:.0%}"
+    )
 
 
 if __name__ == "__main__":

@@ -127,7 +127,9 @@ def audit(args: argparse.Namespace) -> dict[str, float]:
     world = make_world(params, args.batch, seed=args.seed)
     world.reset()
     prior = module_prior(actor)
-    model = make_model(world, config.model_dt, config.model, config.lane_change_braking)
+    model = make_model(
+        world, config.model_dt, config.model, config.lane_change_braking, config.compile
+    )
     rule = make_policy(args.method, config, prior, module_value(value))
     decisions = round(args.horizon * params.policy_frequency)
     every = torch.arange(model.n_actions).expand(world.batch, -1)

@@ -134,7 +134,9 @@ def make_search_policy(cfg: DictConfig, world: World) -> SearchPolicy:
         if config.gamma is None:
             config = replace(config, gamma=training_gamma(run))
     policy = make_policy(cfg.method, config, *networks)
-    model = make_model(world, config.model_dt, config.model, config.lane_change_braking)
+    model = make_model(
+        world, config.model_dt, config.model, config.lane_change_braking, config.compile
+    )
     return SearchPolicy(model, config, policy, seed=int(cfg.eval.seed) * 1000)
 
 

@@ -108,6 +108,12 @@ class SearchConfig:
     sigma's range (maxvisit_init + N) * value_scale >= 5. With the raw prior the search took a
     root action it had valued as a collision (Q -9.8 against 4.2) because the policy gave the
     safe one 1.7e-4 (8.4 nats below); 0 keeps the raw prior"""
+    compile: bool = False
+    """run the transition model's step and legal actions and the interior selection through
+    torch.compile (:mod:`bida.search.compiled`): decisions ~1.3-1.9x faster on this CPU, the
+    same decisions, after a one-time compile per process of ~15 s to ~5 min (the T's
+    interactive model the longest; docs/benchmarks.md); off by default, for short runs and
+    the tests"""
 
     def __post_init__(self) -> None:
         self.decision = choice(Decision, self.decision, "decision")

@@ -46,11 +46,12 @@ import torch
 from tensordict import TensorDict
 from torch import Tensor
 
+from bida.search.compiled import compile_function, inference_root
 from bida.search.config import Decision, SearchConfig
 from bida.search.gumbel import GumbelRoot
 from bida.search.models import Root, Step, TransitionModel
 from bida.search.policies import Policy
-from bida.search.selection import edge_capacity, select
+from bida.search.selection import at_children, edge_capacity, select
 from bida.search.tree import NONE, Tree
 
 
@@ -72,6 +73,8 @@ def search(
     of the policy per root, so a batched search equals the single-root searches with the same
     seeds."""
     with torch.inference_mode():
+        if config.compile:
+            root = inference_root(root)
         state = root.state
         tree = Tree.empty(state, config.simulations + 1, model.n_actions, _float(state))
         seeds = _seeds(seed, tree.batch_size[0], state)
@@ -135,6 +138,7 @@ class _Run:
         self.discounts = torch.where(lag >= 0, self.config.discount**lag, torch.zeros_like(lag))
         self.walkers = torch.arange(self.config.parallel, device=device)
         self.earlier = self.walkers[None, :] < self.walkers[:, None]  # [w, w']: w' before w
+        self.select = compile_function(select) if self.config.compile else select
 
     def set_prior(self, slot: Tensor, legal: Tensor, state: TensorDict) -> None:
         """The roots' legal actions and prior (node `slot` ``[B]`` of every tree)."""
@@ -191,6 +195,8 @@ class _Run:
         at (one model call per new node), evaluate, back up, mark what is solved. False when no
         root added a node or a visit (every budget spent or every root solved)."""
         t, config = self.t, self.config
+        if _all(t["n_nodes"] > config.simulations):  # every budget spent: nothing to select
+            return False
         width = config.parallel
         nodes, actions, length, stopped, revisit = self._select(wave, width)
         if _any(revisit):  # the Gumbel root's schedule visits a solved root action: no node
@@ -247,13 +253,14 @@ class _Run:
         at an edge to expand (else its root had no room left and it drops out), and whether the
         root rule sent it to a solved root action (a visit, no node)."""
         t, rows, config, policy = self.t, self.rows, self.config, self.policy
-        q, visits, prior, children = t["child_q"], t["child_visits"], t["prior"], t["children"]
-        value, solved, legal = t["value"], t["solved"], t["legal"]
-        # what selection needs of every node, once per wave: the transformed Q, and the edges
-        # open to walkers (legal, not into a solved subtree)
+        # what selection needs of every node in use, once per wave: the transformed Q, and the
+        # edges open to walkers (legal, not into a solved subtree)
+        q, visits, prior, children, value, solved, legal = self._in_use(
+            "child_q", "child_visits", "prior", "children", "value", "solved", "legal"
+        )
         edge_q = policy.q_transform(q, visits, prior, value, *self._normalisation())
         unexpanded = children == NONE
-        open_edges = legal & (unexpanded | ~solved[rows[..., None], children.clamp(min=0)])
+        open_edges = legal & (unexpanded | ~at_children(solved, children.clamp(min=0)))
         depth_bound = min(config.max_depth, wave + 1)  # after k waves no node is deeper than k
         capacity = edge_capacity(open_edges, unexpanded, children, depth_bound, width)
         root_scores = None if self.gumbel is None else self._root_scores()
@@ -287,7 +294,7 @@ class _Run:
             if depth == 0 and root_scores is not None:
                 chosen, found = self.gumbel.select(root_scores, n[:, 0], root_room, width)
             else:
-                chosen, found = select(
+                chosen, found = self.select(
                     policy.score,
                     edge_q[rows, at],
                     n,
@@ -313,6 +320,14 @@ class _Run:
                 break
         paths = torch.stack(path_nodes, -1), torch.stack(path_actions, -1)
         return *paths, length, stopped, revisit
+
+    def _in_use(self, *keys: str) -> tuple[Tensor, ...]:
+        """Views of the tree's tensors `keys` on the nodes in use (those below the largest
+        tree's size; on an accelerator all, no sync): the per-wave passes over every node then
+        cost what the trees hold, not what was preallocated."""
+        size = self.t["n_nodes"]
+        used = int(size.max()) if size.device.type == "cpu" else self.t["value"].shape[1]
+        return tuple(self.t[key][:, :used] for key in keys)
 
     def _normalisation(self) -> tuple[Tensor | None, Tensor | None]:
         """Offset and scale ``[B, 1, 1]`` mapping each tree's Q range to [0, 1] (scale 0 until
@@ -364,19 +379,21 @@ class _Run:
         """Mark what the new nodes settle (see the module): edges into solved children take
         their exact Q, and a node whose every edge leads to a solved child is solved with the
         best of them, up the tree; a tree is at most ``max_depth`` deep, so as many passes."""
-        t, rows, gamma = self.t, self.rows, self.config.discount
-        children, q = t["children"], t["child_q"]
+        t, gamma = self.t, self.config.discount
+        children, q, reward, value, solved, legal = self._in_use(
+            "children", "child_q", "reward", "value", "solved", "legal"
+        )
         for _ in range(self.config.max_depth):
             child = children.clamp(min=0)
-            exact = t["reward"][rows[..., None], child] + gamma * t["value"][rows[..., None], child]
-            into = (children != NONE) & t["solved"][rows[..., None], child]
+            exact = at_children(reward, child) + gamma * at_children(value, child)
+            into = (children != NONE) & at_children(solved, child)
             q.copy_(torch.where(into, exact, q))
-            settled = (into | ~t["legal"]).all(-1) & into.any(-1) & ~t["solved"]
+            settled = (into | ~legal).all(-1) & into.any(-1) & ~solved
             if not _any(settled):
                 break
             best = torch.where(into, exact, torch.full_like(exact, float("-inf"))).amax(-1)
-            t["value"].copy_(torch.where(settled, best, t["value"]))
-            t["solved"] |= settled
+            value.copy_(torch.where(settled, best, value))
+            solved |= settled
         known = torch.where(into, q, torch.full_like(q, float("inf"))).flatten(1)
         torch.minimum(t["q_low"], known.amin(-1), out=t["q_low"])
         known = torch.where(into, q, torch.full_like(q, float("-inf"))).flatten(1)
@@ -398,6 +415,11 @@ def _most(count: Tensor, width: int) -> int:
 def _any(mask: Tensor) -> bool:
     """On the CPU, whether any entry is set; on an accelerator assume so (no sync)."""
     return mask.device.type != "cpu" or bool(mask.any())
+
+
+def _all(mask: Tensor) -> bool:
+    """On the CPU, whether every entry is set; on an accelerator assume not (no sync)."""
+    return mask.device.type == "cpu" and bool(mask.all())
 
 
 def _finished(active: Tensor) -> bool:

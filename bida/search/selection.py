@@ -47,15 +47,20 @@ def edge_capacity(
     `unexpanded` one takes one (the walker that expands it), an open expanded one as many as its
     child's subtree (its open unexpanded edges, and so on down; at most `most`), a closed one
     none. The trees are at most `depth` deep."""
-    rows = torch.arange(children.shape[0], device=children.device)[:, None, None]
     fresh = (open_edges & unexpanded).to(torch.long)
     through = open_edges & ~unexpanded
     child = children.clamp(min=0)
     capacity = fresh
     for _ in range(depth):
-        below = capacity.sum(-1).clamp(max=most)[rows, child]  # each child's subtree
+        below = at_children(capacity.sum(-1).clamp(max=most), child)  # each child's subtree
         capacity = torch.where(through, below, fresh)
     return capacity
+
+
+def at_children(node_values: Tensor, children: Tensor) -> Tensor:
+    """``node_values[b, children[b, n, a]]`` ``[B, N, A]`` of node values ``[B, N']`` (indices
+    >= 0): one gather, several times faster on the CPU than advanced indexing at many roots."""
+    return node_values.gather(1, children.reshape(children.shape[0], -1)).view(children.shape)
 
 
 def first_play_q(

@@ -13,6 +13,7 @@ from tensordict import TensorDict
 from bida.config import compose
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.observation import FEATURES
+from bida.envs.core.vehicle import MODEL
 from bida.envs.world import intersection as junction
 from bida.envs.world.highway import IDLE, LANE_LEFT, LANE_RIGHT, SLOWER, HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
@@ -25,11 +26,13 @@ from bida.search import (
     Root,
     SearchConfig,
     Step,
+    make_model,
     make_policy,
     module_prior,
     module_value,
     search,
 )
+from bida.search.config import Prediction
 from bida.search.gumbel import GumbelRoot, GumbelSettings, halving_plan
 
 
@@ -606,6 +609,28 @@ def test_batched_search_equals_single_root_searches(method, root_rule):
             assert torch.equal(getattr(single.tree, key)[0], getattr(batched.tree, key)[i]), key
         assert torch.allclose(single.tree.child_q[0], batched.tree.child_q[i], atol=1e-5)
         assert torch.allclose(single.tree.states["x"][0], batched.tree.states["x"][i], atol=1e-5)
+
+
+def test_a_compiled_search_decides_as_the_eager_one():
+    """``search.compile``: the compiled model step, legal actions and selection give the eager
+    trees (shapes from one state to a wave of every root; Q to float rounding)."""
+    world = HighwayWorld(HighwayConfig(), batch=3, seed=4)
+    eager_model = make_model(world, 0.125, Prediction.cv, MODEL.lane_change_max_braking)
+    root = eager_model.root(world)
+    prior, value = nets(eager_model, root)
+    seeds = torch.tensor([5, 6, 7])
+    config = SearchConfig(model="cv")
+    eager = run(eager_model, root, config, prior, value, seed=seeds)
+    compiled_model = make_model(
+        world, 0.125, Prediction.cv, MODEL.lane_change_max_braking, compiled=True
+    )
+    compiled = run(compiled_model, root, replace(config, compile=True), prior, value, seeds)
+    assert hasattr(compiled_model.step, "_torchdynamo_orig_callable")  # a compiled wrapper
+    assert int(eager.tree.n_nodes.min()) == config.simulations + 1
+    assert torch.equal(compiled.action, eager.action)
+    for key in ("parent", "action", "child_visits", "n_nodes"):
+        assert torch.equal(getattr(compiled.tree, key), getattr(eager.tree, key)), key
+    assert torch.allclose(compiled.tree.child_q, eager.tree.child_q, atol=1e-4)
 
 
 def blocked_scene() -> tuple[HighwayConfig, HighwayWorld]:

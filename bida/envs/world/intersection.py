@@ -446,7 +446,7 @@ def route_task(
     route_s, _ = lanes.local_coordinates(route[k], x, y)
     travelled = before[k] + route_s
     exit_at = before[route.numel() - 1] + p.exit_distance
-    mouth = lanes.length[route[0]]
+    mouth = before[1]  # the side road's length
     features = torch.stack([exit_at - travelled, mouth - travelled], -1) / p.sensing_range
     return EgoTask(
         features,
