@@ -133,6 +133,8 @@ def main() -> None:
 
 @dataclass
 class Figures:
+    """One method's figures in one setting: seconds, shares, counts, simulations/s."""
+
     p50: float
     p99: float
     share: float

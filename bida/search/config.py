@@ -110,10 +110,10 @@ class SearchConfig:
     safe one 1.7e-4 (8.4 nats below); 0 keeps the raw prior"""
     compile: bool = False
     """run the transition model's step and legal actions and the interior selection through
-    torch.compile (:mod:`bida.search.compiled`): decisions ~1.3-1.9x faster on this CPU, the
-    same decisions, after a one-time compile per process of ~15 s to ~5 min (the T's
-    interactive model the longest; docs/benchmarks.md); off by default, for short runs and
-    the tests"""
+    torch.compile (:mod:`bida.search.compiled`): one-root decisions 1.3-2x faster on this CPU
+    (searches over 256 roots 0.9-1.2x), the same trees to float rounding, after a one-time
+    compile per process of ~10 s to ~5 min (the T's interactive model the longest;
+    docs/benchmarks.md); off by default, for short runs and the tests"""
 
     def __post_init__(self) -> None:
         self.decision = choice(Decision, self.decision, "decision")
