@@ -5,7 +5,10 @@ peer ``cv`` (constant velocity), measured in the same run on the same states.
 times over (``roots x repeat x actions`` states per call, 1024 by default), timed over
 ``--calls`` calls after a warm-up, the two models alternating call by call.
 
-    python benchmarks/transition_model.py [--env highway|intersection] [--roots 64]
+    python benchmarks/transition_model.py [--env highway|intersection] [--roots 64] [--compile]
+
+``--compile``: both models' steps through ``torch.compile`` (``search.compile``), each compiled
+by its first call (the warm-up, not timed).
 """
 
 from __future__ import annotations
@@ -26,9 +29,10 @@ CONFIGS = {"highway": HighwayConfig, "intersection": IntersectionConfig}
 
 def calls_of(model, world, repeat: int):
     """A call of ``model.step`` on every action of every root, and its number of states."""
-    root = model.root(world)
     b, a = world.batch, model.n_actions
-    state = root.state[:, None].expand(b, a * repeat).clone()
+    with torch.inference_mode():  # inference tensors, as a search's (one compiled graph)
+        root = model.root(world)
+        state = root.state[:, None].expand(b, a * repeat).clone()
     action = torch.arange(a).repeat(repeat).expand(b, -1)
     return (lambda: model.step(root.context, state, action)), b * a * repeat
 
@@ -40,13 +44,14 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, help="default: about 1024 states per call")
     parser.add_argument("--calls", type=int, default=20)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--compile", action="store_true", help="the models compiled")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     world = make_world(CONFIGS[args.env](), args.roots, seed=0)
     world.reset()
     calls, times = {}, {}
     for prediction in Prediction:
-        model = make_model(world, 0.125, prediction)
+        model = make_model(world, 0.125, prediction, compiled=args.compile)
         repeat = args.repeat or max(1, round(1024 / (args.roots * model.n_actions)))
         calls[prediction] = calls_of(model, world, repeat)
         times[prediction] = []
@@ -59,7 +64,8 @@ def main() -> None:
     cost = {}
     for prediction, (_, states) in calls.items():
         cost[prediction] = float(np.median(times[prediction][1:])) / states  # after a warm-up
-        print(f"{args.env} {prediction}: {cost[prediction] * 1e6:.1f} us per state ({states})")
+        label = f"{args.env} {prediction}{' compiled' if args.compile else ''}"
+        print(f"{label}: {cost[prediction] * 1e6:.1f} us per state ({states})")
     ratio = cost[Prediction.interactive] / cost[Prediction.cv]
     print(f"{args.env}: interactive / cv = {ratio:.2f}x (target <= 3x)")
 
