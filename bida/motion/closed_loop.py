@@ -8,9 +8,9 @@ its front on its route (the scenario's ``road.crosswalk_stops``), where there is
 are predicted as ``motion.prediction`` says: reacting to each candidate (the envs layer's
 :class:`~bida.envs.world.forecast.Forecast` on a one-scene world twin of the scene, loaded at
 every decision from what the ego observes) or at constant velocity. In a scene without
-vehicles a plan need only keep a fail-safe after the decision period (the planner's
+pedestrians a plan need only keep a fail-safe after the decision period (the planner's
 ``fail_safe``); pedestrians stop within a vehicle's touching distance, which no prediction here
-models, so every plan keeps its clearance from them for the whole horizon. When no
+models, so in a scene with them every plan keeps its clearance for the whole horizon. When no
 regular candidate is feasible the ego follows the planner's lane-keeping fallback (comfort or
 emergency tier); only when every fallback touches someone within the horizon is the scenario
 told (``no_feasible_plan``: an outcome that ends the episode), and the ego brakes along its lane.
@@ -35,7 +35,6 @@ import torch
 
 from bida.envs.convert import load_scene, scene_world
 from bida.envs.scenarios.base import Scenario
-from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.scenarios.traffic import EgoVehicle
 from bida.envs.world.forecast import Forecast, make_reaction
 from bida.motion.config import MotionConfig, PredictionKind
@@ -142,7 +141,7 @@ class LowerLevel:
             lane_offset=self._lane_offset(ego, path),
             prediction=prediction,
             continuing=self._continuing(env.sim_time),
-            commit=1.0 / env.params.policy_frequency,
+            commit=None if env.pedestrians else 1.0 / env.params.policy_frequency,
             edges=env.road_edges(ego.target_lane_index),
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
@@ -229,18 +228,14 @@ class LowerLevel:
             rows = np.array(
                 [[*u.position, u.heading, u.speed, u.LENGTH, u.WIDTH] for u in users], dtype=float
             ).reshape(len(users), 6)
-            walkers = np.array([isinstance(u, Pedestrian) for u in users], dtype=bool)
-            return RoadUsers(*rows.T, pedestrian=walkers), None
+            return RoadUsers(*rows.T), None
         if len(self.env.road.vehicles) > self.world.n:  # more traffic than it had room for
             self._new_world()
         load_scene(self.world, self.env)
         forecast = Forecast(self.world, reaction=self.reaction)
         keep = forecast.present
         now = [a[keep].numpy() for a in (*forecast.now(), forecast.length, forecast.width)]
-        walkers = forecast.pedestrian[keep].numpy()
-        return RoadUsers(*now, pedestrian=walkers), Reactive(
-            forecast, self.planner.t, self.cfg.forecast_dt
-        )
+        return RoadUsers(*now), Reactive(forecast, self.planner.t, self.cfg.forecast_dt)
 
     # --- the simulation rate -------------------------------------------------------------
     def control(self, ego: EgoVehicle) -> tuple[float, float]:

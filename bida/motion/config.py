@@ -41,9 +41,8 @@ class LatticeConfig:
     on at comfort_decel meets no one but its followers, the others at constant velocity (Pek &
     Althoff's fail-safe trajectories): the ego holds the decided speed behind a slower vehicle
     while it can still brake for it, as the decision level's does, instead of slowing for what
-    the next decision may avoid; pedestrians (``RoadUsers.pedestrian``) are kept clear of for
-    the whole horizon all the same (ours stop within a vehicle's touching distance, which no
-    prediction foresees)"""
+    the next decision may avoid (the closed loop asks for it in scenes without pedestrians:
+    bida.motion.closed_loop)"""
     follower_heading: float = 0.785
     """a road user behind the ego, overlapping it sideways and heading within this of it [rad]
     follows it: keeping its distance from a fail-safe braking ego is its part (as in RSS)"""

@@ -95,9 +95,7 @@ class FrenetState:
 
 @dataclass(frozen=True)
 class RoadUsers:
-    """The other road users at planning time, as arrays ``[M]``; they keep their velocity.
-    `pedestrian` marks those a plan keeps clear of for its whole horizon, fail-safe or not
-    (None: none)."""
+    """The other road users at planning time, as arrays ``[M]``; they keep their velocity."""
 
     x: np.ndarray
     y: np.ndarray
@@ -105,19 +103,11 @@ class RoadUsers:
     speed: np.ndarray
     length: np.ndarray
     width: np.ndarray
-    pedestrian: np.ndarray | None = None
 
     @classmethod
     def none(cls) -> RoadUsers:
         empty = np.zeros(0)
         return cls(empty, empty, empty, empty, empty, empty)
-
-    @property
-    def pedestrians(self) -> np.ndarray:
-        """``[M]`` bool: which are pedestrians."""
-        if self.pedestrian is None:
-            return np.zeros(len(self), dtype=bool)
-        return np.asarray(self.pedestrian, dtype=bool)
 
     def __len__(self) -> int:
         return len(self.x)
@@ -440,7 +430,7 @@ class LatticePlanner:
         failed["road_edge"] = self._off_road(paths, scene)
         failed = {k: m.any(axis=1) for k, m in failed.items()}
         if scene.commit is not None:
-            failed["collision"] = self._without_fail_safe(c, paths, touching, scene)
+            failed["collision"] = self._without_fail_safe(c, touching, scene)
         ok = ~np.logical_or.reduce(list(failed.values()))
         rejected = {k: int(m.sum()) for k, m in failed.items()}
         if not ok.any():
@@ -472,24 +462,15 @@ class LatticePlanner:
         ``safety_margin`` of a road user."""
         return (p.v > self.cfg.standstill_speed) & (clearance < self.cfg.safety_margin)
 
-    def _without_fail_safe(
-        self, c: _Candidates, paths: _Paths, touching: np.ndarray, scene: _Scene
-    ) -> np.ndarray:
-        """``[C]``: of candidates `c` (trajectories `paths`) touching someone as ``[C, K]``
-        says, those that do before the commit time, that touch a pedestrian at any time, or
-        that touch someone after it and again when they brake from the commit time on (their
-        fail-safe). The fail-safe must not count on anyone braking for it, so the others keep
-        their velocity in its check; behind a braking ego, keeping the distance is the
-        follower's part (as in RSS), so it is checked against everyone but the ego's
-        followers. Pedestrians get the whole horizon: ours stop when a vehicle comes within
-        touching distance of them (docs/scenarios.md), which no prediction here foresees, so
-        they may stand in the fail-safe's path."""
+    def _without_fail_safe(self, c: _Candidates, touching: np.ndarray, scene: _Scene) -> np.ndarray:
+        """``[C]``: of candidates `c` touching someone as ``[C, K]`` says, those that do before
+        the commit time, or after it and again when they brake from the commit time on (their
+        fail-safe). The fail-safe
+        must not count on anyone braking for it, so the others keep their velocity in its
+        check; behind a braking ego, keeping the distance is the follower's part (as in RSS),
+        so it is checked against everyone but the ego's followers."""
         late = self.t > scene.commit + 1e-9
         unsafe = touching[:, ~late].any(axis=1)
-        walkers = scene.users.pedestrians
-        if walkers.any():
-            clearance = self._clearance(paths, scene, followers=True, only=walkers)
-            unsafe |= self._touching(paths, clearance).any(axis=1)
         check = np.flatnonzero(~unsafe & touching[:, late].any(axis=1))
         if len(check):
             braked = self._trajectories(c.take(check), scene, brake_after=scene.commit)
@@ -647,22 +628,17 @@ class LatticePlanner:
         return x, y, heading, yaw, v, curvature, accel
 
     def _clearance(
-        self,
-        p: _Paths,
-        scene: _Scene,
-        followers: bool,
-        following: bool = True,
-        only: np.ndarray | None = None,
+        self, p: _Paths, scene: _Scene, followers: bool, following: bool = True
     ) -> np.ndarray:
         """Smallest gap ``[C, K]`` between the ego's and the road users' covering circles, the
-        users where the scene's prediction puts them beside each candidate (`only` ``[M]``:
-        those it marks); without `followers`, those right behind the ego in its lane now are
-        left out; without `following`, so is each user at the times it follows the ego (behind
-        it, overlapping it sideways, heading within ``follower_heading`` of it)."""
+        users where the scene's prediction puts them beside each candidate; without
+        `followers`, those right behind the ego in its lane now are left out; without
+        `following`, so is each user at the times it follows the ego (behind it, overlapping
+        it sideways, heading within ``follower_heading`` of it)."""
         users = scene.users
-        keep = np.ones(len(users), dtype=bool) if only is None else only.copy()
+        keep = np.ones(len(users), dtype=bool)
         if not followers:
-            keep &= ~self._followers(p.x[0, 0], p.y[0, 0], p.heading[0, 0], users, scene.ego_size)
+            keep = ~self._followers(p.x[0, 0], p.y[0, 0], p.heading[0, 0], users, scene.ego_size)
         if not keep.any():
             return np.full(p.x.shape, np.inf)
         n = self.cfg.circles

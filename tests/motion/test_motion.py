@@ -188,25 +188,6 @@ def test_the_decided_speed_is_held_while_a_fail_safe_brake_is_left(cfg, lane_pat
         assert speed[0.5] < SPEED - 0.3
 
 
-def test_a_pedestrian_is_kept_clear_of_for_the_whole_horizon_despite_the_commit_time(
-    cfg, lane_path
-):
-    """The 25 m scene of the test above, the slower road user marked a pedestrian: the
-    fail-safe does not excuse meeting it after the commit time (ours stop within touching
-    distance), so the plan slows at once as over the whole horizon; unmarked, it holds."""
-    start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, SPEED, 0.0, 0.0)
-    columns = [np.array([v]) for v in (300.0 + Vehicle.LENGTH + 25.0, LANE_WIDTH, 0.0, 24.0)]
-    planner = LatticePlanner(cfg.lattice)
-    speed = {}
-    for walker in (False, True):
-        user = RoadUsers(*columns, np.array([5.0]), np.array([2.0]), np.array([walker]))
-        plan = planner.plan(lane_path, start, 0.0, SPEED, user, EGO_SIZE, lateral=False, commit=0.5)
-        assert plan.tier == "regular"
-        speed[walker] = float(plan.trajectory.at(0.5)["v"])
-    assert speed[False] > SPEED - 0.1
-    assert speed[True] < SPEED - 0.3
-
-
 def test_candidates_that_leave_the_carriageway_are_rejected(cfg, lane_path):
     """An edge 1.2 m beside the lane's centre: the end offset sampled towards it (-0.25 m) puts
     a corner of the 2 m wide ego past it, the others do not."""

@@ -62,8 +62,6 @@ class Forecast:
             else vehicles[:0]
         )
         self.present = torch.cat([vehicles, walkers])
-        self.pedestrian = torch.cat([torch.zeros_like(vehicles), torch.ones_like(walkers)])
-        """``[M]`` bool: the road users that are pedestrians (after the vehicles)"""
         size = lambda n, length, width: (  # noqa: E731
             torch.full((n,), length, dtype=world.dtype),
             torch.full((n,), width, dtype=world.dtype),
