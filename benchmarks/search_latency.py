@@ -27,6 +27,7 @@ import bida.envs  # noqa: F401
 from bida.envs.convert import scene_world
 from bida.envs.core.config import HighwayConfig, IntersectionConfig
 from bida.envs.core.registry import make_world
+from bida.envs.world.base import World
 from bida.rl.agent import Agent, PolicyNet, StateValueNet
 from bida.rl.configs import AlgoConfig
 from bida.rl.networks import NetworkSpec
@@ -144,7 +145,9 @@ class Figures:
     compile_seconds: float
 
 
-def measure(method: str, config: SearchConfig, single, batched, args) -> Figures:
+def measure(
+    method: str, config: SearchConfig, single: World, batched: World, args: argparse.Namespace
+) -> Figures:
     """One method's one-root latencies and batched throughput (after a warm-up search of each,
     which compiles under ``config.compile``)."""
     model = make_model(
