@@ -465,16 +465,18 @@ class LatticePlanner:
     def _without_fail_safe(self, c: _Candidates, touching: np.ndarray, scene: _Scene) -> np.ndarray:
         """``[C]``: of candidates `c` touching someone as ``[C, K]`` says, those that do before
         the commit time, or after it and again when they brake from the commit time on (their
-        fail-safe). The fail-safe
-        must not count on anyone braking for it, so the others keep their velocity in its
-        check; behind a braking ego, keeping the distance is the follower's part (as in RSS),
-        so it is checked against everyone but the ego's followers."""
+        fail-safe). The fail-safe must not count on anyone braking for it, so the others keep
+        their velocity in its check (the scene's own prediction where that is constant
+        velocity); behind a braking ego, keeping the distance is the follower's part (as in
+        RSS), so it is checked against everyone but the ego's followers."""
         late = self.t > scene.commit + 1e-9
         unsafe = touching[:, ~late].any(axis=1)
         check = np.flatnonzero(~unsafe & touching[:, late].any(axis=1))
         if len(check):
             braked = self._trajectories(c.take(check), scene, brake_after=scene.commit)
-            alone = scene._replace(prediction=scene.users.constant_velocity(self.t))
+            alone = scene
+            if scene.prediction.reacts:
+                alone = scene._replace(prediction=scene.users.constant_velocity(self.t))
             braked_clearance = self._clearance(braked, alone, followers=False, following=False)
             unsafe[check] = self._touching(braked, braked_clearance).any(axis=1)
         return unsafe

@@ -22,16 +22,20 @@ from bida.search.models.protocol import Root, TransitionModel
 F = TypeVar("F", bound=Callable)
 
 
-@functools.cache
-def compile_function(function: F) -> F:
-    """`function` compiled with dynamic shapes (one compiled wrapper per function)."""
+def _compile(function: F) -> F:
+    """`function` compiled with dynamic shapes."""
     return torch.compile(function, dynamic=True)  # type: ignore[return-value]
 
 
+compile_function = functools.cache(_compile)
+""":func:`_compile`, one compiled wrapper per module-level function"""
+
+
 def compile_model(model: TransitionModel) -> TransitionModel:
-    """`model` with its ``step`` and ``legal`` compiled (set on the instance)."""
-    model.step = torch.compile(model.step, dynamic=True)  # type: ignore[method-assign]
-    model.legal = torch.compile(model.legal, dynamic=True)  # type: ignore[method-assign]
+    """`model` with its ``step`` and ``legal`` compiled (set on the instance: bound methods
+    are not cached, which would keep every model alive)."""
+    model.step = _compile(model.step)  # type: ignore[method-assign]
+    model.legal = _compile(model.legal)  # type: ignore[method-assign]
     return model
 
 
