@@ -66,11 +66,11 @@ def bare_highway(**config) -> HighwayScenario:
     return env
 
 
-def bare_intersection(pedestrians: int = 0) -> IntersectionScenario:
+def bare_intersection(pedestrians: int = 0, **config) -> IntersectionScenario:
     """The T with only the ego on the road (room for 3 vehicles in its world twin) and
-    `pedestrians` per crosswalk."""
+    `pedestrians` per crosswalk (`config`: more scenario keys)."""
     env = IntersectionScenario(
-        config={"vehicles_count": 3, "pedestrians_per_crosswalk": pedestrians}
+        config={"vehicles_count": 3, "pedestrians_per_crosswalk": pedestrians, **config}
     )
     env.reset(seed=0)
     env.road.vehicles = [env.vehicle]
@@ -104,6 +104,21 @@ def drive(env, choose) -> dict:
         _, _, terminated, truncated, info = env.step(choose(env))
         if terminated or truncated:
             return info
+
+
+def walking_on_the_side_crosswalk(stops: bool) -> IntersectionScenario:
+    """The T with only the ego (25 m before the junction mouth, 20 km/h) and a slow pedestrian
+    (0.5 m/s) just onto the side road's crosswalk ahead of it, the west crosswalk's pedestrian
+    waiting on its kerb; ``ego_crosswalk_stops`` = `stops`."""
+    env = bare_intersection(pedestrians=1, ego_crosswalk_stops=stops)
+    for walker in env.road.pedestrians:
+        walker.forward = True
+        if walker.crosswalk.name == "side":
+            walker.along, walker.wait, walker.speed = walker.crosswalk.road_from + 1.0, 0.0, 0.5
+        else:
+            walker.along, walker.wait = 0.0, 100.0
+        walker.position = walker.crosswalk.point(walker.along)
+    return env
 
 
 def standing_pedestrian(env, crosswalk, along: float) -> Pedestrian:

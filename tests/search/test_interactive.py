@@ -19,7 +19,7 @@ from bida.envs.world.intersection import FASTER, SLOWER, IntersectionWorld
 from bida.envs.world.models import MODEL
 from bida.search import make_model
 from bida.search.config import Prediction
-from tests.helpers import cut_in_scene, waiting_at_the_line
+from tests.helpers import cut_in_scene, waiting_at_the_line, walking_on_the_side_crosswalk
 
 
 def roll(model, root, actions: list[int]):
@@ -371,3 +371,26 @@ def test_the_search_model_charges_no_follower_of_an_ego_giving_way():
         rewards.append(total)
     assert float(state["o_speed"][0, 0, 0]) < 9.0 - 3.0  # it brakes behind the ego
     assert rewards[0] == pytest.approx(rewards[1], abs=1e-9)
+
+
+@pytest.mark.parametrize("prediction", list(Prediction))
+@pytest.mark.parametrize("stops", [True, False])
+def test_with_crosswalk_stops_the_model_stops_the_ego_where_the_world_does(prediction, stops):
+    env = walking_on_the_side_crosswalk(stops)
+    world = scene_world(env, torch.float64)
+    line = float(world.stops[world.ego_route[0], 0])
+    model = make_model(world, 0.125, prediction)
+    steps = roll(model, model.root(world), [FASTER] * 8)  # 4 s
+    for _ in range(8):
+        world.step(torch.tensor([FASTER]))
+    lane = world.ego_route[0]
+    predicted, _ = world.lanes.local_coordinates(
+        lane, steps[-1].state["x"][0, 0], steps[-1].state["y"][0, 0]
+    )
+    simulated, _ = world.lanes.local_coordinates(
+        lane, world.state["x"][0, 0], world.state["y"][0, 0]
+    )
+    assert (float(predicted) + MODEL.length / 2 < line) == stops
+    assert (float(simulated) + MODEL.length / 2 < line) == stops
+    if stops:  # where the world stops the ego, within a metre
+        assert float(predicted) == pytest.approx(float(simulated), abs=1.0)

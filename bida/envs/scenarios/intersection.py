@@ -61,6 +61,7 @@ class IntersectionScenario(Scenario):
             p.ego_speed_kmh * KMH,
             route=list(self.junction.ego_route),
         )
+        ego.crosswalk_stops = p.ego_crosswalk_stops
         self.road.vehicles.append(ego)
         self.controlled_vehicles = [ego]
 

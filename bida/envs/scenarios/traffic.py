@@ -10,7 +10,7 @@ have the same), through :class:`Amended`.
 from __future__ import annotations
 
 import functools
-from types import SimpleNamespace
+import math
 from typing import Protocol
 
 import numpy as np
@@ -18,7 +18,7 @@ from highway_env.envs.common.action import DiscreteMetaAction
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import MDPVehicle
 
-from bida.envs.core.vehicle import DEVIATIONS
+from bida.envs.core.vehicle import DEVIATIONS, MODEL
 
 IDM_PARAMETERS = (
     "ACC_MAX",
@@ -34,7 +34,16 @@ IDM_PARAMETERS = (
     "LANE_CHANGE_DELAY",
 )
 
-_STANDING = SimpleNamespace(velocity=np.zeros(2))
+
+def stop_line_acceleration(free: float, speed: float, distance: float, length: float) -> float:
+    """IDM towards a stop line `distance` metres ahead of a vehicle's centre (of `length`, at
+    `speed`), as if a vehicle stood just beyond it, so that the front bumper stops short of the
+    line: the free-road acceleration `free` less IDM's interaction term with a standing leader
+    (the worlds' ``stop_line_acceleration``)."""
+    ab = -MODEL.comfort_acc_max * MODEL.comfort_acc_min
+    standing = MODEL.distance_wanted + speed * MODEL.time_wanted + speed**2 / (2 * math.sqrt(ab))
+    gap = max(distance + length, 1e-2)
+    return free - MODEL.comfort_acc_max * (standing / gap) ** 2
 
 
 class Amended:
@@ -62,9 +71,9 @@ class SurroundingVehicle(Amended, IDMVehicle):
     def idm_acceleration_to_stop(self, distance: float) -> float:
         """IDM acceleration towards a stop line `distance` metres ahead of the vehicle's centre,
         as if a vehicle stood just beyond it (so the front bumper stops short of the line)."""
-        free = self.acceleration(self, None)
-        gap = max(distance + self.LENGTH, 1e-2)
-        return free - self.COMFORT_ACC_MAX * (self.desired_gap(self, _STANDING) / gap) ** 2
+        return stop_line_acceleration(
+            self.acceleration(self, None), self.speed, distance, self.LENGTH
+        )
 
 
 for _name in IDM_PARAMETERS:
@@ -109,9 +118,15 @@ class EgoVehicle(Amended, MDPVehicle):
         self.accel_limits = accel_limits
         self.controller: EgoController | None = None
 
+    crosswalk_stops = False
+    """brake for the nearest busy crosswalk ahead (``ego_crosswalk_stops``; the road must be a
+    ``JunctionRoad``) while no controller is attached"""
+
     def act(self, action: dict | str | None = None) -> None:
         if self.controller is None:
             super().act(action)
+            if self.crosswalk_stops and not self.crashed:
+                self._stop_for_crosswalks()
         elif action is not None:
             super().act(action)
             self.controller.decide(self)
@@ -119,6 +134,18 @@ class EgoVehicle(Amended, MDPVehicle):
             self.follow_road()
             acceleration, steering = self.controller.control(self)
             self.action = {"acceleration": float(acceleration), "steering": float(steering)}
+
+    def _stop_for_crosswalks(self) -> None:
+        """The speed controller's acceleration lowered for the stop line of the nearest busy
+        crosswalk on its route, as :class:`YieldingVehicle`'s, its free-road term the
+        controller's within the ego's top acceleration (``clip_actions`` then holds the result
+        within the ego's limits)."""
+        distance = self.road.distance_to_occupied_crosswalk(self)
+        if distance is not None:
+            accel = self.action["acceleration"]
+            free = min(accel, self.accel_limits[1])
+            stop = stop_line_acceleration(free, self.speed, distance, self.LENGTH)
+            self.action["acceleration"] = float(min(accel, stop))
 
     def clip_actions(self) -> None:
         super().clip_actions()

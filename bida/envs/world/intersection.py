@@ -301,6 +301,10 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
                 stop, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
             )
         ego_accel = MODEL.kp_a * (s["target_speed"][:, 0] - s["speed"][:, 0])
+        if self.p.ego_crosswalk_stops:  # free-road term: the controller's, within its top
+            free = ego_accel.clamp(max=self.p.ego_accel_limits[1])
+            brake = stop_line_acceleration(free, s["speed"][:, 0], distance[:, 0])
+            ego_accel = torch.where(stop[:, 0], torch.minimum(ego_accel, brake), ego_accel)
         accel = torch.cat([ego_accel[:, None], accel[:, 1:]], dim=1)
         accel = torch.where(s["crashed"] & self._sv, s["accel"], accel)
         steering = torch.where(s["crashed"] & self._sv, s["steering"], steering)

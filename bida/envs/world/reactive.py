@@ -393,19 +393,8 @@ class IntersectionReaction:
         """`accel` lowered, as the world's, for the stop line of the nearest busy crosswalk on
         each vehicle's current lane or the next ``CROSSWALK_LANES_AHEAD`` of its route (busy by
         the pedestrians as predicted)."""
-        s, v, cw = moving["s"], moving["speed"], fixed["cw"]
-        along = moving["walk_along"]
-        walking = (fixed["walk_speed"] > 0) & (along > 0) & (along < self.cw_length[cw])
-        busy = occupied_crosswalks(
-            cw,
-            along,
-            fixed["walk_sign"] > 0,
-            walking,
-            self.cw_from[cw],
-            self.cw_to[cw],
-            self.approach_margin,
-            self.crosswalks,
-        )  # [..., C]
+        s, v = moving["s"], moving["speed"]
+        busy = self.busy_crosswalks(fixed, moving)  # [..., C]
         distance = fixed["cw_stop"] - s[..., None, None]  # [..., M, ROUTE, C]
         slots = torch.arange(ROUTE, device=s.device)
         ahead_of = slots - segment[..., None]
@@ -419,6 +408,22 @@ class IntersectionReaction:
         brake = stop_line_acceleration(free, v, torch.where(stopping, ahead, 0.0).clamp(min=0))
         return torch.where(
             stopping, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
+        )
+
+    def busy_crosswalks(self, fixed: Fields, moving: Fields) -> Tensor:
+        """Crosswalks ``[..., C]`` the vehicles stop for (``JunctionRoad``'s busy ones), by the
+        pedestrians as predicted."""
+        cw, along = fixed["cw"], moving["walk_along"]
+        walking = (fixed["walk_speed"] > 0) & (along > 0) & (along < self.cw_length[cw])
+        return occupied_crosswalks(
+            cw,
+            along,
+            fixed["walk_sign"] > 0,
+            walking,
+            self.cw_from[cw],
+            self.cw_to[cw],
+            self.approach_margin,
+            self.crosswalks,
         )
 
     def _walk(self, fixed: Fields, moving: Fields, ego: Fields, dt: float) -> Tensor:

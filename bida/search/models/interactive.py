@@ -108,3 +108,7 @@ class InteractiveIntersectionModel(Reactive, IntersectionModel):
     def __init__(self, world: IntersectionWorld, dt: float) -> None:
         super().__init__(world, dt)
         self.reaction = IntersectionReaction(world)
+
+    def _busy_crosswalks(self, context: Fields, ego: Fields) -> Tensor:
+        fixed, moving, _ = self._split(context, ego)
+        return self.reaction.busy_crosswalks(fixed, moving)

@@ -11,8 +11,15 @@ import bida.envs  # noqa: F401
 from bida.envs.convert import scene_world, write_scene
 from bida.envs.core.config import IntersectionConfig
 from bida.envs.scenarios.traffic import YieldingVehicle
-from bida.envs.world.intersection import IntersectionWorld
-from tests.helpers import INVASIVE_INFO, bare_intersection, place_ego, put_on_lane, twin
+from bida.envs.world.intersection import FASTER, IntersectionWorld
+from tests.helpers import (
+    INVASIVE_INFO,
+    bare_intersection,
+    place_ego,
+    put_on_lane,
+    twin,
+    walking_on_the_side_crosswalk,
+)
 
 # float64 and the same equations agree to round-off (observed < 1e-14 m); the steering
 # controller divides by the speed, so at walking pace round-off can grow to ~1e-4 m over tens of
@@ -141,3 +148,25 @@ def test_a_contact_after_the_success_within_a_decision_is_no_collision():
     assert bool(world.state["crashed"][0, 0])  # the world's ego did touch the vehicle ...
     assert bool(out["success"][0]) and not bool(out["crashed"][0])  # ... after its success
     assert int(out["collision_with"][0]) == 0
+
+
+@pytest.mark.parametrize("stops", [True, False])
+def test_with_crosswalk_stops_the_ego_waits_for_a_pedestrian_on_the_crosswalk_in_both_backends(
+    stops,
+):
+    # the ego speeding up towards the side road's crosswalk, a pedestrian on it: with
+    # ego_crosswalk_stops it stops before the stop line, as the world's vehicles do, and holds
+    # no one back; without, it drives on into the pedestrian's way, who stops for it
+    env = walking_on_the_side_crosswalk(stops)
+    world = scene_world(env, torch.float64)
+    ego, line = env.vehicle, env.road.crosswalk_stops[env.junction.ego_route[0]][0][1]
+    side = env.junction.ego_route[0]
+    for info, out in play(env, world, [FASTER] * 8):  # 4 s
+        reference, ours = road_users(env, world)
+        assert np.abs(reference[:, :2] - ours[:, :2]).max() < POSITION_TOL
+        held = int(info["invasive_crosswalk"])
+        assert int(out["invasive_crosswalk"][0]) == held
+    along = env.road.network.get_lane(side).local_coordinates(ego.position)[0]
+    assert (along + ego.LENGTH / 2 < line) == stops
+    assert (held == 0) == stops
+    assert not any(w.hit for w in env.road.pedestrians)
