@@ -271,14 +271,17 @@ class IntersectionConfig(ScenarioConfig):
     """walkway beyond the carriageway on each side [m]"""
     pedestrian_approach_margin: float = 1.5
     """a pedestrian this close to the carriageway, walking to it, occupies the crosswalk [m]"""
-    ego_crosswalk_stops: bool = False
+    ego_crosswalk_stops: bool = True
     """the ego's speed controller at the decision level (highway-env's P-controller on the
     target speed) also brakes for the stop line of the nearest busy crosswalk ahead on its
     route, as every vehicle of the scene does (``JunctionRoad``: IDM towards the line, for a
     pedestrian on the carriageway or walking up to it); off: highway-env's MDP, where the ego
     is bound by no rule to stop for a crosswalk. The search's models plan with the same
     controller. Not used in the closed loop, whose planner keeps its own clearance to the
-    pedestrians"""
+    pedestrians. On by default: on development seeds 100000-100399 (8 SVs) BIDA's invasive
+    actions fell from 85 to 16 and its collisions from 6 to 2, SAC's collisions from 73 to 1,
+    each on networks trained in its MDP (docs/results.md, "The ego stops for busy
+    crosswalks")"""
     at_line_distance: float = 6.0
     """a collision of the ego this close to the junction mouth on the side road is "at_line"
     (the crosswalk and the give-way line; ``bida.envs.core.collision``) [m]"""

@@ -168,6 +168,7 @@ class ConstantVelocityModel:
                 torch.stack([ego["x"], ego["y"], ego["heading"], ego["speed"], accel, steering])
             )
             reactions.append(self._others_react(context, ego))
+            ego["time"] = ego["time"] + self.dt  # the substep's, for the controls of the next
         # the watch of every substep at once, on the path [B, W * S]
         b, w, substeps = *action.shape, self.substeps
         x, y, heading, speed, accel, steering = torch.stack(path, -1).flatten(2).unbind(0)
