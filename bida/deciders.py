@@ -28,7 +28,7 @@ from tensordict import TensorDict
 
 from bida.baselines.rule import RuleConfig, RuleDriver, take_over
 from bida.config import shipped_variant
-from bida.envs.convert import load_scene, write_scene
+from bida.envs.convert import acting_params, load_scene, write_scene
 from bida.envs.core.registry import make_world
 from bida.envs.make import make_scenario
 from bida.envs.scenarios.traffic import SurroundingVehicle
@@ -186,7 +186,7 @@ class SceneSearch:
 
     def __call__(self, env: gym.Env, obs: np.ndarray) -> int:
         if self.world is None:
-            self.world = make_world(env.unwrapped.params, 1)
+            self.world = make_world(acting_params(env), 1)  # the MDP its ego acts in
             self.module = make_search_policy(self.cfg, self.world)
         load_scene(self.world, env)
         u = env.unwrapped

@@ -13,7 +13,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from bida.baselines.rule import RuleDriver
-from bida.envs.convert import load_scene, scene_world
+from bida.envs.convert import acting_params, load_scene, scene_world
 from bida.envs.scenarios.highway import HighwayScenario
 from bida.envs.scenarios.intersection import IntersectionScenario
 from bida.envs.scenarios.pedestrians import Pedestrian
@@ -25,6 +25,7 @@ from bida.motion.config import load_motion_config
 from bida.motion.frenet import ReferencePath
 from bida.motion.lattice import FrenetState, LatticePlanner, RoadUsers
 from bida.motion.mpc import MPC, bicycle_step
+from tests.helpers import walking_on_the_side_crosswalk
 
 LANE_WIDTH = 3.5
 SPEED = 30.0
@@ -512,3 +513,14 @@ def test_the_planned_manoeuvres_are_slower_than_highway_envs_within_the_limits(c
     limit = load_motion_config().lattice.max_lateral_accel
     assert direct < planned
     assert planned_peak <= limit + 0.5 < direct_peak
+
+
+def test_the_closed_loops_search_plans_without_the_decision_levels_crosswalk_stops(cfg):
+    # the planner + MPC drive the ego, not the decision level's speed controller: the world
+    # the search plans in must not stop the ego for busy crosswalks either
+    env = walking_on_the_side_crosswalk(stops=True)
+    assert acting_params(env).ego_crosswalk_stops and scene_world(env).p.ego_crosswalk_stops
+    LowerLevel(cfg).attach(env)
+    assert not acting_params(env).ego_crosswalk_stops
+    assert not scene_world(env).p.ego_crosswalk_stops
+    assert env.unwrapped.params.ego_crosswalk_stops  # the scenario's own config is unchanged

@@ -2,7 +2,8 @@
 
 :func:`load_scene` / :func:`write_scene` convert either scenario through its converter in the
 registry; :func:`scene_world` is a one-scene world holding a highway-env scene (for the search
-and tests). The converters use only the public state of both sides.
+and tests), of the MDP its ego acts in (:func:`acting_params`). The converters use only the
+public state of both sides.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import dataclasses
 
 import torch
 
+from bida.envs.core.config import ScenarioConfig
 from bida.envs.core.registry import make_world, scenario_spec
 from bida.envs.world.base import World
 
@@ -25,11 +27,22 @@ def write_scene(world: World, env, index: int = 0) -> None:
     scenario_spec(world.p).converter.write_scene(world, env, index)
 
 
+def acting_params(env) -> ScenarioConfig:
+    """The scenario parameters of `env` (``env.unwrapped``) as its ego acts now: with a lower
+    level attached (the closed loop's planner + MPC drive it) the decision level's speed
+    controller, and so its crosswalk stops (``ego_crosswalk_stops``), do not act."""
+    u = env.unwrapped
+    if u.vehicle.controller is not None and getattr(u.params, "ego_crosswalk_stops", False):
+        return dataclasses.replace(u.params, ego_crosswalk_stops=False)
+    return u.params
+
+
 def scene_world(env, dtype: torch.dtype = torch.float32) -> World:
     """A one-scene world holding `env`'s current highway-env scene, with room for as many
     vehicles as the scene has (a hand-built one may have more than its config's)."""
     u = env.unwrapped
     vehicles = max(len(u.road.vehicles) - 1, u.params.vehicles_count)
-    world = make_world(dataclasses.replace(u.params, vehicles_count=vehicles), 1, dtype=dtype)
+    params = dataclasses.replace(acting_params(env), vehicles_count=vehicles)
+    world = make_world(params, 1, dtype=dtype)
     load_scene(world, env)
     return world

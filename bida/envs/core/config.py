@@ -277,8 +277,9 @@ class IntersectionConfig(ScenarioConfig):
     route, as every vehicle of the scene does (``JunctionRoad``: IDM towards the line, for a
     pedestrian on the carriageway or walking up to it); off: highway-env's MDP, where the ego
     is bound by no rule to stop for a crosswalk. The search's models plan with the same
-    controller. The closed loop's ego does not use it (its planner keeps its own clearance to
-    the pedestrians), while its search still plans with it. On by default: on development
+    controller. Not in the closed loop, whose planner keeps its own clearance to the
+    pedestrians (its search plans without it: ``bida.envs.convert.acting_params``). On by
+    default: on development
     seeds 100000-100399 (8 SVs) BIDA's invasive actions fell from 85 to 16 and its collisions
     from 6 to 2, SAC's collisions from 73 to 1, each on networks trained in its MDP
     (docs/results.md, "The T's cells since a31e565")"""
