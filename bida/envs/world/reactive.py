@@ -72,7 +72,12 @@ from bida.envs.world.models import (
     stop_line_acceleration,
     wrap_to_pi,
 )
-from bida.envs.world.pedestrians import entering_carriageway, occupied_crosswalks, steps_blocked
+from bida.envs.world.pedestrians import (
+    entering_carriageway,
+    nearest_stop_line,
+    occupied_crosswalks,
+    steps_blocked,
+)
 from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
 
 Fields = dict[str, Tensor]
@@ -399,13 +404,11 @@ class IntersectionReaction:
         slots = torch.arange(ROUTE, device=s.device)
         ahead_of = slots - segment[..., None]
         near = (ahead_of >= 0) & (ahead_of <= CROSSWALK_LANES_AHEAD)
-        valid = (distance > -MODEL.length / 2) & near[..., None] & busy[..., None, None, :]
-        ahead = torch.where(valid, distance, math.inf).flatten(-2).amin(-1)
-        stopping = ahead.isfinite()
+        ahead, stopping = nearest_stop_line(distance, near, busy[..., None, :])
         free = idm_acceleration(
             MODEL.delta, v, desired, ahead, v, torch.zeros_like(v), torch.zeros_like(stopping)
         )
-        brake = stop_line_acceleration(free, v, torch.where(stopping, ahead, 0.0).clamp(min=0))
+        brake = stop_line_acceleration(free, v, ahead)
         return torch.where(
             stopping, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
         )

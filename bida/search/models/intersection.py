@@ -23,7 +23,7 @@ from bida.envs.world.models import (
     stop_line_acceleration,
     wrap_to_pi,
 )
-from bida.envs.world.pedestrians import occupied_crosswalks
+from bida.envs.world.pedestrians import nearest_stop_line, occupied_crosswalks
 from bida.search.models.constant_velocity import ConstantVelocityModel, Fields
 
 
@@ -94,11 +94,7 @@ class IntersectionModel(ConstantVelocityModel):
         along, _ = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
         distance = self.route_stop_lines - (self.route_starts[k] + along)[..., None, None]
         ahead = torch.arange(ROUTE, device=self.device) >= k[..., None]
-        busy = self._busy_crosswalks(context, ego)
-        valid = (distance > -MODEL.length / 2) & ahead[..., None] & busy[..., None, :]
-        nearest = torch.where(valid, distance, torch.inf).flatten(-2).amin(-1)
-        stopping = nearest.isfinite()
-        return torch.where(stopping, nearest, 0.0).clamp(min=0), stopping
+        return nearest_stop_line(distance, ahead, self._busy_crosswalks(context, ego))
 
     def _busy_crosswalks(self, context: Fields, ego: Fields) -> Tensor:
         """Crosswalks ``[B, W, C]`` with a pedestrian on the carriageway or walking up to it at
