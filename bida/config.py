@@ -101,6 +101,15 @@ class IntersectionEnvConfig(IntersectionConfig, EnvIdentity):
     """the scenario"""
 
 
+class SceneSource(StrEnum):
+    """Where the batched world's episodes come from."""
+
+    world = auto()
+    """drawn by the world: scene ``i`` from seed ``eval.seed + i`` alone"""
+    highway_env = auto()
+    """highway-env's scene of each seed, converted: the episodes highway-env plays"""
+
+
 @dataclass
 class EvalConfig:
     """The test episodes of ``bida.evaluate``."""
@@ -111,7 +120,10 @@ class EvalConfig:
     """seed of the first episode (episode i uses seed + i)"""
     closed_loop: bool = True
     """the ego is driven by the planner + MPC (false: by highway-env's controllers on
-    highway_env, the decision level on the batched world, which requires it)"""
+    highway_env, the decision level on the batched world)"""
+    scenes: SceneSource = SceneSource.world
+    """the batched world's episodes: its own scene of each seed, or highway-env's (the same
+    episodes as env.backend=highway_env, for pairs across the backends)"""
     resume: bool = True
     """keep the episodes a killed run in the same run dir finished (highway_env)"""
     progress: bool = True

@@ -145,10 +145,13 @@ class WorldSearch:
     Scene ``i`` is episode ``cfg.eval.seed + i`` (as :func:`~bida.envs.core.registry.
     seeded_world` draws it), and its roots are seeded by that episode's seed and the decision's
     index as a scene search's are, so an episode's decisions do not depend on the batch it runs
-    in."""
+    in. It searches in float32 whatever the world's dtype (a closed loop's world runs in
+    float64, as highway-env), so its trees are those of the same scene on highway-env."""
 
     def __init__(self, cfg: DictConfig, world: World) -> None:
-        self.module = make_search_policy(cfg, world)
+        float32 = world.dtype == torch.float32
+        template = world if float32 else make_world(world.p, world.batch, device=world.device)
+        self.module = make_search_policy(cfg, template)
         episodes = torch.arange(world.batch, device=world.device) + int(cfg.eval.seed)
         self.first_root_seeds = episodes * EPISODE_DECISIONS
 
@@ -161,12 +164,17 @@ class WorldSearch:
         scenes = TensorDict(
             {
                 "observation": obs,
-                "scene": world.state,
+                "scene": world.state.apply(_single),
                 ROOT_SEED_KEY: self.first_root_seeds + decision,
             },
             batch_size=[world.batch],
         )
         return self.module(scenes)["action"].argmax(-1)
+
+
+def _single(t: torch.Tensor) -> torch.Tensor:
+    """`t` in float32 if it is a float tensor."""
+    return t.float() if t.is_floating_point() else t
 
 
 class SceneSearch:

@@ -26,14 +26,24 @@ from omegaconf import DictConfig, OmegaConf
 from torch import Tensor
 from tqdm import tqdm
 
-from bida.config import NEEDS_CHECKPOINT, Backend, hydra_main, record_run_config, shipped_networks
+from bida.config import (
+    NEEDS_CHECKPOINT,
+    Backend,
+    SceneSource,
+    hydra_main,
+    record_run_config,
+    shipped_networks,
+)
 from bida.deciders import make_batched_decider, make_decider
+from bida.envs.convert import controlled_params, load_scene
 from bida.envs.core import collision, invasive
 from bida.envs.core.registry import make_world, seeded_world
 from bida.envs.make import make_scenario, scenario_params
+from bida.envs.world.base import World
 from bida.errors import InputError, require
 from bida.memory import require_memory, row_bytes
-from bida.motion.closed_loop import LowerLevel
+from bida.motion.batched import BatchedLowerLevel
+from bida.motion.closed_loop import EpisodeTrace, LowerLevel
 from bida.recording import Recorder
 from bida.results_dir import ResultsDir, open_results_dir
 from bida.search import SearchResult
@@ -121,13 +131,18 @@ def run_episode(
             recorder.close()
     _finish(row, info, speed_sum, decision_time, _crosswalks(env.unwrapped))
     trees.finish(row, 0)
-    if lower is not None and lower.trace.steps:
-        trace = lower.trace
+    if lower is not None:
+        _finish_lower_level(row, lower.trace)
+    return row
+
+
+def _finish_lower_level(row: EpisodeResult, trace: EpisodeTrace) -> None:
+    """A closed-loop row's tracking error, MPC fallbacks and fallback plans."""
+    if trace.steps:
         row.tracking_error_m = float(np.sqrt(np.mean(trace.column("lateral_error") ** 2)))
         row.mpc_fallbacks = int(trace.column("fallback").sum())
         row.plans_comfort = trace.plan_tiers["comfort"]
         row.plans_emergency = trace.plan_tiers["emergency"]
-    return row
 
 
 def _unfinished(method: str, scenario: str, vehicles: int, seed: int) -> EpisodeResult:
@@ -180,6 +195,7 @@ def _finish(
 BATCHED_INFO = (
     "crashed",
     "success",
+    "no_feasible_plan",
     "task_time",
     "invasive_actions",
     *invasive.KEYS,
@@ -192,12 +208,17 @@ BATCHED_INFO = (
 
 def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     """``cfg.eval.episodes`` episodes as the scenes of one batched world, stepped until every
-    scene has ended once; a failure ends the still-running episodes as errors."""
-    params = scenario_params(cfg)
-    n = cfg.eval.episodes
-    scene = row_bytes(make_world(params, 1).state)
-    require_memory("eval.episodes", n * scene, f"a batched world of {n} scenes")
-    world = seeded_world(params, cfg.eval.seed, n)
+    scene has ended once (each ego through planner + MPC with ``eval.closed_loop``, in float64
+    as highway-env); a failure ends the still-running episodes as errors."""
+    world = batched_world(cfg)
+    n = world.batch
+    params = world.p
+    seeds = range(cfg.eval.seed, cfg.eval.seed + n)
+    lower = (
+        BatchedLowerLevel(OmegaConf.to_object(cfg.motion), world, seeds)
+        if cfg.eval.closed_loop
+        else None
+    )
     decide = make_batched_decider(cfg, world)
     rows = [
         _unfinished(cfg.method, cfg.env.name, params.vehicles_count, cfg.eval.seed + i)
@@ -214,9 +235,11 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
     )
     try:
         while running.any():
+            if lower is not None:
+                lower.active = running
             start = time.perf_counter()
             with torch.no_grad():
-                action = decide(world, world.observe())
+                action = decide(world, world.observe().float())  # highway-env's dtype
             decision_time += time.perf_counter() - start
             trees.add(getattr(decide, "last", None), running)
             out = world.step(action)
@@ -230,6 +253,8 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
                 time_per_scene = decision_time / n  # the batch's time, shared
                 _finish(rows[i], info, float(speed_sum[i]), time_per_scene, _crosswalks(world))
                 trees.finish(rows[i], i)
+                if lower is not None:
+                    _finish_lower_level(rows[i], lower.levels[i].trace)
             running &= ~ended
             bar.update(int(ended.sum()))
     except InputError:
@@ -241,6 +266,28 @@ def run_batched_episodes(cfg: DictConfig) -> list[EpisodeResult]:
             rows[i].error = f"{type(error).__name__}: {error}"
     bar.close()
     return rows
+
+
+def batched_world(cfg: DictConfig) -> World:
+    """The batched world of an evaluation: a scene per episode, drawn by the world or
+    converted from highway-env (``eval.scenes``), of the MDP its egos act in (planner + MPC
+    with ``eval.closed_loop``: float64, as highway-env)."""
+    params = scenario_params(cfg)
+    n = cfg.eval.episodes
+    closed = cfg.eval.closed_loop
+    if closed:
+        params = controlled_params(params)
+    dtype = torch.float64 if closed else torch.float32
+    scene = row_bytes(make_world(params, 1, dtype=dtype).state)
+    require_memory("eval.episodes", n * scene, f"a batched world of {n} scenes")
+    world = seeded_world(params, cfg.eval.seed, n, dtype=dtype)
+    if cfg.eval.scenes == SceneSource.highway_env:
+        env = make_scenario(cfg)
+        for i in range(n):
+            env.reset(seed=cfg.eval.seed + i)
+            load_scene(world, env, i)
+        env.close()
+    return world
 
 
 class TreeSizes:
@@ -313,10 +360,9 @@ def evaluate(cfg: DictConfig, out_dir: Path) -> list[dict]:
     beside those of other methods, densities and seeds already in `out_dir`
     (:mod:`bida.results_dir`)."""
     require(
-        cfg.env.backend == Backend.highway_env or not cfg.eval.closed_loop,
-        "eval.closed_loop",
-        "the batched world runs the decisions only (no planner + MPC): add eval.closed_loop=false "
-        "for the decision level, or env.backend=highway_env for the closed loop",
+        cfg.env.backend == Backend.torch or cfg.eval.scenes == SceneSource.world,
+        "eval.scenes",
+        "chooses the batched world's episodes: it needs env.backend=torch",
     )
     if cfg.method in NEEDS_CHECKPOINT and not cfg.checkpoint:
         cfg.checkpoint = str(shipped_networks(cfg))

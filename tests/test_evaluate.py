@@ -289,3 +289,36 @@ def test_a_batched_episodes_search_decisions_do_not_depend_on_its_batch():
         return made
 
     assert batched(7, 3, 1) == batched(8, 1, 0)
+
+
+@pytest.mark.parametrize(
+    ("cell", "method", "duration"), [("highway_20", "rule", 10), ("intersection_8", "bida", 25)]
+)
+def test_the_batched_closed_loop_plays_highway_envs_closed_loop(
+    cell, method, duration, smoke_run, tmp_path
+):
+    # highway-env's scenes on the batched world, each ego through its own planner + MPC
+    base = [f"method={method}", f"+eval/cell={cell}", f"checkpoint={smoke_run}", "eval.seed=100004"]
+    base += ["eval.episodes=2", f"env.duration={duration}", "search.simulations=16"]
+    rows = {}
+    for backend in ("torch", "highway_env"):
+        extra = ["eval.scenes=highway_env"] if backend == "torch" else []
+        run = run_cli(
+            "bida.evaluate",
+            *base,
+            *extra,
+            f"env.backend={backend}",
+            f"hydra.run.dir={tmp_path / backend}",
+            timeout=600,
+        )
+        assert run.returncode == 0, run.stderr
+        rows[backend] = list(csv.DictReader((tmp_path / backend / "episodes.csv").open()))
+    for world, env in zip(rows["torch"], rows["highway_env"], strict=True):
+        assert world["seed"] == env["seed"]
+        for key in ("outcome", "decisions", "invasive_actions", "plans_comfort", "mpc_fallbacks"):
+            assert world[key] == env[key], (key, world, env)
+        for key in ("tracking_error_m", "min_distance", "mean_speed", "episode_return"):
+            assert float(world[key]) == pytest.approx(float(env[key]), abs=1e-5), key
+    errors = [float(r["tracking_error_m"]) for r in rows["torch"]]
+    assert not np.isnan(errors).any() and max(errors) > 0  # driven by planner + MPC
+    assert any(r["outcome"] != "timeout" for r in rows["torch"])

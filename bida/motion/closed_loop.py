@@ -31,12 +31,8 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
-import torch
 
-from bida.envs.convert import load_scene, scene_world
-from bida.envs.scenarios.base import Scenario
 from bida.envs.scenarios.traffic import EgoVehicle
-from bida.envs.world.forecast import Forecast, make_reaction
 from bida.motion.config import MotionConfig, PredictionKind
 from bida.motion.frenet import ReferencePath
 from bida.motion.lattice import (
@@ -50,6 +46,7 @@ from bida.motion.lattice import (
 )
 from bida.motion.mpc import MPC, MPCResult
 from bida.motion.prediction import Prediction, Reactive
+from bida.motion.scene import Ego, HighwayEnvScene, Scene
 
 
 @dataclass(frozen=True)
@@ -91,58 +88,59 @@ class EpisodeTrace:
 
 
 class LowerLevel:
-    """Lattice planner + MPC driving the ego of a scenario (attach after every reset)."""
+    """Lattice planner + MPC driving the ego of a scene: attach it to a highway-env scenario
+    after every reset (:meth:`attach`), or to a batched world's scene (:meth:`attach_scene`)."""
 
-    def __init__(self, cfg: MotionConfig) -> None:
+    def __init__(
+        self, cfg: MotionConfig, planner: LatticePlanner | None = None, mpc: MPC | None = None
+    ) -> None:
+        """`planner`, `mpc`: built from `cfg` when not given (the batched lower level shares
+        one planner and one solver among its scenes)."""
         self.cfg = cfg
-        self.planner = LatticePlanner(cfg.lattice)
-        self.mpc = MPC(cfg.mpc)
+        self.planner = LatticePlanner(cfg.lattice) if planner is None else planner
+        self.mpc = MPC(cfg.mpc) if mpc is None else mpc
         self.steps = np.arange(cfg.mpc.horizon + 1) * cfg.mpc.dt
         self.trace = EpisodeTrace(seed=-1)
 
     def attach(self, env: gym.Env, seed: int = -1) -> None:
         """Take over the ego of `env`'s current episode; start a fresh trace."""
-        self.env: Scenario = env.unwrapped
-        self.env.vehicle.controller = self
-        self.period = 1.0 / self.env.params.simulation_frequency
+        env.unwrapped.vehicle.controller = self
+        self.attach_scene(HighwayEnvScene(env.unwrapped), seed)
+
+    def attach_scene(self, scene: Scene, seed: int = -1) -> None:
+        """Drive the ego of `scene` from now on; start a fresh trace."""
+        self.scene = scene
         self.paths: dict[object, tuple[ReferencePath, np.ndarray]] = {}
         self.plan: Trajectory | None = None
         self.last_plan: PlanResult | None = None
         self.previous = (0.0, 0.0)
         self.mpc.reset()
         self.trace = EpisodeTrace(seed=seed)
-        self.world, self.reaction = None, None
-        if self.cfg.prediction == PredictionKind.interactive:
-            self._new_world()
-
-    def _new_world(self) -> None:
-        """A one-scene world with room for the scene as it is now, and its reaction."""
-        self.world = scene_world(self.env, torch.float64)
-        self.reaction = make_reaction(self.world)
 
     # --- the decision rate ---------------------------------------------------------------
-    def decide(self, ego: EgoVehicle) -> None:
-        """Plan for the meta-action just taken; report when nothing is feasible."""
-        env = self.env
-        path, lateral, lines = self._path(ego)
-        start_state = self._start_state(ego, path)
+    def decide(self, ego: EgoVehicle | None = None) -> None:
+        """Plan for the meta-action just taken; report when nothing is feasible (`ego`: the
+        highway-env vehicle calling, read through the scene)."""
+        scene, now = self.scene, self.scene.ego()
+        path, lateral, lines = self._path()
+        start_state = self._start_state(now, path)
         start = time.perf_counter()
         users, prediction = self._road_users()
         result = self.planner.plan(
             path,
             start_state,
             0.0,
-            float(ego.target_speed),
+            now.target_speed,
             users,
-            (ego.LENGTH, ego.WIDTH),
+            (now.length, now.width),
             lateral=lateral,
-            time=env.sim_time,
-            stop=self._stop_line(lines, start_state.s + ego.LENGTH / 2, ego.target_speed),
-            lane_offset=self._lane_offset(ego, path),
+            time=scene.time,
+            stop=self._stop_line(lines, start_state.s + now.length / 2, now.target_speed),
+            lane_offset=self._lane_offset(now, path),
             prediction=prediction,
-            continuing=self._continuing(env.sim_time),
-            commit=None if env.pedestrians else 1.0 / env.params.policy_frequency,
-            edges=env.road_edges(ego.target_lane_index),
+            continuing=self._continuing(scene.time),
+            commit=None if scene.pedestrians else scene.decision_period,
+            edges=scene.road_edges(),
         )
         self.trace.plan_ms.append(1e3 * (time.perf_counter() - start))
         self.trace.plan_tiers[result.tier] += 1
@@ -151,7 +149,7 @@ class LowerLevel:
         if result.feasible:
             self.trace.plans.append(result.trajectory)
         else:
-            env.report_no_feasible_plan()
+            scene.report_no_feasible_plan()
 
     def _continuing(self, now: float) -> float | None:
         """What is left [s] of the regular plan's manoeuvre under way (None: none is)."""
@@ -167,16 +165,15 @@ class LowerLevel:
         ahead = lines[lines >= front - 1e-6]
         return float(ahead[0]) if target_speed <= 0 and len(ahead) else None
 
-    def _path(self, ego: EgoVehicle) -> tuple[ReferencePath, bool, np.ndarray]:
+    def _path(self) -> tuple[ReferencePath, bool, np.ndarray]:
         """The reference path of the current decision, whether lateral offsets are sampled (the
         target lane's centreline on the highway, the ego's route at the T) and the sorted
         crosswalk stop lines along it [m]."""
-        env, spacing = self.env, self.cfg.lattice.path_spacing
-        network = env.road.network
-        lanes, lateral = env.reference_lanes()
+        lanes, lateral = self.scene.reference_lanes()
         key = tuple(lanes)
         if key not in self.paths:
-            path = ReferencePath.from_lanes([network.get_lane(i) for i in lanes], spacing)
+            spacing = self.cfg.lattice.path_spacing
+            path = ReferencePath.from_lanes([self.scene.lane(i) for i in lanes], spacing)
             self.paths[key] = path, self._stop_lines(lanes)
         path, lines = self.paths[key]
         return path, lateral, lines
@@ -184,76 +181,70 @@ class LowerLevel:
     def _stop_lines(self, lanes: list) -> np.ndarray:
         """Arc lengths [m] of the crosswalk stop lines on `lanes` joined end to end (none on a
         road without crosswalks)."""
-        stops = getattr(self.env.road, "crosswalk_stops", {})
+        stops = self.scene.crosswalk_stops
         lines, offset = [], 0.0
         for index in lanes:
             lines += [offset + stop for _, stop in stops.get(index, [])]
-            offset += self.env.road.network.get_lane(index).length
+            offset += self.scene.lane(index).length
         return np.sort(np.array(lines, dtype=float))
 
-    def _start_state(self, ego: EgoVehicle, path: ReferencePath) -> FrenetState:
+    def _start_state(self, ego: Ego, path: ReferencePath) -> FrenetState:
         """Replan from the previous plan while the ego is close to it (a continuous reference),
         else from the ego's measured state."""
-        t = self.env.sim_time
+        t = self.scene.time
         if self.plan is not None:
             p = self.plan.at(t)
-            if np.hypot(p["x"] - ego.position[0], p["y"] - ego.position[1]) <= (
-                self.cfg.lattice.replan_tolerance
-            ):
+            if np.hypot(p["x"] - ego.x, p["y"] - ego.y) <= self.cfg.lattice.replan_tolerance:
                 return FrenetState.from_cartesian(
                     path, p["x"], p["y"], p["heading"], p["v"], p["acceleration"], p["curvature"]
                 )
         beta = np.arctan(0.5 * np.tan(self.previous[1]))
         return FrenetState.from_cartesian(
             path,
-            float(ego.position[0]),
-            float(ego.position[1]),
-            float(ego.heading),
-            float(ego.speed),
+            ego.x,
+            ego.y,
+            ego.heading,
+            ego.speed,
             self.previous[0],
-            float(np.sin(beta) / (ego.LENGTH / 2)),
+            float(np.sin(beta) / (ego.length / 2)),
         )
 
-    @staticmethod
-    def _lane_offset(ego: EgoVehicle, path: ReferencePath) -> float:
+    def _lane_offset(self, ego: Ego, path: ReferencePath) -> float:
         """Offset [m] from `path` of the centre of the lane the ego is on, beside the ego."""
-        lane = ego.road.network.get_lane(ego.lane_index)
-        along, _ = lane.local_coordinates(ego.position)
+        lane = self.scene.lane(ego.lane)
+        along, _ = lane.local_coordinates(np.array([ego.x, ego.y]))
         return path.project(*lane.position(along, 0.0))[1]
 
     def _road_users(self) -> tuple[RoadUsers, Prediction | None]:
         """The others now and their prediction (None: constant velocity)."""
-        if self.world is None:
-            users = self.env.road_users()
-            rows = np.array(
-                [[*u.position, u.heading, u.speed, u.LENGTH, u.WIDTH] for u in users], dtype=float
-            ).reshape(len(users), 6)
-            return RoadUsers(*rows.T), None
-        if len(self.env.road.vehicles) > self.world.n:  # more traffic than it had room for
-            self._new_world()
-        load_scene(self.world, self.env)
-        forecast = Forecast(self.world, reaction=self.reaction)
+        if self.cfg.prediction != PredictionKind.interactive:
+            return RoadUsers(*self.scene.road_users().T), None
+        forecast = self.scene.forecast()
         keep = forecast.present
         now = [a[keep].numpy() for a in (*forecast.now(), forecast.length, forecast.width)]
         return RoadUsers(*now), Reactive(forecast, self.planner.t, self.cfg.forecast_dt)
 
     # --- the simulation rate -------------------------------------------------------------
-    def control(self, ego: EgoVehicle) -> tuple[float, float]:
-        """The MPC's controls for this simulation step (its fallback without a plan)."""
-        t = self.env.sim_time
-        state = np.array([*ego.position, ego.heading, ego.speed], dtype=float)
-        hold = ego.steering_control(ego.lane_index)
+    def control(
+        self, ego: EgoVehicle | None = None, hold: float | None = None
+    ) -> tuple[float, float]:
+        """The MPC's controls for this simulation step (its fallback without a plan; `hold`:
+        the fallback's lane-keeping steering, the scene's when not given)."""
+        scene, now = self.scene, self.scene.ego()
+        t, period = scene.time, scene.simulation_period
+        state = np.array([now.x, now.y, now.heading, now.speed], dtype=float)
+        hold = scene.hold_steering() if hold is None else hold
         if self.plan is None:
-            result = self.mpc.fallback(state, self.previous, hold, self.period, "no plan")
+            result = self.mpc.fallback(state, self.previous, hold, period, "no plan")
         else:
             result = self.mpc.solve(
                 state,
-                self.plan.reference(t + self.steps, ego.LENGTH),
+                self.plan.reference(t + self.steps, now.length),
                 self.previous,
-                period=self.period,
+                period=period,
                 hold_steering=hold,
             )
-        self._record(t, state, result, ego.LENGTH)
+        self._record(t, state, result, now.length)
         self.previous = (result.acceleration, result.steering)
         return self.previous
 

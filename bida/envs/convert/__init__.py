@@ -28,13 +28,19 @@ def write_scene(world: World, env, index: int = 0) -> None:
 
 
 def acting_params(env) -> ScenarioConfig:
-    """The scenario parameters of `env` (``env.unwrapped``) as its ego acts now: with a lower
-    level attached (the closed loop's planner + MPC drive it) the decision level's speed
-    controller, and so its crosswalk stops (``ego_crosswalk_stops``), do not act."""
+    """The scenario parameters of `env` (``env.unwrapped``) as its ego acts now: those of
+    :func:`controlled_params` while a lower level drives it."""
     u = env.unwrapped
-    if u.vehicle.controller is not None and getattr(u.params, "ego_crosswalk_stops", False):
-        return dataclasses.replace(u.params, ego_crosswalk_stops=False)
-    return u.params
+    return u.params if u.vehicle.controller is None else controlled_params(u.params)
+
+
+def controlled_params(params: ScenarioConfig) -> ScenarioConfig:
+    """`params` as the ego acts with a lower level attached (the closed loop's planner + MPC
+    drive it): the decision level's speed controller, and so its crosswalk stops
+    (``ego_crosswalk_stops``), do not act."""
+    if getattr(params, "ego_crosswalk_stops", False):
+        return dataclasses.replace(params, ego_crosswalk_stops=False)
+    return params
 
 
 def scene_world(env, dtype: torch.dtype = torch.float32) -> World:

@@ -10,7 +10,7 @@ from bida.envs.core import collision
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.spawn import sample_highway_scene
 from bida.envs.scenarios.base import Scenario
-from bida.envs.scenarios.roads import highway_network
+from bida.envs.scenarios.roads import highway_edges, highway_network
 from bida.envs.scenarios.traffic import SurroundingVehicle
 
 
@@ -92,8 +92,7 @@ class HighwayScenario(Scenario):
         """The edges of the straight carriageway (as :meth:`offroad` tests them) from the centre
         of `lane_index`."""
         p = self.params
-        centre = lane_index[2] * p.lane_width
-        return -p.lane_width / 2 - centre, (p.lanes - 0.5) * p.lane_width - centre
+        return highway_edges(p.lanes, p.lane_width, lane_index[2])
 
     def view_window(self, ahead: float = 210.0) -> tuple[float, float, float, float]:
         """From 60 m behind the ego to `ahead` in front of it."""

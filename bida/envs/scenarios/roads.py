@@ -47,6 +47,13 @@ def highway_network(
     return net
 
 
+def highway_edges(lanes: int, lane_width: float, lane: int) -> tuple[float, float]:
+    """The edges of :func:`highway_network`'s carriageway (as off-road is tested) as lateral
+    offsets [m] from the centre of lane `lane`."""
+    centre = lane * lane_width
+    return -lane_width / 2 - centre, (lanes - 0.5) * lane_width - centre
+
+
 @dataclass(frozen=True)
 class TJunction:
     """Geometry of the T: main road along x (one lane each way), side road joining from the south.

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import torch
 from tensordict import TensorDict
@@ -34,8 +34,25 @@ class EgoTask(NamedTuple):
     complete: Tensor
 
 
+class WorldEgoController(Protocol):
+    """Drives the egos of a batched world with continuous controls (a lower level), as
+    :class:`~bida.envs.scenarios.traffic.EgoController` drives highway-env's ego.
+
+    ``decide`` is called once a meta-action has set every ego's target lane and speed;
+    ``control`` at every simulation step returns (acceleration [m/s^2], steering [rad]) ``[B]``,
+    which replace the worlds' own ego controllers (then clipped as highway-env clips them)."""
+
+    def decide(self, world: World) -> None: ...
+
+    def control(self, world: World) -> tuple[Tensor, Tensor]: ...
+
+
 class World:
-    """Base of the batched worlds; `step` takes one meta-action per scene (``[B]`` long)."""
+    """Base of the batched worlds; `step` takes one meta-action per scene (``[B]`` long).
+
+    With an `ego_controller` attached, meta-actions only set the egos' targets and the
+    controller drives them (:class:`WorldEgoController`); it may end episodes with
+    :meth:`report_no_feasible_plan`."""
 
     faster: int
     slower: int
@@ -67,6 +84,8 @@ class World:
         self._all_pairs = (scenes, pairs[0].expand_as(scenes), pairs[1].expand_as(scenes))
         entries = torch.arange(batch * self.n, device=self.device)
         self._entries = (entries // self.n, entries % self.n)
+        self.ego_controller: WorldEgoController | None = None
+        self._no_plan = torch.zeros(batch, dtype=torch.bool, device=self.device)
         self._setup()
         self.state = self.empty_state()
         self.reset(seeds=scene_seeds)
@@ -206,6 +225,9 @@ class World:
         unset = s["manoeuvre_key"] < 0  # a new scene: its first manoeuvre starts now
         s["manoeuvre_key"] = torch.where(unset, self._manoeuvre_key(), s["manoeuvre_key"])
         self._apply_meta_action(action.to(self.device))
+        self._no_plan = torch.zeros_like(self._no_plan)
+        if self.ego_controller is not None:
+            self.ego_controller.decide(self)
         acc = _Accumulator(self.batch, self.dtype, self.device)
         acc.crashed = s["crashed"][:, 0].clone()
         running = torch.ones(self.batch, dtype=torch.bool, device=self.device)
@@ -215,12 +237,56 @@ class World:
             s["sim_time"] = s["sim_time"] + dt * running
             self._watch(acc, running, wrecks)
             acc.crashed |= running & s["crashed"][:, 0]
-            running = running & ~s["crashed"][:, 0] & ~s["success"]
+            running = running & ~s["crashed"][:, 0] & ~s["success"] & ~self._no_plan
         s["time"] = s["time"] + 1.0 / p.policy_frequency
         return self._outcome(acc)
 
     def _simulation_step(self, dt: float) -> None:
         raise NotImplementedError
+
+    # --- what a lower level reads (bida.motion.scene.WorldScene) ----------------------------
+    network: object
+    """highway-env's ``RoadNetwork`` of the scenes' road"""
+    crosswalk_stops: dict
+    """lane index -> [(crosswalk, stop line along the lane [m])], as ``JunctionRoad``'s"""
+
+    def lane_index(self, lane: Tensor | int) -> tuple[str, str, int]:
+        """highway-env's index of the world's lane number `lane`."""
+        raise NotImplementedError
+
+    def reference_lanes(self, index: int) -> tuple[list, bool]:
+        """The lanes of scene `index`'s reference path, and whether lateral offsets are
+        sampled (the scenario's ``reference_lanes``)."""
+        raise NotImplementedError
+
+    def road_edges(self, index: int) -> tuple[float, float] | None:
+        """The carriageway's edges from scene `index`'s target lane (the scenario's)."""
+        raise NotImplementedError
+
+    def hold_steering(self) -> Tensor:
+        """The egos' lane keeping on their current lanes ``[B]``."""
+        raise NotImplementedError
+
+    def report_no_feasible_plan(self, scenes: Tensor) -> None:
+        """The lower level found no feasible trajectory in `scenes` ``[B]`` (bool) for the
+        current decision: an outcome (``R_success = no_feasible_plan_value``) that ends those
+        episodes still running after this step, as the highway-env scenarios'."""
+        s = self.state
+        self._no_plan = self._no_plan | (scenes & ~s["crashed"][:, 0] & ~s["success"])
+
+    @property
+    def no_feasible_plan(self) -> Tensor:
+        """Scenes ``[B]`` told during the current decision that no plan is feasible."""
+        return self._no_plan
+
+    def _controlled_ego(self, steering: Tensor, accel: Tensor) -> tuple[Tensor, Tensor]:
+        """Every vehicle's (steering, acceleration) ``[B, N]`` with the ego's column from the
+        attached controller, when there is one."""
+        if self.ego_controller is None:
+            return steering, accel
+        ego_accel, ego_steering = self.ego_controller.control(self)
+        column = lambda value, ego: torch.cat([ego.to(value)[:, None], value[:, 1:]], 1)  # noqa: E731
+        return column(steering, ego_steering), column(accel, ego_accel)
 
     def positions_changed(self) -> None:
         """Forget what was computed from the road users' positions: the worlds call it when
@@ -459,7 +525,7 @@ class World:
             p.reward,
             collided=crashed,
             completed=s["success"],
-            no_feasible_plan=torch.zeros_like(crashed),
+            no_feasible_plan=self._no_plan,
             min_distance=acc.min_distance.clamp(max=p.sensing_range),
             offroad=acc.offroad,
             speed=acc.speed / n,
@@ -468,13 +534,13 @@ class World:
             delta_steering=delta[:, 1],
             interaction_accel=acc.interaction / n,
         )
-        terminated = crashed | s["success"]
+        terminated = crashed | s["success"] | self._no_plan
         truncated = (s["time"] >= p.duration) & ~terminated
         info = {
             "crashed": crashed,
             "success": s["success"].clone(),
             "timeout": truncated,
-            "no_feasible_plan": torch.zeros_like(crashed),
+            "no_feasible_plan": self._no_plan.clone(),
             "task_time": s["task_time"].clone(),
             "invasive_actions": s["invasive"].sum(-1),
             **{key: s["invasive"][:, k].clone() for k, key in enumerate(invasive.KEYS)},

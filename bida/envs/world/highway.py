@@ -18,6 +18,7 @@ from bida.envs.core import collision
 from bida.envs.core.config import HighwayConfig
 from bida.envs.core.observation import scenario_observation
 from bida.envs.core.spawn import sample_highway_scene
+from bida.envs.scenarios.roads import highway_edges, highway_network
 from bida.envs.world.base import EgoTask, World
 from bida.envs.world.models import (
     MODEL,
@@ -43,6 +44,9 @@ class HighwayWorld(World):
     p: HighwayConfig
 
     def _setup(self) -> None:
+        p = self.p
+        self.network = highway_network(p.lanes, p.lane_width, p.road_length, p.speed_limit)
+        self.crosswalk_stops: dict = {}
         self._cache: dict[str, Tensor] | None = None
         self._rows = torch.arange(self.batch, device=self.device)[:, None]  # [B, 1]
         self._columns = torch.arange(self.n, device=self.device)  # [N]
@@ -260,7 +264,7 @@ class HighwayWorld(World):
         ego_accel = MODEL.kp_a * (s["target_speed"][:, 0] - s["speed"][:, 0])
         accel = torch.cat([ego_accel[:, None], accel[:, 1:]], dim=1)
         accel = torch.where(s["crashed"] & sv, s["accel"], accel)  # crashed SVs keep their action
-        return steering, accel
+        return self._controlled_ego(steering, accel)
 
     def _physics(self, steering: Tensor, accel: Tensor, dt: float) -> None:
         s = self.state
@@ -301,6 +305,28 @@ class HighwayWorld(World):
     def _simulation_step(self, dt: float) -> None:
         steering, accel = self._act()
         self._physics(steering, accel, dt)
+
+    # --- what a lower level reads (bida.motion.scene.WorldScene) ----------------------------
+    @staticmethod
+    def lane_index(lane: Tensor | int) -> tuple[str, str, int]:
+        """highway-env's index of lane number `lane`."""
+        return ("0", "1", int(lane))
+
+    def reference_lanes(self, index: int) -> tuple[list, bool]:
+        """Scene `index`'s target lane, with lateral offsets (the scenario's)."""
+        return [self.lane_index(self.state["target_lane"][index, 0])], True
+
+    def road_edges(self, index: int) -> tuple[float, float]:
+        """The carriageway's edges from the centre of scene `index`'s target lane."""
+        lane = int(self.state["target_lane"][index, 0])
+        return highway_edges(self.p.lanes, self.p.lane_width, lane)
+
+    def hold_steering(self) -> Tensor:
+        """The egos' lane keeping on their current lanes ``[B]`` (highway-env's
+        ``steering_control(lane_index)``)."""
+        s = self.state
+        lateral = s["y"][:, 0] - s["lane"][:, 0] * self.p.lane_width
+        return lane_keeping_steering(lateral, wrap_to_pi(s["heading"][:, 0]), s["speed"][:, 0])
 
     def _ego_relation(self) -> tuple[Tensor, Tensor]:
         """Nobody yields on the highway; followers: vehicles whose leader, in their lane or the

@@ -73,6 +73,8 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         self.crosswalks = self.junction.crosswalks(p.crosswalk_width, p.kerb_width)
         road = JunctionRoad(network=network)
         road.setup_crosswalks(self.crosswalks, p.pedestrian_approach_margin)
+        self.network, self.crosswalk_stops = network, road.crosswalk_stops
+        self._lane_indices = list(ids)
         stops = torch.full((len(ids), len(self.crosswalks)), float("nan"), dtype=dtype)
         for lane, entries in road.crosswalk_stops.items():
             for cw, stop in entries:
@@ -248,10 +250,11 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
             after, torch.where(follows, head, self.next_by_road[target]), target
         )
 
-    def _steering(self) -> Tensor:
-        """highway-env's ``steering_control`` towards the target lane, curved lanes included."""
+    def _steering(self, target: Tensor | None = None) -> Tensor:
+        """highway-env's ``steering_control`` towards the `target` lanes ``[B, N]`` (the
+        vehicles' target lanes by default), curved lanes included."""
         s, lanes = self.state, self.lanes
-        target = s["target_lane"]
+        target = s["target_lane"] if target is None else target
         along, lateral = self._lane_coordinates(target)
         ahead = along + steering_speed(s["speed"]) * MODEL.tau_pursuit
         heading_error = wrap_to_pi(s["heading"] - lanes.heading_at(target, ahead))
@@ -308,7 +311,25 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         accel = torch.cat([ego_accel[:, None], accel[:, 1:]], dim=1)
         accel = torch.where(s["crashed"] & self._sv, s["accel"], accel)
         steering = torch.where(s["crashed"] & self._sv, s["steering"], steering)
-        return steering, accel
+        return self._controlled_ego(steering, accel)
+
+    # --- what a lower level reads (bida.motion.scene.WorldScene) ----------------------------
+    def lane_index(self, lane: Tensor | int) -> tuple[str, str, int]:
+        """highway-env's index of lane number `lane`."""
+        return self._lane_indices[int(lane)]
+
+    def reference_lanes(self, index: int) -> tuple[list, bool]:
+        """The ego's route through the junction, without lateral offsets (the scenario's)."""
+        return list(self.junction.ego_route), False
+
+    def road_edges(self, index: int) -> None:
+        """No one straight carriageway: the planner tests no road edges at the T."""
+        return None
+
+    def hold_steering(self) -> Tensor:
+        """The egos' lane keeping on their current lanes ``[B]`` (highway-env's
+        ``steering_control(lane_index)``)."""
+        return self._steering(self.state["lane"])[:, 0]
 
     def _simulation_step(self, dt: float) -> None:
         s, p = self.state, self.p

@@ -89,3 +89,63 @@ def test_a_seeded_scene_is_its_seeds_whatever_the_batch(scenario):
         assert torch.equal(wide.state[key][4:], narrow.state[key])
     drawn_together = make_world(params, 7, seed=20), make_world(params, 3, seed=24)
     assert not torch.equal(drawn_together[0].state["x"][4:], drawn_together[1].state["x"])
+
+
+class Scripted:
+    """Continuous controls of the ego by a fixed law of time, through the controller protocol of
+    either backend (highway-env's ``EgoController``, the worlds' ``WorldEgoController``); at
+    decision `give_up` it reports no feasible plan."""
+
+    def __init__(self, period: float, give_up: int, report) -> None:
+        self.period, self.give_up, self.report = period, give_up, report
+        self.decisions = self.steps = 0
+
+    def decide(self, _) -> None:
+        self.decisions += 1
+        if self.decisions == self.give_up:
+            self.report()
+
+    def control(self, _):
+        t = torch.tensor([self.steps * self.period], dtype=torch.float64)  # one scene
+        self.steps += 1
+        return 2.5 * torch.cos(0.7 * t), 0.03 * torch.sin(0.9 * t)
+
+
+def _positions(env, world) -> tuple[np.ndarray, np.ndarray]:
+    u = env.unwrapped
+    vehicles = [u.vehicle] + [v for v in u.road.vehicles if v is not u.vehicle]
+    reference = np.array([[*v.position, v.speed] for v in vehicles])
+    s = world.state
+    present = s["present"][0]
+    ours = torch.stack([s["x"][0], s["y"][0], s["speed"][0]], -1)[present].numpy()
+    return reference, ours
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_an_ego_controller_drives_the_worlds_ego_as_highway_envs(scenario):
+    # the same scene in both backends, the ego driven by the same continuous controls (not its
+    # meta-actions' controllers) and told at the third decision that no plan is feasible
+    env, world = twin(scenario, 2)
+    _, free = twin(scenario, 2)  # the world's own controllers, for contrast
+    period = 1.0 / world.p.simulation_frequency
+    ours = Scripted(period, 3, lambda: world.report_no_feasible_plan(torch.tensor([True])))
+    reference = Scripted(period, 3, env.unwrapped.report_no_feasible_plan)
+    env.unwrapped.vehicle.controller, world.ego_controller = reference, ours
+    for decision, action in enumerate(ACTIONS[scenario][:3], start=1):
+        _, reward, terminated, _, info = env.step(action)
+        out = world.step(torch.tensor([action]))
+        assert bool(out["terminated"][0]) == terminated == (decision == 3)
+        assert bool(out["no_feasible_plan"][0]) == info["no_feasible_plan"] == terminated
+        assert float(out["reward"][0]) == pytest.approx(reward, abs=1e-6)
+        assert float(world.state["sim_time"][0]) == pytest.approx(env.unwrapped.sim_time)
+        if terminated:  # highway-env stops simulating there, the world's ended scene goes on
+            break
+        free.step(torch.tensor([action]))
+        expected, got = _positions(env, world)
+        np.testing.assert_allclose(got, expected, atol=1e-6)
+        ego, other = world.state, free.state
+        moved = torch.hypot(ego["x"][0, 0] - other["x"][0, 0], ego["y"][0, 0] - other["y"][0, 0])
+        assert moved > 0.1  # the controls, not the meta-actions' controllers, drove the ego
+    assert ours.decisions == reference.decisions == 3
+    frames = world.p.simulation_frequency // world.p.policy_frequency
+    assert reference.steps == 2 * frames + 1  # highway-env's last decision: one step
