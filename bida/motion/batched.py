@@ -5,7 +5,8 @@ one :class:`~bida.motion.closed_loop.LowerLevel` per scene, each reading its sce
 :class:`~bida.motion.scene.WorldScene`, so the semantics are the highway-env closed loop's
 (plans at each decision, the MPC at every simulation step, the fallbacks, "no feasible plan"
 ending the episode). The scenes share one lattice planner and one CasADi solver (each keeps its
-own warm start); planning and tracking run scene by scene on the CPU.
+own warm start); the planners of all scenes run in step, their reactive predictions rolled as one
+batch (:func:`~bida.motion.prediction.answered_together`), the rest scene by scene.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from bida.motion.closed_loop import LowerLevel
 from bida.motion.config import MotionConfig, PredictionKind
 from bida.motion.lattice import LatticePlanner
 from bida.motion.mpc import MPC
+from bida.motion.prediction import answered_together
 from bida.motion.scene import WorldScene
 
 
@@ -50,8 +52,7 @@ class BatchedLowerLevel:
         return (self.active & ~ended.cpu()).nonzero().flatten().tolist()
 
     def decide(self, world: World) -> None:
-        for index in self._live(world):
-            self.levels[index].decide()
+        answered_together([self.levels[index].deciding() for index in self._live(world)])
 
     def control(self, world: World) -> tuple[Tensor, Tensor]:
         controls = torch.zeros(2, world.batch, dtype=torch.float64)

@@ -45,7 +45,7 @@ from bida.motion.lattice import (
     body_heading,
 )
 from bida.motion.mpc import MPC, MPCResult
-from bida.motion.prediction import Prediction, Reactive
+from bida.motion.prediction import Asking, Prediction, Reactive, answered
 from bida.motion.scene import Ego, HighwayEnvScene, Scene
 
 
@@ -121,12 +121,17 @@ class LowerLevel:
     def decide(self, ego: EgoVehicle | None = None) -> None:
         """Plan for the meta-action just taken; report when nothing is feasible (`ego`: the
         highway-env vehicle calling, read through the scene)."""
+        answered(self.deciding())
+
+    def deciding(self) -> Asking[None]:
+        """:meth:`decide`, asking for the planner's predictions (``LatticePlanner.planning``;
+        the trace's plan time is then that of every scene planned with it)."""
         scene, now = self.scene, self.scene.ego()
         path, lateral, lines = self._path()
         start_state = self._start_state(now, path)
         start = time.perf_counter()
         users, prediction = self._road_users()
-        result = self.planner.plan(
+        result = yield from self.planner.planning(
             path,
             start_state,
             0.0,

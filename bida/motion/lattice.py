@@ -34,7 +34,7 @@ import numpy as np
 
 from bida.motion.config import LatticeConfig
 from bida.motion.frenet import ReferencePath
-from bida.motion.prediction import ConstantVelocity, Prediction
+from bida.motion.prediction import Asking, ConstantVelocity, Prediction, Request, answered
 
 CHECKS = (
     "speed",
@@ -307,7 +307,11 @@ class LatticePlanner:
         steps = int(round(cfg.horizon / cfg.dt))
         self.t = np.arange(steps + 1) * cfg.dt
 
-    def plan(
+    def plan(self, *args, **kwargs) -> PlanResult:
+        """:meth:`planning`'s plan, its predictions asked on the spot."""
+        return answered(self.planning(*args, **kwargs))
+
+    def planning(
         self,
         path: ReferencePath,
         start: FrenetState,
@@ -324,7 +328,7 @@ class LatticePlanner:
         continuing: float | None = None,
         commit: float | None = None,
         edges: tuple[float, float] | None = None,
-    ) -> PlanResult:
+    ) -> Asking[PlanResult]:
         """The cheapest feasible trajectory from `start` towards offset `target_offset` [m] on
         `path` at `target_speed` [m/s]; `lateral=False` keeps to the target offset only
         (longitudinal decisions). Time stamps start at `time`.
@@ -347,7 +351,11 @@ class LatticePlanner:
         at constant velocity (None: the whole horizon is checked as it is).
 
         `edges` (lower, upper) [m] are the carriageway's edges as offsets from `path`:
-        candidates on which a corner of the ego leaves them are rejected (None: not checked)."""
+        candidates on which a corner of the ego leaves them are rejected (None: not checked).
+
+        It asks for its predictions: each :class:`~bida.motion.prediction.Request` is yielded and
+        its answer sent back (:meth:`plan` answers on the spot; the batched lower level answers
+        many scenes' requests at once)."""
         cfg = self.cfg
         prediction = users.constant_velocity(self.t) if prediction is None else prediction
         offsets = target_offset + (np.asarray(cfg.lateral_offsets) if lateral else np.zeros(1))
@@ -389,13 +397,13 @@ class LatticePlanner:
         scene = _Scene(
             path, start, target_offset, goal, users, prediction, ego_size, time, commit, edges
         )
-        result = self._best(regular, limit, scene)
+        result = yield from self._best(regular, limit, scene)
         if result.feasible:
             return result
         lanes = np.array([target_offset])
         if lane_offset is not None and abs(lane_offset - target_offset) > cfg.lane_tolerance:
             lanes = np.array([target_offset, lane_offset])
-        fallback = self._fallback(
+        fallback = yield from self._fallback(
             _Candidates.crossed(lanes, end_times, self._braking(start.s, v0)), scene
         )
         return PlanResult(
@@ -416,13 +424,13 @@ class LatticePlanner:
         end = np.where(braking, v0 / -np.where(braking, decel, -1.0), self.cfg.horizon)
         return coeffs, end, np.where(braking, 0.0, v0)
 
-    def _best(self, c: _Candidates, limit: float, scene: _Scene) -> PlanResult:
+    def _best(self, c: _Candidates, limit: float, scene: _Scene) -> Asking[PlanResult]:
         """Maps candidates `c` to Cartesian trajectories, checks them (the ego's centre stays
         at or before arc length `limit`, and ends near it: ``w_stop_gap``) and picks the
         cheapest that passes."""
         cfg = self.cfg
         paths = self._trajectories(c, scene)
-        clearance = self._clearance(paths, scene, followers=not cfg.ignore_followers)
+        clearance = yield from self._clearance(paths, scene, followers=not cfg.ignore_followers)
         failed = self._kinematics(paths)
         touching = self._touching(paths, clearance)
         failed["collision"] = touching
@@ -430,7 +438,7 @@ class LatticePlanner:
         failed["road_edge"] = self._off_road(paths, scene)
         failed = {k: m.any(axis=1) for k, m in failed.items()}
         if scene.commit is not None:
-            failed["collision"] = self._without_fail_safe(c, touching, scene)
+            failed["collision"] = yield from self._without_fail_safe(c, touching, scene)
         ok = ~np.logical_or.reduce(list(failed.values()))
         rejected = {k: int(m.sum()) for k, m in failed.items()}
         if not ok.any():
@@ -462,7 +470,9 @@ class LatticePlanner:
         ``safety_margin`` of a road user."""
         return (p.v > self.cfg.standstill_speed) & (clearance < self.cfg.safety_margin)
 
-    def _without_fail_safe(self, c: _Candidates, touching: np.ndarray, scene: _Scene) -> np.ndarray:
+    def _without_fail_safe(
+        self, c: _Candidates, touching: np.ndarray, scene: _Scene
+    ) -> Asking[np.ndarray]:
         """``[C]``: of candidates `c` touching someone as ``[C, K]`` says, those that do before
         the commit time, or after it and again when they brake from the commit time on (their
         fail-safe). The fail-safe must not count on anyone braking for it, so the others keep
@@ -477,11 +487,13 @@ class LatticePlanner:
             alone = scene
             if scene.prediction.reacts:
                 alone = scene._replace(prediction=scene.users.constant_velocity(self.t))
-            braked_clearance = self._clearance(braked, alone, followers=False, following=False)
+            braked_clearance = yield from self._clearance(
+                braked, alone, followers=False, following=False
+            )
             unsafe[check] = self._touching(braked, braked_clearance).any(axis=1)
         return unsafe
 
-    def _fallback(self, c: _Candidates, scene: _Scene) -> PlanResult:
+    def _fallback(self, c: _Candidates, scene: _Scene) -> Asking[PlanResult]:
         """The fallback among `c` within the kinematic limits: the latest first contact with
         any road user, then comfort before emergency braking, then cost; `tier` "none" when
         every one touches someone. When the prediction reacts to the ego, followers count and
@@ -490,7 +502,7 @@ class LatticePlanner:
         cfg = self.cfg
         reacts = scene.prediction.reacts
         paths = self._trajectories(c, scene)
-        clearance = self._clearance(paths, scene, followers=reacts)
+        clearance = yield from self._clearance(paths, scene, followers=reacts)
         ok = ~np.logical_or.reduce([m.any(axis=1) for m in self._kinematics(paths).values()])
         touching = (clearance < 0.0) & (reacts | (paths.v > cfg.standstill_speed))
         ttc = np.where(touching.any(axis=1), self.t[touching.argmax(axis=1)], np.inf)
@@ -631,7 +643,7 @@ class LatticePlanner:
 
     def _clearance(
         self, p: _Paths, scene: _Scene, followers: bool, following: bool = True
-    ) -> np.ndarray:
+    ) -> Asking[np.ndarray]:
         """Smallest gap ``[C, K]`` between the ego's and the road users' covering circles, the
         users where the scene's prediction puts them beside each candidate; without
         `followers`, those right behind the ego in its lane now are left out; without
@@ -649,7 +661,8 @@ class LatticePlanner:
         ego_r = np.hypot(ego_len / (2 * n), ego_width / 2)
         ex = p.x[..., None] + np.cos(p.heading)[..., None] * along * ego_len  # [C, K, n]
         ey = p.y[..., None] + np.sin(p.heading)[..., None] * along * ego_len
-        ux, uy, uh = (a[:, keep] for a in scene.prediction(p.x, p.y, p.heading, p.v))  # [C|1, M, K]
+        poses = yield Request(scene.prediction, p.x, p.y, p.heading, p.v)
+        ux, uy, uh = (a[:, keep] for a in poses)  # [C|1, M, K]
         offset = along * users.length[keep][:, None]  # [M, n]
         cx = ux[..., None] + np.cos(uh)[..., None] * offset[None, :, None, :]  # [C|1, M, K, n]
         cy = uy[..., None] + np.sin(uh)[..., None] * offset[None, :, None, :]

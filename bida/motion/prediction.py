@@ -10,12 +10,13 @@ priority vehicle yields or not by the T's rule, a pedestrian crosses. It steps e
 
 from __future__ import annotations
 
-from typing import Protocol
+from collections.abc import Generator, Sequence
+from typing import NamedTuple, Protocol, TypeVar
 
 import numpy as np
 import torch
 
-from bida.envs.world.forecast import Forecast
+from bida.envs.world.forecast import Forecast, Motion, roll_together
 
 Poses = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -60,14 +61,91 @@ class Reactive:
         self.keep = forecast.present.numpy()
 
     def __call__(self, x, y, heading, v) -> Poses:
-        ego = [
-            torch.from_numpy(_interp_last(self.coarse, self.times, a))
-            for a in (x, y, np.unwrap(heading, axis=-1), v)
-        ]
-        motion = self.forecast.roll(*ego, self.dt)
+        return answer_together([Request(self, x, y, heading, v)])[0]
+
+    def ego(self, x, y, heading, v) -> tuple[torch.Tensor, ...]:
+        """Ego trajectories ``[C, K]`` at the planner's times, at the forecast's steps."""
+        unwrapped = (x, y, np.unwrap(heading, axis=-1), v)
+        return tuple(torch.from_numpy(_interp_last(self.coarse, self.times, a)) for a in unwrapped)
+
+    def poses(self, motion: Motion) -> Poses:
+        """The forecast's `motion` of the road users at the planner's times."""
         coarse = [a.numpy()[:, self.keep] for a in (motion.x, motion.y, motion.heading)]
         coarse[2] = np.unwrap(coarse[2], axis=-1)
         return tuple(_interp_last(self.times, self.coarse, a) for a in coarse)  # type: ignore[return-value]
+
+
+class Request(NamedTuple):
+    """What a planner asks its prediction: the road users beside ego trajectories ``[C, K]``."""
+
+    prediction: Prediction
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    v: np.ndarray
+
+    @property
+    def trajectories(self) -> tuple[np.ndarray, ...]:
+        return self.x, self.y, self.heading, self.v
+
+
+R = TypeVar("R")
+Asking = Generator[Request, Poses, R]
+"""A computation that asks its predictions through requests (the planner's planning)."""
+
+
+def answered(asking: Asking[R]) -> R:
+    """The result of `asking`, each of its requests answered on the spot."""
+    try:
+        request = next(asking)
+        while True:
+            request = asking.send(request.prediction(*request.trajectories))
+    except StopIteration as done:
+        return done.value
+
+
+def answered_together(askings: Sequence[Asking[R]]) -> list[R]:
+    """The results of `askings`, run in step: the requests of each round answered together
+    (:func:`answer_together`)."""
+    results: list[R | None] = [None] * len(askings)
+    requests: dict[int, Request] = {}
+
+    def advance(i: int, answer: Poses | None) -> None:
+        try:
+            requests[i] = next(askings[i]) if answer is None else askings[i].send(answer)
+        except StopIteration as done:
+            results[i] = done.value
+
+    for i in range(len(askings)):
+        advance(i, None)
+    while requests:
+        waiting = list(requests.items())
+        requests.clear()
+        for (i, _), answer in zip(waiting, answer_together([r for _, r in waiting]), strict=True):
+            advance(i, answer)
+    return results  # type: ignore[return-value]
+
+
+def answer_together(requests: Sequence[Request]) -> list[Poses]:
+    """The answers to `requests`, the reactive ones of one world's scenes rolled as one batch
+    (:func:`~bida.envs.world.forecast.roll_together`), the others one by one."""
+    answers: list[Poses | None] = [None] * len(requests)
+    groups: dict[tuple, list[int]] = {}
+    for i, request in enumerate(requests):
+        p = request.prediction
+        if isinstance(p, Reactive):
+            key = (id(p.forecast.reaction), p.dt, p.coarse.tobytes(), p.times.tobytes())
+            groups.setdefault(key, []).append(i)
+        else:
+            answers[i] = p(*request.trajectories)
+    for members in groups.values():
+        predictions = [requests[i].prediction for i in members]
+        egos = [p.ego(*requests[i].trajectories) for p, i in zip(predictions, members, strict=True)]
+        forecasts = [p.forecast for p in predictions]
+        motions = roll_together(forecasts, egos, predictions[0].dt)
+        for i, p, motion in zip(members, predictions, motions, strict=True):
+            answers[i] = p.poses(motion)
+    return answers  # type: ignore[return-value]
 
 
 def _interp_last(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@
 highway-env scenario (:class:`HighwayEnvScene`, the ego an ``EgoVehicle``) or one scene of a
 batched world (:class:`WorldScene`, the ego column 0 of scene ``index``). Both give the same
 numbers for the same scene: the worlds hold highway-env's road network and follow its rules
-(tests/motion/test_batched.py).
+(tests/test_evaluate.py).
 """
 
 from __future__ import annotations

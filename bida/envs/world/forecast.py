@@ -10,6 +10,7 @@ rule lets them.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
@@ -20,7 +21,7 @@ from bida.envs.world.base import World
 from bida.envs.world.highway import HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.models import MODEL
-from bida.envs.world.reactive import Fields, HighwayReaction, IntersectionReaction
+from bida.envs.world.reactive import HighwayReaction, IntersectionReaction
 
 
 class Motion(NamedTuple):
@@ -80,24 +81,42 @@ class Forecast:
         """The road users at the ``K`` times ``k dt`` (k = 0..K-1) beside the ego trajectories
         (x, y, heading, speed) ``[C, K]`` (row k at time ``k dt``): the priority rule decided
         once at the ego's start, then one reaction step per interval."""
-        x, y, heading, speed = (t.to(self.dtype) for t in (x, y, heading, speed))
-        candidates, steps = x.shape
-        moving = {k: v.expand(candidates, *v.shape[1:]).clone() for k, v in self.moving.items()}
-        ego = lambda k: {  # noqa: E731
-            "x": x[:, k],
-            "y": y[:, k],
-            "heading": heading[:, k],
-            "speed": speed[:, k],
-            "lane": self.ego_lane.expand(candidates),
-        }
-        self.reaction.decide(self.fixed, moving, ego(0))
-        poses = [self._poses(moving)]
-        for k in range(1, steps):
-            self.reaction.step(self.fixed, moving, ego(k), dt)
-            poses.append(self._poses(moving))
-        ux, uy, uh = (torch.stack(p, -1) for p in zip(*poses, strict=True))
-        return Motion(ux, uy, uh)
+        return roll_together([self], [(x, y, heading, speed)], dt)[0]
 
-    def _poses(self, moving: Fields) -> tuple[Tensor, Tensor, Tensor]:
-        x, y, heading, _ = self.reaction.poses(self.fixed, moving)
-        return x, y, heading
+
+def roll_together(
+    forecasts: Sequence[Forecast], egos: Sequence[tuple[Tensor, ...]], dt: float
+) -> list[Motion]:
+    """:meth:`Forecast.roll` of each forecast beside its ego trajectories, all in one batch
+    (forecasts of scenes of one world, sharing its reaction): the same motions, at the cost of
+    one roll instead of one per scene."""
+    first = forecasts[0]
+    reaction, dtype = first.reaction, first.dtype
+    if any(f.reaction is not reaction for f in forecasts):
+        raise ValueError("forecasts rolled together share one reaction (one world's scenes)")
+    egos = [tuple(t.to(dtype) for t in ego) for ego in egos]
+    counts = [len(ego[0]) for ego in egos]
+    x, y, heading, speed = (torch.cat(parts) for parts in zip(*egos, strict=True))
+    if len(forecasts) == 1:
+        fixed = first.fixed  # broadcast over the candidates
+    else:
+        fixed = {key: _rows([f.fixed[key] for f in forecasts], counts) for key in first.fixed}
+    moving = {key: _rows([f.moving[key] for f in forecasts], counts) for key in first.moving}
+    lane = _rows([f.ego_lane for f in forecasts], counts)
+
+    def ego(k: int) -> dict[str, Tensor]:
+        pose = {"x": x[:, k], "y": y[:, k], "heading": heading[:, k], "speed": speed[:, k]}
+        return {**pose, "lane": lane}
+
+    reaction.decide(fixed, moving, ego(0))
+    poses = [reaction.poses(fixed, moving)[:3]]
+    for k in range(1, x.shape[1]):
+        reaction.step(fixed, moving, ego(k), dt)
+        poses.append(reaction.poses(fixed, moving)[:3])
+    ux, uy, uh = (torch.stack(p, -1) for p in zip(*poses, strict=True))
+    return [Motion(*parts) for parts in zip(*(t.split(counts) for t in (ux, uy, uh)), strict=True)]
+
+
+def _rows(parts: list[Tensor], counts: list[int]) -> Tensor:
+    """One-row tensors `parts`, each repeated `counts` times, stacked (a fresh tensor)."""
+    return torch.cat([p.expand(n, *p.shape[1:]) for p, n in zip(parts, counts, strict=True)])

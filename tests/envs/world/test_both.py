@@ -149,3 +149,34 @@ def test_an_ego_controller_drives_the_worlds_ego_as_highway_envs(scenario):
     assert ours.decisions == reference.decisions == 3
     frames = world.p.simulation_frequency // world.p.policy_frequency
     assert reference.steps == 2 * frames + 1  # highway-env's last decision: one step
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_forecasts_rolled_together_are_each_scenes_own(scenario):
+    from bida.envs.world.forecast import Forecast, make_reaction, roll_together
+
+    world = seeded_world(scenario_spec(scenario).config(vehicles_count=8), 40, 4)
+    for action in ACTIONS[scenario][:4]:  # traffic under way, pedestrians on the crosswalks
+        world.step(torch.full((4,), action))
+    reaction = make_reaction(world)
+    forecasts = [Forecast(world, i, reaction) for i in range(4)]
+    generator = torch.Generator().manual_seed(0)
+    egos = []
+    for i, candidates in enumerate((1, 3, 2, 5)):
+        s = world.state
+        start = [s[key][i, 0].expand(candidates, 1) for key in ("x", "y", "heading", "speed")]
+        speed = start[3] + torch.rand(candidates, 1, generator=generator) * 4 - 2
+        t = torch.arange(13) * 0.25
+        x = start[0] + speed * torch.cos(start[2]) * t
+        y = start[1] + speed * torch.sin(start[2]) * t
+        egos.append((x, y, start[2].expand(-1, 13), speed.expand(-1, 13)))
+    together = roll_together(forecasts, egos, 0.25)
+    moved = 0.0
+    for forecast, ego, motion in zip(forecasts, egos, together, strict=True):
+        alone = forecast.roll(*ego, 0.25)
+        for a, b in zip(alone, motion, strict=True):
+            torch.testing.assert_close(b, a, rtol=0, atol=1e-5)
+        moved = max(moved, float((alone.x[..., -1] - alone.x[..., 0]).abs().max()))
+    assert moved > 5.0  # the road users moved over the 3 s
+    with pytest.raises(ValueError, match="share one reaction"):
+        roll_together([forecasts[0], Forecast(world, 1)], egos[:2], 0.25)
