@@ -6,9 +6,10 @@ keeps every run apart (e.g. one per search variant) and labels it by its directo
 of its episodes with 95 % Wilson intervals, mean invasive actions per episode and mean task time
 with bootstrap intervals, and the mean tree size for the searches. ``--paired A B`` (labels)
 compares two runs on the seeds both ran: the paired difference in successes (percentage
-points, bootstrap interval), the seeds where only one collided (an exact two-sided sign test on
-them, McNemar's), the paired mean difference of invasive actions, the task times of the seeds
-only one run succeeded on, and the paired task-time difference where both succeeded.
+points, bootstrap interval), the seeds with the same outcome, the seeds where only one collided
+(an exact two-sided sign test on them, McNemar's), the paired mean difference of invasive
+actions, the task times of the seeds only one run succeeded on, the paired task-time difference
+where both succeeded, and for closed-loop runs the RMS tracking error per episode, paired.
 
     python -m bida.compare multirun/issue12/highway_20/* [--paired bida_cv_gumbel sac]
 """
@@ -118,6 +119,9 @@ def paired(runs: dict[str, dict[int, dict]], a: str, b: str) -> list[str]:
         f"actions per episode {invasive[a].mean():.2f} vs {invasive[b].mean():.2f}, paired "
         f"difference {_difference(invasive[a] - invasive[b], '', 2)}"
     ]
+    same = column(a, "outcome") == column(b, "outcome")
+    lines.append(f"the same outcome on {int(same.sum())} of {len(seeds)} seeds")
+    lines += _tracking(runs, a, b, seeds)
     for key, only in ((a, won), (b, lost)):
         succeeded = ", ".join(f"{t:.2f}" for t in np.sort(times[key][only]))
         lines.append(
@@ -130,6 +134,23 @@ def paired(runs: dict[str, dict[int, dict]], a: str, b: str) -> list[str]:
             f"{_difference(times[a][both] - times[b][both], ' s', 2)}"
         )
     return lines
+
+
+def _tracking(runs: dict[str, dict[int, dict]], a: str, b: str, seeds: list[int]) -> list[str]:
+    """The closed loop's RMS tracking error per episode, paired (none when a run lacks it)."""
+    error = {
+        k: np.array([float(runs[k][s].get("tracking_error_m") or "nan") for s in seeds])
+        for k in (a, b)
+    }
+    both = ~np.isnan(error[a]) & ~np.isnan(error[b])
+    if not both.any():
+        return []
+    gap = 1e3 * np.abs(error[a][both] - error[b][both])
+    return [
+        f"RMS tracking error per episode on the {int(both.sum())} seeds both ran closed loop "
+        f"[mm]: {1e3 * error[a][both].mean():.2f} vs {1e3 * error[b][both].mean():.2f}, "
+        f"|{a} - {b}| median {np.median(gap):.3g}, max {gap.max():.3g}"
+    ]
 
 
 @one_line_errors

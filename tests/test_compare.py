@@ -11,13 +11,17 @@ from bida.compare import main, sign_test
 COLUMNS = ["seed", "outcome", "task_time", "invasive_actions", "mean_tree_nodes"]
 
 
-def write_run(path, outcomes: list[str], invasive: list[int]) -> None:
+def write_run(path, outcomes: list[str], invasive: list[int], tracking=None) -> None:
     path.mkdir(parents=True)
+    tracking = ["nan"] * len(outcomes) if tracking is None else tracking
     with (path / "episodes.csv").open("w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(COLUMNS)
-        for seed, (outcome, count) in enumerate(zip(outcomes, invasive, strict=True)):
-            writer.writerow([seed, outcome, 10.0 if outcome == "success" else "nan", count, ""])
+        writer.writerow([*COLUMNS, "tracking_error_m"])
+        for seed, (outcome, count, error) in enumerate(
+            zip(outcomes, invasive, tracking, strict=True)
+        ):
+            time = 10.0 if outcome == "success" else "nan"
+            writer.writerow([seed, outcome, time, count, "", error])
 
 
 def test_the_sign_test_is_exact():
@@ -38,8 +42,21 @@ def test_paired_comparison_counts_the_seeds_where_only_one_run_collided(tmp_path
     assert "task time on the" not in out  # no seed where both succeeded
     assert "only a collided on 1 seeds, only b on 7 (sign test p = 0.0703)" in out
     assert "paired difference -1.88" in out
+    assert "the same outcome on 0 of 8 seeds" in out
+    assert "tracking error" not in out  # neither ran closed loop
     with pytest.raises(SystemExit):
         main([str(tmp_path / "a"), "--paired", "a", "c"])
+
+
+def test_paired_closed_loop_runs_compare_their_tracking_errors(tmp_path, capsys):
+    outcomes = ["success", "timeout", "collision", "success"]
+    write_run(tmp_path / "a", outcomes, [0] * 4, [0.004, 0.010, 0.002, "nan"])
+    write_run(tmp_path / "b", outcomes[:3] + ["timeout"], [0] * 4, [0.004, 0.013, 0.003, 0.001])
+    main([str(tmp_path / "a"), str(tmp_path / "b"), "--paired", "a", "b"])
+    out = capsys.readouterr().out
+    assert "the same outcome on 3 of 4 seeds" in out
+    assert "on the 3 seeds both ran closed loop [mm]: 5.33 vs 6.67" in out
+    assert "|a - b| median 1, max 3" in out
 
 
 def test_runs_linked_under_the_root_are_labelled_by_their_links(tmp_path, capsys):
