@@ -24,7 +24,7 @@ from bida.motion.config import MotionConfig, PredictionKind
 from bida.motion.lattice import LatticePlanner
 from bida.motion.mpc import MPC
 from bida.motion.prediction import answered_together
-from bida.motion.scene import WorldScene
+from bida.motion.scene import WorldEgos, WorldScene
 
 
 class BatchedLowerLevel:
@@ -35,10 +35,11 @@ class BatchedLowerLevel:
         planner, mpc = LatticePlanner(cfg.lattice), MPC(cfg.mpc)
         interactive = cfg.prediction == PredictionKind.interactive
         reaction = make_reaction(world) if interactive else None
+        self.egos = WorldEgos(world)
         self.levels = []
         for index, seed in enumerate(seeds):
             level = LowerLevel(cfg, planner=planner, mpc=copy.copy(mpc))
-            level.attach_scene(WorldScene(world, index, reaction), seed)
+            level.attach_scene(WorldScene(world, index, reaction, self.egos), seed)
             self.levels.append(level)
         self.active = torch.ones(world.batch, dtype=torch.bool)
         """the scenes whose episodes run (the evaluation clears those that ended)"""
@@ -52,14 +53,16 @@ class BatchedLowerLevel:
         return (self.active & ~ended.cpu()).nonzero().flatten().tolist()
 
     def decide(self, world: World) -> None:
+        self.egos.read()
         answered_together([self.levels[index].deciding() for index in self._live(world)])
 
     def control(self, world: World) -> tuple[Tensor, Tensor]:
         controls = torch.zeros(2, world.batch, dtype=torch.float64)
         live = self._live(world)
         if live:
+            self.egos.read()
             hold = world.hold_steering().tolist()
-            for index in live:
-                controls[:, index] = torch.tensor(self.levels[index].control(hold=hold[index]))
+            driven = [self.levels[i].control(hold=hold[i]) for i in live]
+            controls[:, live] = torch.tensor(driven, dtype=torch.float64).T
         accel, steering = controls.to(world.device)
         return accel, steering

@@ -139,35 +139,58 @@ class HighwayEnvScene:
         self.env.report_no_feasible_plan()
 
 
-class WorldScene:
-    """Scene `index` of a batched world (its road and lane keeping are the world's)."""
+class WorldEgos:
+    """The egos of every scene of a world as read at the last :meth:`read` (one copy to the
+    host per simulation step instead of one per scene and quantity)."""
 
-    def __init__(self, world: World, index: int, reaction=None) -> None:
+    KEYS = ("x", "y", "heading", "speed", "target_speed", "lane", "target_lane")
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.read()
+
+    def read(self) -> None:
+        """Take the egos' state and the scenes' clocks as they are now."""
+        s = self.world.state
+        self.columns = {key: s[key][:, 0].tolist() for key in self.KEYS}
+        self.time = s["sim_time"].tolist()
+
+    def ego(self, index: int) -> Ego:
+        c, world = self.columns, self.world
+        return Ego(
+            *(c[key][index] for key in self.KEYS[:5]),
+            world.lane_index(c["lane"][index]),
+            world.lane_index(c["target_lane"][index]),
+            MODEL.length,
+            MODEL.width,
+        )
+
+
+class WorldScene:
+    """Scene `index` of a batched world (its road and lane keeping are the world's); `egos`:
+    where its ego is read, shared by the scenes of a batched lower level that reads it at every
+    step (read afresh at every call when not given)."""
+
+    def __init__(
+        self, world: World, index: int, reaction=None, egos: WorldEgos | None = None
+    ) -> None:
         self.world, self.index = world, index
         self.simulation_period = 1.0 / world.p.simulation_frequency
         self.decision_period = 1.0 / world.p.policy_frequency
         self.crosswalk_stops = world.crosswalk_stops
         self.pedestrians = world.walkers > 0
         self.reaction = reaction
+        self.egos = egos
+
+    def _egos(self) -> WorldEgos:
+        return WorldEgos(self.world) if self.egos is None else self.egos
 
     @property
     def time(self) -> float:
-        return float(self.world.state["sim_time"][self.index])
+        return self._egos().time[self.index]
 
     def ego(self) -> Ego:
-        world, b = self.world, self.index
-        s = world.state
-        return Ego(
-            float(s["x"][b, 0]),
-            float(s["y"][b, 0]),
-            float(s["heading"][b, 0]),
-            float(s["speed"][b, 0]),
-            float(s["target_speed"][b, 0]),
-            world.lane_index(s["lane"][b, 0]),
-            world.lane_index(s["target_lane"][b, 0]),
-            MODEL.length,
-            MODEL.width,
-        )
+        return self._egos().ego(self.index)
 
     def lane(self, index: LaneIndex) -> AbstractLane:
         return self.world.network.get_lane(index)
