@@ -3,7 +3,8 @@
 # number of SVs and method. One command runs all 6 x 4 cells, both cores (joblib), the networks
 # of each scenario from its own training run (an interpolation picks it per job):
 #   python -m bida.evaluate -m +eval=paper 'checkpoint=outputs/sac_${env.name}'
-# (add env.backend=torch eval.closed_loop=false for the decision-level variant on the batched world)
+# (add env.backend=torch for the same in closed loop on the batched world, every episode of a cell
+# at once; env.backend=torch eval.closed_loop=false for the decision-level variant)
 #   python -m bida.report multirun/paper --paper-figures
 # The scenario and its number of SVs are swept together as one choice of eval/cell (the
 # densities differ per scenario); restrict a sweep on the command line, e.g.
