@@ -5,9 +5,12 @@ the rule-based decision-maker, then replays the same sequence with the configure
 (warm-started), IPOPT warm-started and IPOPT cold (built once, every call from the reference as
 initial guess), all in this run. Prints p50 / p99 per call and the ratios to cold IPOPT. Then
 the lattice planner per plan in the same episodes with each prediction of the others
-(``motion.prediction``: interactive, the default, against cv as its peer).
+(``motion.prediction``: interactive, the default, against cv as its peer). Last, for the
+closed loop on a batched world, the solver mapped over ``--scenes`` scenes (CasADi's
+``Function.map``, serial: one call solves every scene's problem) against one call per scene, on
+the same calls in groups of that size, each from its reference (cold, so both start alike).
 
-    python benchmarks/mpc_latency.py [--episodes 2] [--scenario highway|intersection]
+    python benchmarks/mpc_latency.py [--episodes 2] [--scenario highway|intersection] [--scenes 16]
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--scenario", choices=("highway", "intersection"), default="highway")
+    parser.add_argument("--scenes", type=int, default=16)
     args = parser.parse_args()
     cfg = load_motion_config()
     traces = rule_episodes(args.scenario, args.episodes, seed=0, motion=cfg)
@@ -92,6 +96,36 @@ def main() -> None:
         )
     configured, peer = (np.median(p) for p in plans.values())
     print(f"lattice planner: {cfg.prediction} / cv = {configured / peer:.2f}x per plan (p50)")
+    mapped_against_per_scene(lower.mpc, calls, period, args.scenes)
+
+
+def mapped_against_per_scene(mpc: MPC, calls: list, period: float, scenes: int) -> None:
+    """The solver mapped over `scenes` problems per call against one call per problem."""
+    groups = [calls[i : i + scenes] for i in range(0, len(calls) - scenes + 1, scenes)]
+    problems = [
+        [
+            mpc.arguments(state, np.array(ref), previous, period, warm=False)
+            for state, ref, previous in g
+        ]
+        for g in groups
+    ]
+    mapped = mpc.solver.map(scenes)
+    per_scene, together, gap = 0.0, 0.0, 0.0
+    for group in problems:
+        start = time.perf_counter()
+        alone = [np.asarray(mpc.solver(**a)["x"]).ravel() for a in group]
+        per_scene += time.perf_counter() - start
+        stacked = {k: np.stack([a[k] for a in group], axis=1) for k in group[0]}
+        start = time.perf_counter()
+        joint = np.asarray(mapped(**stacked)["x"])
+        together += time.perf_counter() - start
+        gap = max(gap, float(np.abs(joint - np.stack(alone, axis=1)).max()))
+    n = len(problems) * scenes
+    print(
+        f"MPC over {scenes} scenes, {n} problems: per scene {1e3 * per_scene / n:.3f} ms, mapped "
+        f"{1e3 * together / n:.3f} ms per problem: mapped / per scene = "
+        f"{together / per_scene:.2f}x (largest difference in the solutions {gap:.1e})"
+    )
 
 
 if __name__ == "__main__":

@@ -167,20 +167,7 @@ class MPC:
             return self.fallback(state, previous, hold_steering, period, "bad shape", start)
         if not (np.isfinite(state).all() and np.isfinite(reference).all()):
             return self.fallback(state, previous, hold_steering, period, "non-finite input", start)
-        reference[:, 2] = state[2] + np.unwrap(_wrap(reference[:, 2] - state[2]))
-        p = np.concatenate([state, reference.ravel(), np.asarray(previous, float)])
-        x_guess, u_guess = self._initial_guess(state, reference, period, warm)
-        args = {
-            "x0": np.concatenate([x_guess.ravel(), u_guess.ravel()]),
-            "p": p,
-            "lbx": self._lbx,
-            "ubx": self._ubx,
-            "lbg": self._lbg.copy(),
-            "ubg": self._ubg.copy(),
-        }
-        first_rate = cfg.max_steering_rate * period
-        args["lbg"][4 * (n + 1)] = -first_rate
-        args["ubg"][4 * (n + 1)] = first_rate
+        args = self.arguments(state, reference, previous, period, warm)
         try:
             solution = self.solver(**args)
             stats = self.solver.stats()
@@ -207,6 +194,32 @@ class MPC:
             iterations=int(stats.get("iter_count", -1)),
             solve_time=time.perf_counter() - start,
         )
+
+    def arguments(
+        self,
+        state: np.ndarray,
+        reference: np.ndarray,
+        previous: tuple[float, float],
+        period: float,
+        warm: bool = True,
+    ) -> dict[str, np.ndarray]:
+        """The solver's arguments for one call of :meth:`solve` (valid `state` ``[4]`` and
+        `reference` ``[N + 1, 4]``; its headings unwrapped here, in place)."""
+        n = self.cfg.horizon
+        reference[:, 2] = state[2] + np.unwrap(_wrap(reference[:, 2] - state[2]))
+        x_guess, u_guess = self._initial_guess(state, reference, period, warm)
+        args = {
+            "x0": np.concatenate([x_guess.ravel(), u_guess.ravel()]),
+            "p": np.concatenate([state, reference.ravel(), np.asarray(previous, float)]),
+            "lbx": self._lbx,
+            "ubx": self._ubx,
+            "lbg": self._lbg.copy(),
+            "ubg": self._ubg.copy(),
+        }
+        first_rate = self.cfg.max_steering_rate * period
+        args["lbg"][4 * (n + 1)] = -first_rate
+        args["ubg"][4 * (n + 1)] = first_rate
+        return args
 
     @staticmethod
     def _feasible(w: np.ndarray, g: np.ndarray, args: dict) -> bool:
