@@ -31,7 +31,7 @@ def test_a_standing_ego_keeps_a_moderate_steering_angle_in_both_backends():
     world = scene_world(env, torch.float64)
     assert abs(highway_env) == pytest.approx(MODEL.max_steering)  # its controller saturates
     assert abs(ours) < MODEL.max_steering / 2
-    assert float(world._steering()[0, 0]) == pytest.approx(ours, abs=1e-9)
+    assert float(world._steering(world.state["target_lane"])[0, 0]) == pytest.approx(ours, abs=1e-9)
 
 
 def test_a_vehicle_queued_at_a_standstill_never_drives_backwards_in_both_backends():

@@ -264,7 +264,12 @@ class World:
         raise NotImplementedError
 
     def hold_steering(self) -> Tensor:
-        """The egos' lane keeping on their current lanes ``[B]``."""
+        """The egos' lane keeping on their current lanes ``[B]`` (highway-env's
+        ``steering_control(lane_index)``)."""
+        return self._steering(self.state["lane"])[:, 0]
+
+    def _steering(self, target: Tensor) -> Tensor:
+        """Every vehicle's lane-keeping steering towards the `target` lanes ``[B, N]``."""
         raise NotImplementedError
 
     def report_no_feasible_plan(self, scenes: Tensor) -> None:

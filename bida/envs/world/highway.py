@@ -212,7 +212,7 @@ class HighwayWorld(World):
     # --- one simulation step -----------------------------------------------------------------
     def _act(self) -> tuple[Tensor, Tensor]:
         """Lane decisions, steering and accelerations of every vehicle (highway-env's act)."""
-        s, p, w = self.state, self.p, self.p.lane_width
+        s, p = self.state, self.p
         front_index, rear_index = self._current_neighbours()
         me, front = self._vehicles(), self._vehicles(front_index)
         sv = self._sv
@@ -250,9 +250,7 @@ class HighwayWorld(World):
                 lane = lane.clamp(0, p.lanes - 1)
                 ok = valid & self._mobil(b, i, lane, now)
                 s["target_lane"][b, i] = torch.where(ok, lane, s["target_lane"][b, i])
-        steering = lane_keeping_steering(
-            s["y"] - s["target_lane"] * w, wrap_to_pi(s["heading"]), s["speed"]
-        )
+        steering = self._steering(s["target_lane"])
         accel = self._accel(s["delta"], me, front)
         changing = s["lane"] != s["target_lane"]
         if self._work(changing):
@@ -321,12 +319,11 @@ class HighwayWorld(World):
         lane = int(self.state["target_lane"][index, 0])
         return highway_edges(self.p.lanes, self.p.lane_width, lane)
 
-    def hold_steering(self) -> Tensor:
-        """The egos' lane keeping on their current lanes ``[B]`` (highway-env's
-        ``steering_control(lane_index)``)."""
+    def _steering(self, target: Tensor) -> Tensor:
+        """highway-env's ``steering_control`` towards the `target` lanes ``[B, N]``."""
         s = self.state
-        lateral = s["y"][:, 0] - s["lane"][:, 0] * self.p.lane_width
-        return lane_keeping_steering(lateral, wrap_to_pi(s["heading"][:, 0]), s["speed"][:, 0])
+        lateral = s["y"] - target * self.p.lane_width
+        return lane_keeping_steering(lateral, wrap_to_pi(s["heading"]), s["speed"])
 
     def _ego_relation(self) -> tuple[Tensor, Tensor]:
         """Nobody yields on the highway; followers: vehicles whose leader, in their lane or the

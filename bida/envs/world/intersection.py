@@ -250,11 +250,10 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
             after, torch.where(follows, head, self.next_by_road[target]), target
         )
 
-    def _steering(self, target: Tensor | None = None) -> Tensor:
-        """highway-env's ``steering_control`` towards the `target` lanes ``[B, N]`` (the
-        vehicles' target lanes by default), curved lanes included."""
+    def _steering(self, target: Tensor) -> Tensor:
+        """highway-env's ``steering_control`` towards the `target` lanes ``[B, N]``, curved
+        lanes included."""
         s, lanes = self.state, self.lanes
-        target = s["target_lane"] if target is None else target
         along, lateral = self._lane_coordinates(target)
         ahead = along + steering_speed(s["speed"]) * MODEL.tau_pursuit
         heading_error = wrap_to_pi(s["heading"] - lanes.heading_at(target, ahead))
@@ -286,7 +285,7 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
         s = self.state
         acting = s["present"] & (~s["crashed"] | ~self._sv)
         self._follow_road(acting)
-        steering = self._steering()
+        steering = self._steering(s["target_lane"])
         front, along = self._front(s["lane"])
         accel = self._idm(front, along)
         changing = s["lane"] != s["target_lane"]
@@ -325,11 +324,6 @@ class IntersectionWorld(PriorityRegulation, CrosswalkPedestrians, World):
     def road_edges(self, index: int) -> None:
         """No one straight carriageway: the planner tests no road edges at the T."""
         return None
-
-    def hold_steering(self) -> Tensor:
-        """The egos' lane keeping on their current lanes ``[B]`` (highway-env's
-        ``steering_control(lane_index)``)."""
-        return self._steering(self.state["lane"])[:, 0]
 
     def _simulation_step(self, dt: float) -> None:
         s, p = self.state, self.p
