@@ -274,6 +274,7 @@ class _Paths:
 
     s: np.ndarray
     s_dot: np.ndarray
+    s_ddot: np.ndarray
     d: np.ndarray
     yaw: np.ndarray  # heading relative to the path's direction
     x: np.ndarray
@@ -498,12 +499,19 @@ class LatticePlanner:
         any road user, then comfort before emergency braking, then cost; `tier` "none" when
         every one touches someone. When the prediction reacts to the ego, followers count and
         so do contacts with a standing ego (the others would have stopped); at constant
-        velocity neither does (they would not have)."""
+        velocity neither does (they would not have).
+
+        Their braking is checked along the path: the hardest brakes at the acceleration limit
+        itself, and a lane keeping that returns the ego to its lane's centre while it brakes
+        adds its lateral deceleration to the ego's (0.1-0.2 m/s^2 measured mid lane change),
+        which would reject every emergency plan exactly where one is needed; the MPC brakes at
+        its own bound and lags that reference by centimetres."""
         cfg = self.cfg
         reacts = scene.prediction.reacts
         paths = self._trajectories(c, scene)
         clearance = yield from self._clearance(paths, scene, followers=reacts)
-        ok = ~np.logical_or.reduce([m.any(axis=1) for m in self._kinematics(paths).values()])
+        kinematics = self._kinematics(paths, along_path=True)
+        ok = ~np.logical_or.reduce([m.any(axis=1) for m in kinematics.values()])
         touching = (clearance < 0.0) & (reacts | (paths.v > cfg.standstill_speed))
         ttc = np.where(touching.any(axis=1), self.t[touching.argmax(axis=1)], np.inf)
         decel = np.asarray(cfg.fallback_decels, dtype=float)[c.longitudinal_index]
@@ -541,6 +549,7 @@ class LatticePlanner:
         return _Paths(
             s,
             s_dot,
+            s_ddot,
             d,
             yaw,
             x,
@@ -567,15 +576,17 @@ class LatticePlanner:
         s_ddot[:, k:] = np.where(s_dot[:, k:] > 0, -brake, 0.0)
         return s, s_dot, s_ddot
 
-    def _kinematics(self, p: _Paths) -> dict[str, np.ndarray]:
+    def _kinematics(self, p: _Paths, along_path: bool = False) -> dict[str, np.ndarray]:
         """``[C, K]`` masks of the speed, acceleration, curvature and lateral-acceleration
-        limits broken."""
+        limits broken; the acceleration is the ego's (its speed's rate), or with `along_path`
+        the arc length's (the profile a fallback brakes by)."""
         cfg = self.cfg
         fast = p.v > cfg.low_speed
+        accel = p.s_ddot if along_path else p.accel
         return {
             "speed": (p.v > cfg.max_speed + 1e-6) | (p.s_dot < -1e-3),
-            "acceleration": (p.accel < cfg.accel_limits[0] - 1e-6)
-            | (p.accel > cfg.accel_limits[1] + 1e-6),
+            "acceleration": (accel < cfg.accel_limits[0] - 1e-6)
+            | (accel > cfg.accel_limits[1] + 1e-6),
             "curvature": fast & (np.abs(p.curvature) > cfg.max_curvature),
             "lateral_acceleration": fast & (p.v**2 * np.abs(p.curvature) > cfg.max_lateral_accel),
         }

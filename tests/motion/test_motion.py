@@ -241,6 +241,23 @@ def test_emergency_stop_when_no_regular_plan_is_safe(cfg, lane_path):
     assert tr.x.max() + EGO_SIZE[0] / 2 < 345.0 - EGO_SIZE[0] / 2 - lat.safety_margin
 
 
+def test_an_emergency_stop_is_found_in_the_middle_of_a_lane_change(cfg, lane_path):
+    # as above, the ego 1.5 m short of the lane's centre and turning into it (a lane change
+    # under way): the lane keeping's lateral deceleration adds to the braking, so the ego's
+    # speed falls a little faster than -6 m/s^2 along the way; the emergency stop must still
+    # be found (it was rejected by the acceleration limit, and the plan was "none")
+    lat = cfg.lattice
+    start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH - 1.5, 0.06, 20.0, 0.0, 0.0)
+    ahead = standing([345.0], [LANE_WIDTH])
+    result = LatticePlanner(lat).plan(lane_path, start, 0.0, 20.0, ahead, EGO_SIZE)
+    assert result.feasible and result.tier == "emergency"
+    tr = result.trajectory
+    assert tr.acceleration.min() < lat.accel_limits[0] - 1e-3  # the case this test is about
+    assert tr.v[-1] == pytest.approx(0.0, abs=1e-6)
+    assert tr.y[-1] == pytest.approx(LANE_WIDTH, abs=0.05)
+    assert tr.x.max() + EGO_SIZE[0] / 2 < 345.0 - EGO_SIZE[0] / 2 - lat.safety_margin
+
+
 # --- MPC ---------------------------------------------------------------------------------------
 def test_mpc_model_is_highway_env_bicycle():
     road = Road(RoadNetwork.straight_road_network(lanes=1))
