@@ -14,11 +14,14 @@ pedestrians' walking speeds while they stand and their kerb waits). Estimated in
 * IDM with highway-env's nominal exponent ``IDMVehicle.DELTA`` (the world draws one per
   vehicle), at most ``ACC_MAX`` either way;
 * no lane change is decided (MOBIL's parameters and timers are hidden): a highway vehicle ends
-  on the lane its heading reaches within ``LANE_CHANGE_LOOKAHEAD`` and converges to its centre
-  at the lane-keeping rate; a vehicle sees the ego where the world's do (on its lane; at the T
-  on its current lane, and on its route's next one once past the current one's end), found
-  anew at every step; its leader among the others is the one ahead on its lane (its route at
-  the T) when the prediction starts, for the whole prediction (IDM does not overtake);
+  on the lane its heading reaches within ``LANE_CHANGE_LOOKAHEAD``, but no further than the
+  next lane centre it moves towards (MOBIL changes one lane at a time; mid-change, highway-env's
+  steering holds headings of ~0.35 rad, which the lookahead alone carried across the next
+  lane into the ego's), and converges to its centre at the lane-keeping rate; a vehicle sees
+  the ego where the world's do (on its lane; at the T on its current lane, and on its route's
+  next one once past the current one's end), found anew at every step; its leader among the
+  others is the one ahead on its lane (its route at the T) when the prediction starts, for the
+  whole prediction (IDM does not overtake);
 * at the T a vehicle keeps the first route through its lane in ``TJunction.routes``' order
   (straight on before turning: no indicator is observed), steered along it by the world's
   lane-keeping controller (highway-env's ``steering_control``: from its observed pose, so a
@@ -84,6 +87,8 @@ Fields = dict[str, Tensor]
 
 LANE_CHANGE_LOOKAHEAD = 1.0
 """[s]: a highway vehicle's lane is the one its heading reaches this far ahead"""
+ON_CENTRE = 0.05
+"""[m]: a highway vehicle this close to a lane's centre may be leaving it either way"""
 HELD_BELOW = 5.0
 """[m/s]: a T vehicle slower than this is held (by a yield, a leader, a crosswalk): its desired
 speed is taken as its lane's limit"""
@@ -150,7 +155,8 @@ class HighwayReaction:
         x, y, heading, speed = (state[key][:, 1:] for key in ("x", "y", "heading", "speed"))
         present = state["present"][:, 1:]
         reach = y + speed * torch.sin(heading) * LANE_CHANGE_LOOKAHEAD
-        lane = torch.round(reach / w).clamp(0, p.lanes - 1)
+        nearest = (torch.floor((y - ON_CENTRE) / w), torch.ceil((y + ON_CENTRE) / w))
+        lane = torch.round(reach / w).clamp(*nearest).clamp(0, p.lanes - 1)
         same = (lane[..., :, None] == lane[..., None, :]) & present[..., None, :]
         leader = _ahead_of(x[..., None, :] - x[..., :, None], same)
         fixed = {

@@ -195,3 +195,47 @@ def test_the_accelerator_path_of_the_lane_decisions_drives_as_the_cpu_path():
         for key in ("x", "y", "speed", "heading", "target_lane"):
             assert torch.equal(worlds[0].state[key], worlds[1].state[key]), key
     assert changes > 10
+
+
+@pytest.mark.parametrize(
+    "y, heading, settles_on",
+    [
+        (5.22, 0.36, 7.0),  # mid-change to lane 2, highway-env's steep heading: not lane 4
+        (5.22, -0.36, 3.5),  # back towards lane 1
+        (3.5, -0.1, 0.0),  # leaving lane 1's centre for lane 0
+        (3.5, 0.0, 3.5),  # keeping lane 1
+    ],
+)
+def test_a_vehicle_changing_lanes_is_predicted_onto_the_next_lane_only(y, heading, settles_on):
+    """The ego on lane 3 (y = 10.5) beside a vehicle changing lanes 8 m ahead of it: the
+    prediction ends the lane change on the next lane centre in its direction; the lookahead
+    alone carried a heading of 0.36 rad across lane 2 into the ego's lane."""
+    from bida.envs.world.forecast import Forecast
+
+    world = cut_in_scene_at(y, heading)
+    t = torch.arange(21, dtype=world.dtype) * 0.25
+    ego = [world.state[key][0, 0].expand(1, 21) for key in ("x", "y", "heading", "speed")]
+    ego[0] = ego[0] + ego[3] * t
+    motion = Forecast(world).roll(*ego, 0.25)
+    lateral = motion.y[0, 0]
+    assert float(lateral[-1]) == pytest.approx(settles_on, abs=0.1)
+    assert float((lateral - settles_on).abs().max()) <= abs(y - settles_on) + 0.05  # no overshoot
+
+
+def cut_in_scene_at(y: float, heading: float) -> HighwayWorld:
+    """A one-scene highway: the ego on lane 3 at 28 m/s, one vehicle at 23.7 m/s 8 m ahead at
+    lateral position `y` heading `heading`."""
+    world = HighwayWorld(HighwayConfig(vehicles_count=1), batch=1, seed=0)
+    world.reset()
+    s = world.state
+    for key, values in (
+        ("x", [0.0, 8.0]),
+        ("y", [10.5, y]),
+        ("heading", [0.0, heading]),
+        ("speed", [28.0, 23.7]),
+        ("target_speed", [28.0, 23.7]),
+    ):
+        s[key][0] = torch.tensor(values, dtype=s[key].dtype)
+    s["lane"][0] = s["target_lane"][0] = torch.tensor([3, round(y / 3.5)])
+    world.positions_changed()
+    return world
