@@ -65,6 +65,10 @@ class LatticeConfig:
     that touches someone collides)"""
     safety_margin: float = 0.5
     """reject plans closer than this to a predicted road user [m]"""
+    road_edge_margin: float = 0.2
+    """reject plans whose ego corners come closer than this to the carriageway's edges [m]: the
+    MPC tracks within millimetres on average but centimetres at the peaks, and a plan that
+    grazes the edge left the road under it"""
     stop_margin: float = 0.5
     """at target speed 0 the ego's front stops this far before a stop line [m]"""
     stop_offsets: list[float] = field(default_factory=lambda: [0.0, 1.0, 2.0])
@@ -128,6 +132,7 @@ class LatticeConfig:
             "must lie in [0, low_speed]",
         )
         require(self.safety_margin >= 0, "safety_margin", "must be >= 0")
+        require(self.road_edge_margin >= 0, "road_edge_margin", "must be >= 0")
         require(self.stop_margin >= 0, "stop_margin", "must be >= 0")
         require(len(self.stop_offsets) >= 1, "stop_offsets", "needs at least one value")
         require(min(self.stop_offsets) >= 0, "stop_offsets", "must all be >= 0")

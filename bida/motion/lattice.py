@@ -436,7 +436,7 @@ class LatticePlanner:
         touching = self._touching(paths, clearance)
         failed["collision"] = touching
         failed["stop_line"] = paths.s > limit + 1e-6
-        failed["road_edge"] = self._off_road(paths, scene)
+        failed["road_edge"] = self._off_road(paths, scene, cfg.road_edge_margin)
         failed = {k: m.any(axis=1) for k, m in failed.items()}
         if scene.commit is not None:
             failed["collision"] = yield from self._without_fail_safe(c, touching, scene)
@@ -458,12 +458,12 @@ class LatticePlanner:
         )
 
     @staticmethod
-    def _off_road(p: _Paths, scene: _Scene) -> np.ndarray:
-        """``[C, K]``: a corner of the ego outside the scene's road edges."""
+    def _off_road(p: _Paths, scene: _Scene, margin: float = 0.0) -> np.ndarray:
+        """``[C, K]``: a corner of the ego within `margin` of the scene's road edges, or beyond."""
         if scene.edges is None:
             return np.zeros(p.d.shape, dtype=bool)
         length, width = scene.ego_size
-        reach = width / 2 * np.abs(np.cos(p.yaw)) + length / 2 * np.abs(np.sin(p.yaw))
+        reach = width / 2 * np.abs(np.cos(p.yaw)) + length / 2 * np.abs(np.sin(p.yaw)) + margin
         return (p.d - reach < scene.edges[0]) | (p.d + reach > scene.edges[1])
 
     def _touching(self, p: _Paths, clearance: np.ndarray) -> np.ndarray:
@@ -499,7 +499,7 @@ class LatticePlanner:
         any road user, then comfort before emergency braking, then cost; `tier` "none" when
         every one touches someone. When the prediction reacts to the ego, followers count and
         so do contacts with a standing ego (the others would have stopped); at constant
-        velocity neither does (they would not have).
+        velocity neither does (they would not have). Leaving the road is a contact too.
 
         Their braking is checked along the path: the hardest brakes at the acceleration limit
         itself, and a lane keeping that returns the ego to its lane's centre while it brakes
@@ -513,6 +513,7 @@ class LatticePlanner:
         kinematics = self._kinematics(paths, along_path=True)
         ok = ~np.logical_or.reduce([m.any(axis=1) for m in kinematics.values()])
         touching = (clearance < 0.0) & (reacts | (paths.v > cfg.standstill_speed))
+        touching |= self._off_road(paths, scene)
         ttc = np.where(touching.any(axis=1), self.t[touching.argmax(axis=1)], np.inf)
         decel = np.asarray(cfg.fallback_decels, dtype=float)[c.longitudinal_index]
         emergency = decel < cfg.comfort_decel

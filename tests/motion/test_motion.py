@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -190,19 +191,45 @@ def test_the_decided_speed_is_held_while_a_fail_safe_brake_is_left(cfg, lane_pat
 
 
 def test_candidates_that_leave_the_carriageway_are_rejected(cfg, lane_path):
-    """An edge 1.2 m beside the lane's centre: the end offset sampled towards it (-0.25 m) puts
-    a corner of the 2 m wide ego past it, the others do not."""
+    """An edge 1.2 m beside the lane's centre plus the margin: the end offset sampled towards
+    it (-0.25 m) puts a corner of the 2 m wide ego within the margin, the others do not."""
     start = FrenetState.from_cartesian(lane_path, 300.0, LANE_WIDTH, 0.0, SPEED, 0.0, 0.0)
     planner = LatticePlanner(cfg.lattice)
+    margin = cfg.lattice.road_edge_margin
     free = planner.plan(lane_path, start, 0.0, SPEED, RoadUsers.none(), EGO_SIZE)
     edged = planner.plan(
-        lane_path, start, 0.0, SPEED, RoadUsers.none(), EGO_SIZE, edges=(-1.2, 10.0)
+        lane_path, start, 0.0, SPEED, RoadUsers.none(), EGO_SIZE, edges=(-1.2 - margin, 10.0)
     )
     assert free.rejected["road_edge"] == 0
     per_offset = edged.candidates // len(cfg.lattice.lateral_offsets)
     assert edged.rejected["road_edge"] == per_offset  # every candidate ending at -0.25 m
     lowest = edged.trajectory.y - LANE_WIDTH - Vehicle.WIDTH / 2
-    assert edged.tier == "regular" and lowest.min() >= -1.2
+    assert edged.tier == "regular" and lowest.min() >= -1.2 - 1e-9
+
+
+def test_a_lane_change_into_the_outer_lane_keeps_its_margin_from_the_edge(cfg):
+    """Replanning a lane change into the outer lane under way (2.4 m to go at 3 m/s sideways)
+    with a faster target speed, which the remainder's 1.5 s cannot reach: the slower
+    candidates overshoot the lane's centre, and without the margin the plan kept grazes the
+    carriageway's edge (4 cm), which the MPC's tracking error then crosses."""
+    lane = StraightLane([0.0, 0.0], [2000.0, 0.0], width=LANE_WIDTH)
+    path = ReferencePath.from_lanes([lane], cfg.lattice.path_spacing)
+    start = FrenetState(300.0, 19.4, -2.6, 2.389, -3.0, 0.0)
+    edges = (-LANE_WIDTH / 2, 4.5 * LANE_WIDTH)
+    lowest = {}
+    for margin in (0.0, cfg.lattice.road_edge_margin):
+        planner = LatticePlanner(replace(cfg.lattice, road_edge_margin=margin))
+        plan = planner.plan(
+            path, start, 0.0, 25.0, RoadUsers.none(), EGO_SIZE, continuing=1.5, edges=edges
+        )
+        assert plan.tier == "regular"
+        tr = plan.trajectory
+        reach = Vehicle.WIDTH / 2 * np.cos(tr.heading) + Vehicle.LENGTH / 2 * np.abs(
+            np.sin(tr.heading)
+        )
+        lowest[margin] = float((tr.y - reach).min())
+    assert lowest[0.0] - edges[0] < 0.1  # the case this test is about
+    assert lowest[cfg.lattice.road_edge_margin] >= edges[0] + cfg.lattice.road_edge_margin - 1e-9
 
 
 def test_target_speed_zero_with_a_stop_line_stops_at_or_before_it(cfg, lane_path):
