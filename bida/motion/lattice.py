@@ -7,9 +7,10 @@ quintic lateral ``d(t)`` and quartic longitudinal ``s(t)`` polynomials (velocity
 each end state to a common horizon, and maps every candidate to Cartesian coordinates at once
 (arrays ``[candidates, times]``). Given a stop line, quintic ``s(t)`` stops short of it are
 sampled too (position keeping), and candidates crossing it are rejected. Candidates over the
-speed, acceleration, curvature or lateral acceleration limits, or within ``safety_margin`` of
+speed, acceleration, curvature or lateral acceleration limits, within ``safety_margin`` of
 another road user's predicted pose at the same time (:mod:`bida.motion.prediction`: constant
-velocity, or reacting to each candidate), are rejected; the cheapest of the rest (jerk, end
+velocity, or reacting to each candidate), or within ``road_edge_margin`` of the carriageway's
+edges, are rejected; the cheapest of the rest (jerk, end
 time, deviation from the target, proximity) is the plan. Given the time of the next replan (the
 decision period), a candidate that meets someone only after it is kept when it has a fail-safe
 (Pek and Althoff 2018): braking at ``comfort_decel`` from then on meets no one but its followers,
@@ -20,9 +21,9 @@ long as it can still brake for what is ahead.
 When none is left, the fallback: lane-keeping candidates (the target lane's or the ego's own)
 that hold the speed or brake to a stop (``fallback_decels``), checked against every road user,
 followers included when their prediction reacts to the ego (a hard stop on a highway is itself
-a hazard), and ranked by time to collision: the first that touches nobody within the horizon,
-comfort tiers before emergency ones (``comfort_decel``). Only when every one of them touches
-someone is nothing feasible.
+a hazard), and the road's edges, and ranked by time to collision: the first that touches
+nobody within the horizon, comfort tiers before emergency ones (``comfort_decel``). Only when
+every one of them touches someone is nothing feasible.
 """
 
 from __future__ import annotations
