@@ -17,6 +17,7 @@ On highway-env a decider maps ``(env, observation) -> int``; on the batched worl
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -34,7 +35,7 @@ from bida.envs.make import make_scenario
 from bida.envs.scenarios.traffic import SurroundingVehicle
 from bida.envs.world.base import World
 from bida.errors import ConfigError
-from bida.rl import load_agent, training_gamma
+from bida.rl import load_agent, training_gamma, training_reward
 from bida.rl.pretrained import networks_run
 from bida.search import (
     ROOT_SEED_KEY,
@@ -52,6 +53,8 @@ BatchedDecider = Callable[[World, torch.Tensor], torch.Tensor]
 EPISODE_DECISIONS = 100_003
 """A scene search's root seeds run from the episode's seed x this, one per decision (more than
 any episode has)."""
+
+log = logging.getLogger(__name__)
 
 
 def make_decider(cfg: DictConfig) -> Decider:
@@ -133,6 +136,7 @@ def make_search_policy(cfg: DictConfig, world: World) -> SearchPolicy:
         networks = (module_prior(actor), module_value(value))
         if config.gamma is None:
             config = replace(config, gamma=training_gamma(run))
+        _warn_of_another_reward(run, cfg.reward)
     policy = make_policy(cfg.method, config, *networks)
     model = make_model(
         world, config.model_dt, config.model, config.lane_change_braking, config.compile
@@ -175,6 +179,25 @@ class WorldSearch:
 def _single(t: torch.Tensor) -> torch.Tensor:
     """`t` in float32 if it is a float tensor."""
     return t.float() if t.is_floating_point() else t
+
+
+def _warn_of_another_reward(run, reward: DictConfig) -> None:
+    """Log each ``reward.*`` value that differs from the one the networks of `run` were trained
+    under: the search's rewards and the value network's leaf values are then in other units
+    (deliberate for an evaluation-time reweighting, a slip otherwise)."""
+    trained = training_reward(run) or {}
+    for key, value in trained.items():
+        if key in reward and float(reward[key]) != value:
+            log.warning(
+                "the networks of %s were trained with reward.%s=%s; this search uses %s "
+                "(set reward.%s=%s to search in the networks' units)",
+                run,
+                key,
+                value,
+                reward[key],
+                key,
+                value,
+            )
 
 
 class SceneSearch:

@@ -244,6 +244,7 @@ def save(
         **spec.meta(),
         "value_kind": algo.value_kind,
         "gamma": float(cfg.algo.gamma),
+        "reward": {key: float(value) for key, value in cfg.reward.items()},
     }
     write_checkpoint(folder, payload, meta)
 

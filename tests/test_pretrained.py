@@ -115,6 +115,30 @@ def test_bida_backs_up_with_the_discount_its_value_network_was_trained_with(tmp_
     assert discount(f"checkpoint={run}") == 0.95
 
 
+def test_bida_says_when_it_searches_under_another_reward_than_its_networks(tmp_path, caplog):
+    """A run trained with reward.collision_value=-30 searched under the default reward: one
+    warning naming the key and the trained value; none when the reward is the run's or the
+    checkpoint has no record of it (the shipped networks)."""
+    run = tmp_path / "run"
+    shutil.copytree(pretrained.shipped_run("highway"), run)
+    meta_path = run / "checkpoints" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    trained = {**dict(compose(["env=highway"]).reward), "collision_value": -30.0}
+    meta_path.write_text(json.dumps({**meta, "reward": trained}))
+
+    def warnings(*overrides: str) -> list[str]:
+        caplog.clear()
+        cfg = compose(["method=bida", "env=highway", "env.vehicles_count=4", *overrides])
+        with caplog.at_level("WARNING", logger="bida.deciders"):
+            make_search_policy(cfg, make_world(scenario_params(cfg), 1))
+        return [r.getMessage() for r in caplog.records if r.name == "bida.deciders"]
+
+    (message,) = warnings(f"checkpoint={run}")
+    assert "reward.collision_value=-30.0" in message and "uses -10.0" in message
+    assert warnings(f"checkpoint={run}", "reward.collision_value=-30") == []
+    assert warnings() == []  # the shipped networks' checkpoints hold no reward record
+
+
 @pytest.mark.parametrize(
     ("overrides", "shipped"),
     [

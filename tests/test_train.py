@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from tensordict import TensorDict
 from torchrl.data import OneHot
@@ -20,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from bida.config import compose
 from bida.errors import ConfigError
-from bida.rl import load_agent, training_gamma
+from bida.rl import load_agent, training_gamma, training_reward
 from bida.rl.checkpoint import CheckpointError
 from bida.rl.configs import TRPOConfig
 from bida.rl.networks import EgoAttention, NetworkSpec, make_action_value
@@ -52,6 +53,7 @@ def test_each_algorithm_trains_and_writes_a_loadable_checkpoint(algo, scenario, 
     state_value = value(obs)["state_value"]
     assert state_value.shape == (7, 1) and torch.isfinite(state_value).all()
     assert training_gamma(tmp_path) == cfg.algo.gamma == (0.95 if algo == "sac" else 0.99)
+    assert training_reward(tmp_path) == OmegaConf.to_container(cfg.reward)
 
 
 @pytest.mark.parametrize("algo", ["sac", "ppo", "trpo"])

@@ -117,3 +117,9 @@ def training_gamma(run_dir: str | Path) -> float | None:
     than the record)."""
     gamma = read_meta(Path(run_dir) / "checkpoints").get("gamma")
     return None if gamma is None else float(gamma)
+
+
+def training_reward(run_dir: str | Path) -> dict[str, float] | None:
+    """The reward's weights and constants (``reward.*``) the run was trained under (None: its
+    checkpoint is older than the record)."""
+    return read_meta(Path(run_dir) / "checkpoints").get("reward")
