@@ -189,14 +189,12 @@ def _warn_of_another_reward(run, reward: DictConfig) -> None:
     for key, value in trained.items():
         if key in reward and float(reward[key]) != value:
             log.warning(
-                "the networks of %s were trained with reward.%s=%s; this search uses %s "
-                "(set reward.%s=%s to search in the networks' units)",
+                "the networks of %s were trained with reward.%s=%s; this search uses %s, so its "
+                "rewards and the networks' values are in other units",
                 run,
                 key,
                 value,
                 reward[key],
-                key,
-                value,
             )
 
 

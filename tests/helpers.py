@@ -34,17 +34,24 @@ def cut_in_scene(faster: float = 0.0, **config) -> HighwayWorld:
     the ego's target speed plus `faster` [m/s] (`config`: more scenario keys)."""
     world = HighwayWorld(HighwayConfig(vehicles_count=1, **config), batch=1, seed=0)
     world.reset()
-    s, w = world.state, world.p.lane_width
-    v = float(s["target_speed"][0, 0])
+    w, v = world.p.lane_width, float(world.state["target_speed"][0, 0])
+    x, y, speed = [0.0, -12.0], [w, 2 * w], [v, v + faster]
+    return highway_pair(world, x, y, [0.0, 0.0], speed, lanes=[1, 2])
+
+
+def highway_pair(world: HighwayWorld, x, y, heading, speed, lanes) -> HighwayWorld:
+    """`world`'s one scene holding the ego and one vehicle: each argument lists (ego, other),
+    the speeds also their target speeds, `lanes` their lanes and target lanes."""
+    s = world.state
     for key, values in (
-        ("x", [0.0, -12.0]),
-        ("y", [w, 2 * w]),
-        ("heading", [0.0, 0.0]),
-        ("speed", [v, v + faster]),
-        ("target_speed", [v, v + faster]),
+        ("x", x),
+        ("y", y),
+        ("heading", heading),
+        ("speed", speed),
+        ("target_speed", speed),
     ):
         s[key][0] = torch.tensor(values, dtype=s[key].dtype)
-    s["lane"][0] = s["target_lane"][0] = torch.tensor([1, 2])
+    s["lane"][0] = s["target_lane"][0] = torch.tensor(lanes)
     world.positions_changed()
     return world
 

@@ -94,14 +94,21 @@ def test_a_training_run_becomes_a_shipped_checkpoint_with_the_same_networks(smok
     ).stat().st_size
 
 
-def test_bida_backs_up_with_the_discount_its_value_network_was_trained_with(tmp_path):
-    """search.gamma null (the default): the checkpoint's gamma; set: the one given; a
-    checkpoint older than the record: 0.95."""
+def shipped_run_with_meta(tmp_path, **fields):
+    """A copy of the shipped highway run whose checkpoint meta also holds `fields`: the run, its
+    meta file and the meta as shipped."""
     run = tmp_path / "run"
     shutil.copytree(pretrained.shipped_run("highway"), run)
     meta_path = run / "checkpoints" / "meta.json"
     meta = json.loads(meta_path.read_text())
-    meta_path.write_text(json.dumps({**meta, "gamma": 0.9}))
+    meta_path.write_text(json.dumps({**meta, **fields}))
+    return run, meta_path, meta
+
+
+def test_bida_backs_up_with_the_discount_its_value_network_was_trained_with(tmp_path):
+    """search.gamma null (the default): the checkpoint's gamma; set: the one given; a
+    checkpoint older than the record: 0.95."""
+    run, meta_path, meta = shipped_run_with_meta(tmp_path, gamma=0.9)
 
     def discount(*overrides: str) -> float:
         cfg = compose(["method=bida", "env=highway", "env.vehicles_count=4", *overrides])
@@ -119,12 +126,8 @@ def test_bida_says_when_it_searches_under_another_reward_than_its_networks(tmp_p
     """A run trained with reward.collision_value=-30 searched under the default reward: one
     warning naming the key and the trained value; none when the reward is the run's or the
     checkpoint has no record of it (the shipped networks)."""
-    run = tmp_path / "run"
-    shutil.copytree(pretrained.shipped_run("highway"), run)
-    meta_path = run / "checkpoints" / "meta.json"
-    meta = json.loads(meta_path.read_text())
     trained = {**dict(compose(["env=highway"]).reward), "collision_value": -30.0}
-    meta_path.write_text(json.dumps({**meta, "reward": trained}))
+    run, _, _ = shipped_run_with_meta(tmp_path, reward=trained)
 
     def warnings(*overrides: str) -> list[str]:
         caplog.clear()

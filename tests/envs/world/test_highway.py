@@ -11,7 +11,7 @@ import bida.envs  # noqa: F401
 from bida.envs.convert import load_scene, scene_world, write_scene
 from bida.envs.core.config import HighwayConfig
 from bida.envs.world.highway import HighwayWorld
-from tests.helpers import INVASIVE_INFO, bare_highway, put_on_lane, twin
+from tests.helpers import INVASIVE_INFO, bare_highway, highway_pair, put_on_lane, twin
 
 POSITION_TOL, SPEED_TOL = 1e-6, 1e-6  # float64, same equations: agreement to round-off
 
@@ -227,15 +227,5 @@ def cut_in_scene_at(y: float, heading: float) -> HighwayWorld:
     lateral position `y` heading `heading`."""
     world = HighwayWorld(HighwayConfig(vehicles_count=1), batch=1, seed=0)
     world.reset()
-    s = world.state
-    for key, values in (
-        ("x", [0.0, 8.0]),
-        ("y", [10.5, y]),
-        ("heading", [0.0, heading]),
-        ("speed", [28.0, 23.7]),
-        ("target_speed", [28.0, 23.7]),
-    ):
-        s[key][0] = torch.tensor(values, dtype=s[key].dtype)
-    s["lane"][0] = s["target_lane"][0] = torch.tensor([3, round(y / 3.5)])
-    world.positions_changed()
-    return world
+    lanes = [3, round(y / world.p.lane_width)]
+    return highway_pair(world, [0.0, 8.0], [10.5, y], [0.0, heading], [28.0, 23.7], lanes)
