@@ -8,6 +8,8 @@ and positions of any matching batch shape; the formulas are those of ``StraightL
 
 from __future__ import annotations
 
+import math
+
 import torch
 from highway_env.road.lane import AbstractLane, CircularLane, StraightLane
 from highway_env.road.road import RoadNetwork
@@ -20,6 +22,9 @@ LANE_LENGTH_MARGIN = AbstractLane.VEHICLE_LENGTH  # highway-env's on-lane / afte
 
 ROUTE = 3
 """Lanes per route of the T (a route is a row of lane ids; ``route_pos == ROUTE``: used up)."""
+ROUTE_SAMPLE = 0.1
+"""[m]: the spacing of :class:`RoutePoses`' samples (linear between them: off an arc of radius
+r by at most ROUTE_SAMPLE^2 / (8 r), 0.1 mm at 10 m)."""
 
 
 class LaneTable:
@@ -126,6 +131,67 @@ class LaneTable:
         angle = wrap_to_pi(heading[..., None] - self.heading_at(lanes, s)).abs()
         beyond = (s - self.length).clamp(min=0) + (-s).clamp(min=0)
         return (r.abs() + beyond + angle).argmin(-1)
+
+
+def route_starts(lanes: LaneTable, routes: Tensor) -> Tensor:
+    """Where each lane of routes `routes` ``[..., ROUTE]`` starts along the route (inf for the
+    repeats past its end)."""
+    length = lanes.length[routes]
+    starts = torch.cat([torch.zeros_like(length[..., :1]), length[..., :-1].cumsum(-1)], -1)
+    repeat = torch.cat(
+        [torch.zeros_like(routes[..., :1], dtype=torch.bool), routes[..., 1:] == routes[..., :-1]],
+        -1,
+    )
+    return torch.where(repeat, math.inf, starts)
+
+
+def route_pose(
+    lanes: LaneTable, routes: Tensor, starts: Tensor, s: Tensor
+) -> tuple[Tensor, Tensor, Tensor]:
+    """(x, y, heading) at coordinates `s` along routes `routes` (lane centres): on the last lane
+    whose start `s` has passed (`starts` increase; elementwise, no gather on `s`'s shape)."""
+    lane, start = routes[..., 0], starts[..., 0]
+    for k in range(1, ROUTE):
+        past = s >= starts[..., k]
+        lane, start = (
+            torch.where(past, routes[..., k], lane),
+            torch.where(past, starts[..., k], start),
+        )
+    return lanes.pose(lane, s - start)
+
+
+class RoutePoses:
+    """:func:`route_pose` along fixed routes ``[R, ROUTE]`` from samples every ``ROUTE_SAMPLE``
+    m over [-`before`, the longest route + `after`], linear between them and beyond: a few
+    gathers per query where :func:`route_pose` evaluates each lane's formulas (the T's priority
+    rule queries 11 times per vehicle and decision). Headings are unwrapped along a route."""
+
+    def __init__(self, lanes: LaneTable, routes: Tensor, before: float, after: float) -> None:
+        starts = route_starts(lanes, routes)
+        ends = torch.where(starts.isfinite(), starts + lanes.length[routes], 0.0)
+        s = torch.arange(
+            -before,
+            float(ends.max()) + after,
+            ROUTE_SAMPLE,
+            dtype=starts.dtype,
+            device=starts.device,
+        )
+        x, y, heading = route_pose(lanes, routes[:, None], starts[:, None], s)  # [R, S]
+        turn = wrap_to_pi(heading.diff(dim=1)).double().cumsum(1)
+        heading = torch.cat([heading[:, :1], heading[:, :1] + turn.to(heading.dtype)], 1)
+        self.first, self.samples = -before, len(s)
+        self.table = torch.stack([x, y, heading]).flatten(1)  # [3, R * S]
+
+    def pose(self, route: Tensor | int, s: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(x, y, heading) at coordinates `s` along routes `route` (broadcast against `s`)."""
+        u = (s - self.first) / ROUTE_SAMPLE
+        below = u.floor().clamp(0, self.samples - 2)
+        flat = (below.long() + route * self.samples).reshape(-1)
+        fraction = (u - below).reshape(1, -1)
+        pose = torch.lerp(
+            self.table.index_select(1, flat), self.table.index_select(1, flat + 1), fraction
+        )
+        return tuple(pose.view(3, *s.shape))  # type: ignore[return-value]
 
 
 def route_index(route: Tensor, lane: Tensor) -> Tensor:

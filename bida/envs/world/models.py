@@ -39,6 +39,13 @@ def desired_gap(v_ego: Tensor, v_front: Tensor, relative_heading: Tensor) -> Ten
     return MODEL.distance_wanted + v_ego * MODEL.time_wanted + v_ego * dv / (2 * math.sqrt(ab))
 
 
+def idm_free_acceleration(delta: Tensor | float, v_ego: Tensor, v0_ego: Tensor) -> Tensor:
+    """IDM's free-road term (no vehicle in front), at desired speed `v0_ego`."""
+    return MODEL.comfort_acc_max * (
+        1 - torch.pow(v_ego.clamp(min=0) / not_zero(v0_ego).abs(), delta)
+    )
+
+
 def idm_acceleration(
     delta: Tensor,
     v_ego: Tensor,
@@ -49,9 +56,7 @@ def idm_acceleration(
     has_front: Tensor,
 ) -> Tensor:
     """IDM acceleration; `gap` is the front's longitudinal distance along the lane [m]."""
-    free = MODEL.comfort_acc_max * (
-        1 - torch.pow(v_ego.clamp(min=0) / not_zero(v0_ego).abs(), delta)
-    )
+    free = idm_free_acceleration(delta, v_ego, v0_ego)
     interaction = MODEL.comfort_acc_max * torch.pow(
         desired_gap(v_ego, v_front, relative_heading) / not_zero(gap), 2
     )

@@ -22,15 +22,14 @@ WALKER_REACH = (
 """Centre distance below which a vehicle and a pedestrian may touch (half diagonals) [m]."""
 
 
-def nearest_stop_line(distance: Tensor, ahead: Tensor, busy: Tensor) -> tuple[Tensor, Tensor]:
-    """(distance [m] to the nearest stop line of a busy crosswalk, floored at 0; whether there
-    is one) from a road user's distances ``[..., S, C]`` to each crosswalk's stop line on S
-    lanes of its route (nan: not crossed), which of those lanes count (`ahead` ``[..., S]``)
-    and which crosswalks are busy (`busy` ``[..., C]``). A line up to half a vehicle length
-    behind its centre still counts (``JunctionRoad``). Shared by the reactive prediction's
-    vehicles and the search's ego."""
-    valid = (distance > -MODEL.length / 2) & ahead[..., None] & busy[..., None, :]
-    nearest = torch.where(valid, distance, math.inf).flatten(-2).amin(-1)
+def nearest_stop_line(distance: Tensor, counts: Tensor) -> tuple[Tensor, Tensor]:
+    """(distance [m] to the nearest stop line that `counts`, floored at 0; whether there is
+    one) from a road user's distances ``[..., S]`` to stop lines on its route (nan: not
+    crossed) and which count (``[..., S]``: of a busy crosswalk, on a lane near enough). A line
+    up to half a vehicle length behind its centre still counts (``JunctionRoad``). Shared by
+    the reactive prediction's vehicles and the search's ego."""
+    valid = (distance > -MODEL.length / 2) & counts
+    nearest = torch.where(valid, distance, math.inf).amin(-1)
     stopping = nearest.isfinite()
     return torch.where(stopping, nearest, 0.0).clamp(min=0), stopping
 

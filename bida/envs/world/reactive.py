@@ -63,13 +63,20 @@ from bida.envs.core.config import HighwayConfig
 from bida.envs.core.metrics import braking_caused
 from bida.envs.scenarios.pedestrians import CROSSWALK_LANES_AHEAD
 from bida.envs.world.intersection import IntersectionWorld
-from bida.envs.world.lanes import LANE_LENGTH_MARGIN, ROUTE, LaneTable, route_index
+from bida.envs.world.lanes import (
+    LANE_LENGTH_MARGIN,
+    ROUTE,
+    RoutePoses,
+    route_index,
+    route_starts,
+)
 from bida.envs.world.models import (
     MODEL,
     NEIGHBOUR_MARGIN,
     bicycle_step,
     gather,
     idm_acceleration,
+    idm_free_acceleration,
     lane_keeping_steering,
     steering_speed,
     stop_line_acceleration,
@@ -97,6 +104,9 @@ STEERING_DT = 0.125
 ``MODEL.kp_heading`` times the step stays below 1; longer steps are split)"""
 ACCELERATING = 0.1
 """[m/s^2]: a T vehicle accelerating harder is below its desired speed: taken as the limit"""
+ROUTE_BEFORE, ROUTE_AFTER = 20.0, 150.0
+"""[m]: how far before a route's start and past its end its poses are sampled (beyond, they
+go on straight: the T's routes start and end on straight lanes)"""
 
 
 def _ahead_of(along: Tensor, same: Tensor) -> Tensor:
@@ -223,8 +233,14 @@ class IntersectionReaction:
         self.times = world.times
         self.rest = self._rest_of_route(world, 0)
         self.turn = self._rest_of_route(world, 1)
+        self.cw_stop, self.cw_slot = self._stop_lines_on_route(world)
         self.ego_route = world.ego_route
-        self.ego_starts = _starts(self.lanes, world.ego_route)
+        self.ego_starts = route_starts(self.lanes, world.ego_route)
+        # the routes' poses: from lane l the rest of its route (id l), of its other route (the
+        # ghosts', id L + l), the ego's (id 2 L)
+        routes = torch.cat([self.rest, self.turn, self.ego_route[None]])
+        self.routes = RoutePoses(self.lanes, routes, ROUTE_BEFORE, ROUTE_AFTER)
+        self.ego_route_id = 2 * self.lanes.count
 
     def _rest_of_route(self, world: IntersectionWorld, nth: int) -> Tensor:
         """``[L, ROUTE]``: from each lane, the rest of the `nth` SV route through it (the first
@@ -238,6 +254,17 @@ class IntersectionReaction:
             rows.append(rest + [rest[-1]] * (ROUTE - len(rest)))
         return torch.tensor(rows, dtype=torch.long, device=world.device)
 
+    def _stop_lines_on_route(self, world: IntersectionWorld) -> tuple[Tensor, Tensor]:
+        """``[L, C]`` each: from each lane, where along the rest of its route each crosswalk's
+        stop line is (nan: not crossed), and on which of the route's lanes (its slot)."""
+        on_route = route_starts(self.lanes, self.rest)[..., None] + world.stops[self.rest]
+        crossed = on_route.isfinite()  # [L, ROUTE, C]; the repeats past the route's end: inf
+        if (crossed.sum(1) > 1).any():
+            raise ValueError("a vehicle route of the T crosses a crosswalk more than once")
+        slot = crossed.long().argmax(1)
+        stop = on_route.gather(1, slot[:, None]).squeeze(1)
+        return torch.where(crossed.any(1), stop, math.nan), slot
+
     def observe(self, state: TensorDict) -> tuple[Fields, Fields]:
         """Fixed and moving fields ``[B, M]`` of the vehicles (columns 1..) and the pedestrians
         of world states."""
@@ -246,7 +273,7 @@ class IntersectionReaction:
         present, lane = state["present"][:, 1:], state["lane"][:, 1:]
         wreck = state["crashed"][:, 1:] & present
         rest = self.rest[lane]  # [B, M, ROUTE]
-        starts = _starts(lanes, rest)
+        starts = route_starts(lanes, rest)
         along, _ = lanes.local_coordinates(lane, x, y)
         # j's coordinate on i's route: where j's lane appears in it
         match = rest[:, :, None, :] == lane[:, None, :, None]  # [B, i, j, k]
@@ -257,26 +284,41 @@ class IntersectionReaction:
         leader = _ahead_of(j_on_i - along[:, :, None], same)
         offset = gather(j_on_i - along[:, None, :], leader[..., None])[..., 0]
         walking = state["walk_v"] > 0
+        cw = state["walk_crosswalk"]
+        sign = torch.where(state["walk_forward"], 1.0, -1.0).to(x.dtype)
         turn = self.turn[lane]
         limit = lanes.speed_limit[lane]
         cruising = (speed >= HELD_BELOW) & (state["accel"][:, 1:] <= ACCELERATING)
         fixed = {
             "rest": rest,
             "starts": starts,
+            "route_id": lane,
             # the other route from a lane two routes share (no indicator is observed): a ghost
             # of the vehicle takes it, for the ego's contacts only
-            "turn": turn,
-            "turn_starts": _starts(lanes, turn),
+            "turn_id": lane + lanes.count,
             "ghost": present & ~wreck & (turn != rest).any(-1),
             "wreck": wreck,
             "desired": torch.where(cruising, speed, limit),
-            # where on its route each crosswalk's stop line is (nan: not crossed)
-            "cw_stop": starts[..., None] + self.stops[rest],
+            # where on its route each crosswalk's stop line is (nan: not crossed), on which lane
+            "cw_stop": self.cw_stop[lane],
+            "cw_slot": self.cw_slot[lane],
             "leader": leader,
             "offset": offset,
             "present": present,
-            "cw": state["walk_crosswalk"],
-            "walk_sign": torch.where(state["walk_forward"], 1.0, -1.0).to(x.dtype),
+            "present_with_ego": torch.cat([present.new_ones(len(present), 1), present], -1),
+            "cw": cw,
+            "walk_sign": sign,
+            "walk_forward": state["walk_forward"],
+            # each pedestrian's crosswalk: start, direction, length, carriageway, far kerb
+            "walk_x0": self.cw_start[cw, 0],
+            "walk_y0": self.cw_start[cw, 1],
+            "walk_ux": self.cw_dir[cw, 0],
+            "walk_uy": self.cw_dir[cw, 1],
+            "walk_length": self.cw_length[cw],
+            "walk_from": self.cw_from[cw],
+            "walk_to": self.cw_to[cw],
+            "walk_end": torch.where(sign > 0, self.cw_length[cw], 0.0),
+            "walk_heading": torch.atan2(sign * self.cw_dir[cw, 1], sign * self.cw_dir[cw, 0]),
             "walk_speed": torch.where(walking, state["walk_v"], torch.zeros_like(state["walk_v"])),
         }
         moving = {
@@ -289,6 +331,7 @@ class IntersectionReaction:
             "yield_to": torch.full_like(lane, -1),
             "walk_along": state["walk_along"].clone(),
         }
+        moving["busy"] = self._busy_crosswalks(fixed, moving)
         return fixed, moving
 
     def decide(self, fixed: Fields, moving: Fields, ego: Fields) -> None:
@@ -298,11 +341,8 @@ class IntersectionReaction:
         s, v = moving["s"], moving["speed"]
         x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times)
         ego_s, ego_lane = self._ego_on_route(ego)
-        ego_pose = _route_pose(
-            lanes,
-            self.ego_route,
-            self.ego_starts,
-            ego_s[..., None] + ego["speed"][..., None] * times,
+        ego_pose = self.routes.pose(
+            self.ego_route_id, ego_s[..., None] + ego["speed"][..., None] * times
         )
         cat = lambda e, o: torch.cat([e[..., None, :], o], -2)  # noqa: E731
         rest = fixed["rest"].expand(*s.shape, ROUTE)
@@ -355,8 +395,7 @@ class IntersectionReaction:
         )
         on = seen & lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
         ego_gap = torch.where(on, ego_s - s[..., None], torch.full_like(ego_s, math.inf)).amin(-1)
-        stop = torch.where(moving["yielding"], 0.0, 1.0).to(v.dtype)
-        desired = fixed["desired"] * stop
+        desired = torch.where(moving["yielding"], 0.0, fixed["desired"])
         accel, behind_ego = _follow({**fixed, "desired": desired}, s, v, ego_gap, ego, heading)
         accel = self._stop_for_crosswalks(fixed, moving, segment, desired, accel)
         wreck = fixed["wreck"]
@@ -365,6 +404,7 @@ class IntersectionReaction:
         moving["x"], moving["y"], moving["heading"], moving["speed"] = pose
         moving["s"] = s + v * dt
         moving["walk_along"] = self._walk(fixed, moving, ego, dt)
+        moving["busy"] = self._busy_crosswalks(fixed, moving)
         # the ego's followers while it gives way on its side road are not its doing (the
         # worlds' eq. 8, as the invasive-action count)
         giving_way = route_index(self.ego_route, ego["lane"]) == 0  # the side road
@@ -405,32 +445,28 @@ class IntersectionReaction:
         each vehicle's current lane or the next ``CROSSWALK_LANES_AHEAD`` of its route (busy by
         the pedestrians as predicted)."""
         s, v = moving["s"], moving["speed"]
-        busy = self.busy_crosswalks(fixed, moving)  # [..., C]
-        distance = fixed["cw_stop"] - s[..., None, None]  # [..., M, ROUTE, C]
-        slots = torch.arange(ROUTE, device=s.device)
-        ahead_of = slots - segment[..., None]
+        distance = fixed["cw_stop"] - s[..., None]  # [..., M, C]
+        ahead_of = fixed["cw_slot"] - segment[..., None]
         near = (ahead_of >= 0) & (ahead_of <= CROSSWALK_LANES_AHEAD)
-        ahead, stopping = nearest_stop_line(distance, near, busy[..., None, :])
-        free = idm_acceleration(
-            MODEL.delta, v, desired, ahead, v, torch.zeros_like(v), torch.zeros_like(stopping)
-        )
+        ahead, stopping = nearest_stop_line(distance, near & moving["busy"][..., None, :])
+        free = idm_free_acceleration(MODEL.delta, v, desired)
         brake = stop_line_acceleration(free, v, ahead)
         return torch.where(
             stopping, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
         )
 
-    def busy_crosswalks(self, fixed: Fields, moving: Fields) -> Tensor:
+    def _busy_crosswalks(self, fixed: Fields, moving: Fields) -> Tensor:
         """Crosswalks ``[..., C]`` the vehicles stop for (``JunctionRoad``'s busy ones), by the
-        pedestrians as predicted."""
+        pedestrians as predicted (kept as ``moving["busy"]``, which the search's ego reads)."""
         cw, along = fixed["cw"], moving["walk_along"]
-        walking = (fixed["walk_speed"] > 0) & (along > 0) & (along < self.cw_length[cw])
+        walking = (fixed["walk_speed"] > 0) & (along > 0) & (along < fixed["walk_length"])
         return occupied_crosswalks(
             cw,
             along,
-            fixed["walk_sign"] > 0,
+            fixed["walk_forward"],
             walking,
-            self.cw_from[cw],
-            self.cw_to[cw],
+            fixed["walk_from"],
+            fixed["walk_to"],
             self.approach_margin,
             self.crosswalks,
         )
@@ -439,39 +475,35 @@ class IntersectionReaction:
         """The pedestrians' next coordinates along their crosswalks: on at their speed, unless
         the world's rule (``steps_blocked``) holds them beside the ego and the vehicles at their
         new poses."""
-        cw, along, sign = fixed["cw"], moving["walk_along"], fixed["walk_sign"]
+        along, sign = moving["walk_along"], fixed["walk_sign"]
         after = torch.minimum(
-            (along + sign * fixed["walk_speed"] * dt).clamp(min=0), self.cw_length[cw]
+            (along + sign * fixed["walk_speed"] * dt).clamp(min=0), fixed["walk_length"]
         )
-        px, py = self._crosswalk_point(cw, after)
-        entering = entering_carriageway(self.cw_from[cw], self.cw_to[cw], along, after)
+        px, py = self._crosswalk_point(fixed, after)
+        entering = entering_carriageway(fixed["walk_from"], fixed["walk_to"], along, after)
         users = [
             torch.cat([ego[key][..., None], moving[key]], -1)
             for key in ("x", "y", "heading", "speed")
         ]
-        present = fixed["present"].expand_as(moving["x"])
-        ego_present = torch.ones(*present.shape[:-1], 1, dtype=torch.bool, device=px.device)
-        present = torch.cat([ego_present, present], -1)
-        qx, qy = self._crosswalk_point(cw, along)
-        blocked = steps_blocked(px, py, qx, qy, entering, *users, present)
+        qx, qy = self._crosswalk_point(fixed, along)
+        blocked = steps_blocked(px, py, qx, qy, entering, *users, fixed["present_with_ego"])
         return torch.where(blocked, along, after)
 
-    def _crosswalk_point(self, cw: Tensor, along: Tensor) -> tuple[Tensor, Tensor]:
-        """(x, y) of the points `along` crosswalks `cw`."""
+    @staticmethod
+    def _crosswalk_point(fixed: Fields, along: Tensor) -> tuple[Tensor, Tensor]:
+        """(x, y) of the points `along` the pedestrians' crosswalks."""
         return (
-            self.cw_start[cw, 0] + along * self.cw_dir[cw, 0],
-            self.cw_start[cw, 1] + along * self.cw_dir[cw, 1],
+            fixed["walk_x0"] + along * fixed["walk_ux"],
+            fixed["walk_y0"] + along * fixed["walk_uy"],
         )
 
     def poses(self, fixed: Fields, moving: Fields) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[..., M + P]`` of the vehicles, then the pedestrians."""
         x, y, heading = moving["x"], moving["y"], moving["heading"]
-        cw, along, sign = fixed["cw"], moving["walk_along"], fixed["walk_sign"]
-        ux, uy = self.cw_dir[cw, 0], self.cw_dir[cw, 1]
-        wx, wy = self._crosswalk_point(cw, along)
-        end = torch.where(sign > 0, self.cw_length[cw], torch.zeros_like(along))
-        walk_v = torch.where(along == end, 0.0, fixed["walk_speed"]).to(along.dtype)
-        walkers = (wx, wy, torch.atan2(sign * uy, sign * ux), walk_v)
+        along = moving["walk_along"]
+        wx, wy = self._crosswalk_point(fixed, along)
+        walk_v = torch.where(along == fixed["walk_end"], 0.0, fixed["walk_speed"])
+        walkers = (wx, wy, fixed["walk_heading"], walk_v)
         vehicles = (x, y, heading, moving["speed"])
         return tuple(  # type: ignore[return-value]
             torch.cat([v, w.expand(*v.shape[:-1], w.shape[-1])], -1)
@@ -507,10 +539,8 @@ class IntersectionReaction:
     ) -> tuple[Tensor, Tensor, Tensor]:
         """Poses of the vehicles at coordinates `s` ``[..., M]`` or ``[..., M, T]`` along their
         `route` (``rest``, or the ghosts' ``turn``)."""
-        extra = s.dim() - fixed["rest"].dim() + 1
-        shape = lambda t: t.reshape(*t.shape[:-1], *([1] * extra), t.shape[-1])  # noqa: E731
-        starts = fixed["starts" if route == "rest" else f"{route}_starts"]
-        return _route_pose(self.lanes, shape(fixed[route]), shape(starts), s)
+        ids = fixed["route_id" if route == "rest" else "turn_id"]
+        return self.routes.pose(ids.reshape(*ids.shape, *[1] * (s.dim() - ids.dim())), s)
 
     def _ego_on_route(self, ego: Fields) -> tuple[Tensor, Tensor]:
         """The ego's coordinate along its route and its lane there."""
@@ -520,35 +550,9 @@ class IntersectionReaction:
         return self.ego_starts[k] + along, lane
 
 
-def _starts(lanes: LaneTable, rest: Tensor) -> Tensor:
-    """Where each lane of routes `rest` ``[..., ROUTE]`` starts along the route (inf for the
-    repeats past its end)."""
-    length = lanes.length[rest]
-    starts = torch.cat([torch.zeros_like(length[..., :1]), length[..., :-1].cumsum(-1)], -1)
-    repeat = torch.cat(
-        [torch.zeros_like(rest[..., :1], dtype=torch.bool), rest[..., 1:] == rest[..., :-1]], -1
-    )
-    return torch.where(repeat, math.inf, starts)
-
-
 def _segment(starts: Tensor, s: Tensor) -> Tensor:
     """Which lane of a route each coordinate `s` is on."""
     return (s[..., None] >= starts[..., 1:]).sum(-1)
-
-
-def _route_pose(
-    lanes: LaneTable, rest: Tensor, starts: Tensor, s: Tensor
-) -> tuple[Tensor, Tensor, Tensor]:
-    """(x, y, heading) at coordinates `s` along routes `rest` (lane centres): on the last lane
-    whose start `s` has passed (`starts` increase; elementwise, no gather on `s`'s shape)."""
-    lane, start = rest[..., 0], starts[..., 0]
-    for k in range(1, ROUTE):
-        past = s >= starts[..., k]
-        lane, start = (
-            torch.where(past, rest[..., k], lane),
-            torch.where(past, starts[..., k], start),
-        )
-    return lanes.pose(lane, s - start)
 
 
 __all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_sum"]

@@ -22,8 +22,8 @@ from bida.envs.world.models import MODEL, corners_inside
 
 PREDICTION_TIMES = torch.arange(0.25, 3.0, 0.25).tolist()
 """``RegulatedRoad.is_conflict_possible``'s prediction times [s]."""
-CONFLICT_SCALE = (1.5, 0.9)
-"""... and its rectangles: 1.5 x length, 0.9 x width."""
+CONFLICT_SIZE = (MODEL.length * 1.5, MODEL.width * 0.9)
+"""... and its rectangles: 1.5 x length, 0.9 x width [m]."""
 
 
 class PriorityRegulation:
@@ -79,7 +79,15 @@ class PriorityRegulation:
         return lanes.pose(current, lon)
 
 
-def priority_yields(
+def priority_yields(*args: Tensor) -> tuple[Tensor, Tensor]:
+    """The rule's verdict (:func:`yields_dense`'s arguments and result), on the CPU over the
+    pairs that can come close (:func:`yields_by_pairs`), elsewhere all pairs at once. Shared by
+    the world and the search's interactive model."""
+    verdict = yields_by_pairs if args[0].device.type == "cpu" else yields_dense
+    return verdict(*args)
+
+
+def yields_dense(
     x: Tensor,
     y: Tensor,
     h: Tensor,
@@ -93,57 +101,20 @@ def priority_yields(
 ) -> tuple[Tensor, Tensor]:
     """The rule's verdict for road users ``[..., N]`` predicted at poses `x, y, h`
     ``[..., N, T]`` (their current poses, lane priorities and lanes ``[..., N]``): which of the
-    `regulated` ones must stop, and for whom (the highest column it yields to, else -1).
-    Shared by the world and the search's interactive model."""
+    `regulated` ones must stop, and for whom (the highest column it yields to, else -1); every
+    pair and time at once (no host sync)."""
     n = x.shape[-2]
     upper = torch.ones(n, n, dtype=torch.bool, device=x.device).triu(1)
-    length, width = MODEL.length * CONFLICT_SCALE[0], MODEL.width * CONFLICT_SCALE[1]
+    length, width = CONFLICT_SIZE
     both = present[..., :, None] & present[..., None, :] & upper
-    if x.device.type == "cpu":  # only the pairs that can come close (highway-env's pre-check)
-        # pairs whose swept boxes (over all times) come within a length of each other
-        low_x, high_x = x.amin(-1).minimum(x_now), x.amax(-1).maximum(x_now)
-        low_y, high_y = y.amin(-1).minimum(y_now), y.amax(-1).maximum(y_now)
-        apart = (low_x[..., None, :] - high_x[..., :, None] > MODEL.length) | (
-            low_x[..., :, None] - high_x[..., None, :] > MODEL.length
-        )
-        apart |= (low_y[..., None, :] - high_y[..., :, None] > MODEL.length) | (
-            low_y[..., :, None] - high_y[..., None, :] > MODEL.length
-        )
-        pairs = (both & ~apart).reshape(-1, n, n)
-        scene, i, j = pairs.nonzero(as_tuple=True)
-        rows = lambda v, k: v.reshape(-1, v.shape[-1]).index_select(0, scene * n + k)  # noqa: E731
-        xi, yi, hi, xj, yj, hj = (rows(v, k) for k in (i, j) for v in (x, y, h))  # [K, T]
-        near = torch.hypot(xj - xi, yj - yi) <= MODEL.length
-        k, t = near.nonzero(as_tuple=True)
-        hit = corners_inside(
-            xi[k, t], yi[k, t], hi[k, t], xj[k, t], yj[k, t], hj[k, t], length, width
-        )
-        conflict = torch.zeros_like(pairs)
-        conflict[scene[k[hit]], i[k[hit]], j[k[hit]]] = True
-        conflict = conflict.view_as(both)
-        now = lambda v, k: v.reshape(-1).index_select(0, scene * n + k)[:, None]  # noqa: E731
-        xi0, yi0, hi0, xj0, yj0, hj0 = (now(v, k) for k in (i, j) for v in (x_now, y_now, h_now))
-        in_path = torch.zeros_like(pairs)  # [.., a, b]: a stands in b's path
-        for (ax, ay, ah), (bx, by, bh), a, b in (
-            ((xi0, yi0, hi0), (xj, yj, hj), i, j),
-            ((xj0, yj0, hj0), (xi, yi, hi), j, i),
-        ):
-            near = torch.hypot(bx - ax, by - ay) <= MODEL.length
-            k, t = near.nonzero(as_tuple=True)
-            hit = corners_inside(
-                ax[k, 0], ay[k, 0], ah[k, 0], bx[k, t], by[k, t], bh[k, t], length, width
-            )
-            in_path[scene[k[hit]], a[k[hit]], b[k[hit]]] = True
-        in_path = in_path.view_as(both)
-    else:
-        xi, yi, hi = x[..., :, None, :], y[..., :, None, :], h[..., :, None, :]
-        xj, yj, hj = x[..., None, :, :], y[..., None, :, :], h[..., None, :, :]
-        near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
-        conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
-        ax, ay, ah = (v[..., :, None, None] for v in (x_now, y_now, h_now))
-        near = (torch.hypot(xj - ax, yj - ay) <= MODEL.length) & present[..., :, None, None]
-        in_path = (near & corners_inside(ax, ay, ah, xj, yj, hj, length, width)).any(-1)
-        in_path = in_path & present[..., None, :] & ~torch.eye(n, dtype=torch.bool, device=x.device)
+    xi, yi, hi = x[..., :, None, :], y[..., :, None, :], h[..., :, None, :]
+    xj, yj, hj = x[..., None, :, :], y[..., None, :, :], h[..., None, :, :]
+    near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
+    conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
+    ax, ay, ah = (v[..., :, None, None] for v in (x_now, y_now, h_now))
+    near = (torch.hypot(xj - ax, yj - ay) <= MODEL.length) & present[..., :, None, None]
+    in_path = (near & corners_inside(ax, ay, ah, xj, yj, hj, length, width)).any(-1)
+    in_path = in_path & present[..., None, :] & ~torch.eye(n, dtype=torch.bool, device=x.device)
     conflict = conflict | conflict.transpose(-1, -2)
     dx = x_now[..., None, :] - x_now[..., :, None]
     dy = y_now[..., None, :] - y_now[..., :, None]
@@ -158,3 +129,70 @@ def priority_yields(
     yields = yields & regulated[..., :, None]
     columns = torch.arange(n, device=x.device)
     return yields.any(-1), torch.where(yields, columns, -1).amax(-1)
+
+
+def yields_by_pairs(
+    x: Tensor,
+    y: Tensor,
+    h: Tensor,
+    x_now: Tensor,
+    y_now: Tensor,
+    h_now: Tensor,
+    priority: Tensor,
+    present: Tensor,
+    regulated: Tensor,
+    lane: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """:func:`yields_dense`'s verdict with highway-env's pre-check: only the pairs whose swept
+    boxes come within a length of each other are tested, only the conflicting ones judged."""
+    n, times = x.shape[-2:]
+    priority, present, regulated, lane = (
+        v.expand_as(x_now) for v in (priority, present, regulated, lane)
+    )
+    upper = torch.ones(n, n, dtype=torch.bool, device=x.device).triu(1)
+    both = present[..., :, None] & present[..., None, :] & upper
+    low_x, high_x = x.amin(-1).minimum(x_now), x.amax(-1).maximum(x_now)
+    low_y, high_y = y.amin(-1).minimum(y_now), y.amax(-1).maximum(y_now)
+    apart = (low_x[..., None, :] - high_x[..., :, None] > MODEL.length) | (
+        low_x[..., :, None] - high_x[..., None, :] > MODEL.length
+    )
+    apart |= (low_y[..., None, :] - high_y[..., :, None] > MODEL.length) | (
+        low_y[..., :, None] - high_y[..., None, :] > MODEL.length
+    )
+    scene, i, j = (both & ~apart).reshape(-1, n, n).nonzero(as_tuple=True)
+    row_i, row_j = scene * n + i, scene * n + j  # the pair's road users, flat
+    paths = [v.reshape(-1, times) for v in (x, y, h)]
+    path_i, path_j = ([p.index_select(0, r) for p in paths] for r in (row_i, row_j))
+    conflict = _meet(path_i, path_j)
+    row_i, row_j, i, j = (v[conflict] for v in (row_i, row_j, i, j))
+    path_i, path_j = ([p[conflict] for p in path] for path in (path_i, path_j))
+    now = [v.reshape(-1) for v in (x_now, y_now, h_now)]
+    now_i, now_j = ([v.index_select(0, r)[:, None] for v in now] for r in (row_i, row_j))
+    # the deviation: on different lanes, the one whose path the other already stands in yields
+    j_blocks_i, i_blocks_j = _meet(now_j, path_i), _meet(now_i, path_j)
+    flat_lane, flat_priority = lane.reshape(-1), priority.reshape(-1)
+    decided = (j_blocks_i != i_blocks_j) & (flat_lane[row_i] != flat_lane[row_j])
+    ahead = lambda a, b: torch.cos(a[2]) * (b[0] - a[0]) + torch.sin(a[2]) * (b[1] - a[1])  # noqa: E731
+    p_i, p_j = flat_priority[row_i], flat_priority[row_j]
+    i_yields = (p_i < p_j) | ((p_i == p_j) & (ahead(now_i, now_j) > ahead(now_j, now_i))[:, 0])
+    i_yields = torch.where(decided, j_blocks_i, i_yields)
+    yielder, column = torch.where(i_yields, row_i, row_j), torch.where(i_yields, j, i)
+    regulated_yielder = regulated.reshape(-1)[yielder]
+    yielder, column = yielder[regulated_yielder], column[regulated_yielder]
+    yielding = torch.zeros(present.numel(), dtype=torch.bool, device=x.device)
+    yielding[yielder] = True
+    to = torch.full_like(yielding, -1, dtype=torch.long)
+    to.scatter_reduce_(0, yielder, column, "amax")
+    return yielding.view_as(x_now), to.view_as(x_now)
+
+
+def _meet(a: list[Tensor], b: list[Tensor]) -> Tensor:
+    """Whether the conflict rectangles at poses a (x, y, heading; ``[K, T]`` or ``[K, 1]``) and
+    b ``[K, T]`` meet at any time ``[K]``."""
+    near = torch.hypot(b[0] - a[0], b[1] - a[1]) <= MODEL.length
+    k, t = near.nonzero(as_tuple=True)
+    at = lambda v: v.expand_as(near)[k, t]  # noqa: E731
+    hit = corners_inside(*(at(v) for v in a), *(at(v) for v in b), *CONFLICT_SIZE)
+    met = torch.zeros(near.shape[0], dtype=torch.bool, device=near.device)
+    met[k[hit]] = True
+    return met

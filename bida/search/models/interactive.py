@@ -110,5 +110,4 @@ class InteractiveIntersectionModel(Reactive, IntersectionModel):
         self.reaction = IntersectionReaction(world)
 
     def _busy_crosswalks(self, context: Fields, ego: Fields) -> Tensor:
-        fixed, moving, _ = self._split(context, ego)
-        return self.reaction.busy_crosswalks(fixed, moving)
+        return ego[MOVING + "busy"]

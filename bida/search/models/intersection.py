@@ -94,7 +94,8 @@ class IntersectionModel(ConstantVelocityModel):
         along, _ = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
         distance = self.route_stop_lines - (self.route_starts[k] + along)[..., None, None]
         ahead = torch.arange(ROUTE, device=self.device) >= k[..., None]
-        return nearest_stop_line(distance, ahead, self._busy_crosswalks(context, ego))
+        counts = ahead[..., None] & self._busy_crosswalks(context, ego)[..., None, :]
+        return nearest_stop_line(distance.flatten(-2), counts.flatten(-2))
 
     def _busy_crosswalks(self, context: Fields, ego: Fields) -> Tensor:
         """Crosswalks ``[B, W, C]`` with a pedestrian on the carriageway or walking up to it at

@@ -170,3 +170,52 @@ def test_with_crosswalk_stops_the_ego_waits_for_a_pedestrian_on_the_crosswalk_in
     assert (along + ego.LENGTH / 2 < line) == stops
     assert (held == 0) == stops
     assert not any(w.hit for w in env.road.pedestrians)
+
+
+def test_the_priority_rule_over_close_pairs_decides_as_over_all_pairs(monkeypatch):
+    """The CPU's pair-list rule against the dense one on the rule's own inputs from 64 busy T
+    scenes over 20 s: the same yielders and the same vehicles yielded to, in scenes where
+    vehicles yield and where the standing-in-the-path deviation overrides the lanes' priority."""
+    from bida.envs.world import regulation
+
+    calls = []
+    real = regulation.priority_yields
+
+    def record(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(regulation, "priority_yields", record)
+    world = IntersectionWorld(IntersectionConfig(vehicles_count=12), batch=64, seed=3)
+    world.reset()
+    for _ in range(40):
+        world.step(torch.full((64,), FASTER))
+    assert len(calls) >= 40
+    yielders = overridden = 0
+    for args in calls:
+        by_pairs, dense = regulation.yields_by_pairs(*args), regulation.yields_dense(*args)
+        assert torch.equal(by_pairs[0], dense[0]) and torch.equal(by_pairs[1], dense[1])
+        yielders += int(dense[0].sum())
+        plain = regulation.yields_dense(*args[:9], torch.zeros_like(args[9]))
+        overridden += int((plain[0] != dense[0]).sum())  # one lane for all: no deviation
+    assert yielders > 100 and overridden > 0
+
+
+def test_route_poses_from_samples_are_the_lanes_poses():
+    """The sampled route poses against the lanes' formulas along every SV route and the ego's,
+    on the turns' arcs, across the lanes' joins, before the start and past the end (as far as
+    the samples reach)."""
+    from bida.envs.world.lanes import RoutePoses, route_pose, route_starts
+    from bida.envs.world.models import wrap_to_pi
+
+    world = IntersectionWorld(IntersectionConfig(), batch=1, seed=0)
+    routes = torch.cat([world.routes, world.ego_route[None]])
+    assert bool(world.lanes.is_arc[routes].bool().any())
+    poses = RoutePoses(world.lanes, routes, before=20.0, after=150.0)
+    starts = route_starts(world.lanes, routes)
+    end = float(torch.where(starts.isfinite(), starts + world.lanes.length[routes], 0).max())
+    s = torch.linspace(-20.0, end + 150.0, 20001, dtype=world.dtype).expand(len(routes), -1)
+    exact = route_pose(world.lanes, routes[:, None], starts[:, None], s)
+    sampled = poses.pose(torch.arange(len(routes))[:, None], s)
+    assert float((exact[0] - sampled[0]).hypot(exact[1] - sampled[1]).max()) < 1e-3
+    assert float(wrap_to_pi(exact[2] - sampled[2]).abs().max()) < 5e-3
