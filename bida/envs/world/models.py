@@ -56,11 +56,19 @@ def idm_acceleration(
     has_front: Tensor,
 ) -> Tensor:
     """IDM acceleration; `gap` is the front's longitudinal distance along the lane [m]."""
-    free = idm_free_acceleration(delta, v_ego, v0_ego)
+    return idm_free_acceleration(delta, v_ego, v0_ego) - idm_interaction(
+        v_ego, gap, v_front, relative_heading, has_front
+    )
+
+
+def idm_interaction(
+    v_ego: Tensor, gap: Tensor, v_front: Tensor, relative_heading: Tensor, has_front: Tensor
+) -> Tensor:
+    """IDM's interaction term (what the front costs), 0 where there is none."""
     interaction = MODEL.comfort_acc_max * torch.pow(
         desired_gap(v_ego, v_front, relative_heading) / not_zero(gap), 2
     )
-    return free - torch.where(has_front, interaction, torch.zeros_like(interaction))
+    return torch.where(has_front, interaction, torch.zeros_like(interaction))
 
 
 def new_follower_acceleration(
@@ -97,8 +105,10 @@ def new_follower_acceleration(
 def stop_line_acceleration(free: Tensor, speed: Tensor, distance: Tensor) -> Tensor:
     """IDM towards a stop line `distance` ahead (``JunctionRoad``'s crosswalk stops: a standing
     vehicle's rear there): the free-road acceleration `free` less the interaction term."""
-    zero = torch.zeros_like(distance)
-    standing = desired_gap(speed, zero, zero)
+    ab = -MODEL.comfort_acc_max * MODEL.comfort_acc_min
+    standing = (
+        MODEL.distance_wanted + speed * MODEL.time_wanted + speed * speed / (2 * math.sqrt(ab))
+    )
     gap = (distance + MODEL.length).clamp(min=1e-2)
     return free - MODEL.comfort_acc_max * (standing / gap) ** 2
 

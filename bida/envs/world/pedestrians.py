@@ -58,15 +58,31 @@ def blockers(
     in front of a vehicle heading its way unable to stop before it at
     ``DEVIATIONS.pedestrian_braking``. Shared by the world and the search's interactive
     prediction."""
-    dx, dy = px[..., None] - x[..., None, :], py[..., None] - y[..., None, :]  # [..., P, N]
+    args = (px, py, qx, qy, entering, x, y, heading, speed, present)
+    return _blocking(*args).movedim((0, 1), (-1, -2))
+
+
+def steps_blocked(*args: Tensor) -> Tensor:
+    """Pedestrians ``[..., P]`` that do not take their step: :func:`blockers` by anyone."""
+    return _blocking(*args).any(0).movedim(0, -1)
+
+
+def _blocking(*args: Tensor) -> Tensor:
+    """:func:`blockers` as ``[N, P, ...]``: the vehicles and pedestrians lead, so that the
+    pairwise terms run over the batch as whole contiguous slices (broadcasting a small last
+    dimension against another is several times slower)."""
+    px, py, qx, qy, entering, x, y, heading, speed, present = (
+        a.movedim(-1, 0).contiguous() for a in args
+    )
+    user = lambda v: v[:, None]  # noqa: E731  [N, 1, ...]
+    dx, dy = px - user(x), py - user(y)  # [N, P, ...]
     distance = torch.hypot(dx, dy)
-    now = torch.hypot(qx[..., None] - x[..., None, :], qy[..., None] - y[..., None, :])
-    speed, heading = speed[..., None, :], heading[..., None, :]
-    closing = speed * (dx * torch.cos(heading) + dy * torch.sin(heading)) > 0
-    stopping = speed**2 / (2 * DEVIATIONS.pedestrian_braking) + WALKER_REACH
+    now = torch.hypot(qx - user(x), qy - user(y))
+    closing = user(speed) * (dx * user(torch.cos(heading)) + dy * user(torch.sin(heading))) > 0
+    stopping = user(speed**2 / (2 * DEVIATIONS.pedestrian_braking) + WALKER_REACH)
     touching = (distance < WALKER_REACH) & (distance < now)
-    blocked = touching | (entering[..., None] & closing & (distance < stopping))
-    return blocked & present[..., None, :]
+    blocked = touching | (entering & closing & (distance < stopping))
+    return blocked & user(present)
 
 
 def occupied_crosswalks(
@@ -88,11 +104,6 @@ def occupied_crosswalks(
     )
     onehot = torch.nn.functional.one_hot(cw, crosswalks).bool()
     return (onehot & (on_road | coming)[..., None]).any(-2)
-
-
-def steps_blocked(*args: Tensor) -> Tensor:
-    """Pedestrians ``[..., P]`` that do not take their step: :func:`blockers` by anyone."""
-    return blockers(*args).any(-1)
 
 
 class CrosswalkPedestrians:

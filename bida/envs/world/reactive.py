@@ -75,8 +75,8 @@ from bida.envs.world.models import (
     NEIGHBOUR_MARGIN,
     bicycle_step,
     gather,
-    idm_acceleration,
     idm_free_acceleration,
+    idm_interaction,
     lane_keeping_steering,
     steering_speed,
     stop_line_acceleration,
@@ -122,19 +122,26 @@ def _ahead_of(along: Tensor, same: Tensor) -> Tensor:
 
 
 def _follow(
-    fixed: Fields, s: Tensor, v: Tensor, ego_gap: Tensor, ego: Fields, heading: Tensor
+    fixed: Fields,
+    s: Tensor,
+    v: Tensor,
+    ego_gap: Tensor,
+    ego: Fields,
+    heading: Tensor,
+    free: Tensor | None = None,
 ) -> tuple[Tensor, Tensor]:
     """IDM accelerations ``[..., M]`` of road users at path coordinates `s` with speeds `v`
     behind their fixed leaders or the ego (`ego_gap`: its distance ahead on their path, inf
-    where it is not on it), and whether the ego is the one they follow."""
+    where it is not on it), and whether the ego is the one they follow; `free`: their free-road
+    term, when already known."""
     leader = fixed["leader"].expand_as(s)
     has = leader >= 0
     gap = gather(s, leader) + fixed["offset"] - s
     behind_ego = ego_gap.isfinite() & (~has | (ego_gap < gap))
-    accel = idm_acceleration(
-        MODEL.delta,
+    if free is None:
+        free = idm_free_acceleration(MODEL.delta, v, fixed["desired"])
+    accel = free - idm_interaction(
         v,
-        fixed["desired"],
         torch.where(behind_ego, ego_gap, gap),
         torch.where(behind_ego, ego["speed"][..., None], gather(v, leader)),
         torch.where(behind_ego, ego["heading"][..., None], gather(heading, leader)) - heading,
@@ -241,6 +248,8 @@ class IntersectionReaction:
         routes = torch.cat([self.rest, self.turn, self.ego_route[None]])
         self.routes = RoutePoses(self.lanes, routes, ROUTE_BEFORE, ROUTE_AFTER)
         self.ego_route_id = 2 * self.lanes.count
+        self.every_lane = torch.arange(self.lanes.count, device=world.device)
+        self.slots = torch.arange(ROUTE, device=world.device)
 
     def _rest_of_route(self, world: IntersectionWorld, nth: int) -> Tensor:
         """``[L, ROUTE]``: from each lane, the rest of the `nth` SV route through it (the first
@@ -289,6 +298,10 @@ class IntersectionReaction:
         turn = self.turn[lane]
         limit = lanes.speed_limit[lane]
         cruising = (speed >= HELD_BELOW) & (state["accel"][:, 1:] <= ACCELERATING)
+        # the priority rule's road users: the ego (column 0, who never yields), the vehicles
+        with_ego = torch.cat([present.new_ones(len(present), 1), present], -1)
+        regulated = torch.ones_like(with_ego)
+        regulated[:, 0] = False
         fixed = {
             "rest": rest,
             "starts": starts,
@@ -305,7 +318,8 @@ class IntersectionReaction:
             "leader": leader,
             "offset": offset,
             "present": present,
-            "present_with_ego": torch.cat([present.new_ones(len(present), 1), present], -1),
+            "present_with_ego": with_ego,
+            "regulated": regulated,
             "cw": cw,
             "walk_sign": sign,
             "walk_forward": state["walk_forward"],
@@ -337,27 +351,22 @@ class IntersectionReaction:
     def decide(self, fixed: Fields, moving: Fields, ego: Fields) -> None:
         """The priority rule over the ego (column 0) and the vehicles: who yields this decision
         (``yield_to`` 0: to the ego)."""
-        lanes, times = self.lanes, self.times
-        s, v = moving["s"], moving["speed"]
-        x, y, heading = self._vehicle_pose(fixed, s[..., None] + v[..., None] * times)
+        s = moving["s"]
         ego_s, ego_lane = self._ego_on_route(ego)
-        ego_pose = self.routes.pose(
-            self.ego_route_id, ego_s[..., None] + ego["speed"][..., None] * times
-        )
-        cat = lambda e, o: torch.cat([e[..., None, :], o], -2)  # noqa: E731
         rest = fixed["rest"].expand(*s.shape, ROUTE)
         lane = rest.gather(-1, _segment(fixed["starts"], s)[..., None])[..., 0]
-        present = fixed["present"].expand_as(s)
-        ego_present = torch.ones(*s.shape[:-1], 1, dtype=torch.bool, device=s.device)
+        with_ego = lambda e, o: torch.cat([e[..., None], o.expand_as(s)], -1)  # noqa: E731
+        ids = with_ego(torch.full_like(ego_lane, self.ego_route_id), fixed["route_id"])
+        speed = with_ego(ego["speed"], moving["speed"])
+        lanes = with_ego(ego_lane, lane)
+        ahead = with_ego(ego_s, s) + speed * self.times.view(-1, *[1] * s.dim())  # [T, ...]
         yielding, to = priority_yields(
-            cat(ego_pose[0], x),
-            cat(ego_pose[1], y),
-            cat(ego_pose[2], heading),
-            *(torch.cat([ego[key][..., None], moving[key]], -1) for key in ("x", "y", "heading")),
-            torch.cat([lanes.priority[ego_lane][..., None], lanes.priority[lane]], -1),
-            torch.cat([ego_present, present], -1),
-            torch.cat([~ego_present, torch.ones_like(present)], -1),
-            torch.cat([ego_lane[..., None], lane], -1),
+            *self.routes.pose(ids, ahead),
+            *(with_ego(ego[key], moving[key]) for key in ("x", "y", "heading")),
+            self.lanes.priority[lanes],
+            fixed["present_with_ego"],
+            fixed["regulated"],
+            lanes,
         )
         moving["yielding"], moving["yield_to"] = yielding[..., 1:], to[..., 1:]
 
@@ -375,15 +384,16 @@ class IntersectionReaction:
         start = fixed["starts"].expand_as(rest).gather(-1, current)[..., 0]
         s = start + torch.where(current[..., 0] > 0, on_lane.clamp(min=0), on_lane)
         # the ego on every lane once, then on each vehicle's route lanes
-        every = torch.arange(lanes.count, device=s.device)
-        coordinates = lanes.local_coordinates(every, ego["x"][..., None], ego["y"][..., None])
+        coordinates = lanes.local_coordinates(
+            self.every_lane, ego["x"][..., None], ego["y"][..., None]
+        )
         flat = rest.flatten(-2)
         along, lateral = (c.gather(-1, flat).view_as(rest) for c in coordinates)
         ego_s = fixed["starts"] + along
         # the world's vehicles see the ego on their current lane, and on the next one of
         # their route once they are past the current one's end (their target lane then)
         segment = _segment(fixed["starts"], s)
-        slots = torch.arange(ROUTE, device=s.device)
+        slots = self.slots
         next_starts = (
             fixed["starts"]
             .expand_as(rest)
@@ -393,11 +403,13 @@ class IntersectionReaction:
         seen = (slots == segment[..., None]) | (
             (slots == segment[..., None] + 1) & switched[..., None]
         )
-        on = seen & lanes.on_lane(rest, along, lateral, NEIGHBOUR_MARGIN) & (ego_s >= s[..., None])
+        within = lanes.on_lane(fixed["rest"], along, lateral, NEIGHBOUR_MARGIN)
+        on = seen & within & (ego_s >= s[..., None])
         ego_gap = torch.where(on, ego_s - s[..., None], torch.full_like(ego_s, math.inf)).amin(-1)
         desired = torch.where(moving["yielding"], 0.0, fixed["desired"])
-        accel, behind_ego = _follow({**fixed, "desired": desired}, s, v, ego_gap, ego, heading)
-        accel = self._stop_for_crosswalks(fixed, moving, segment, desired, accel)
+        free = idm_free_acceleration(MODEL.delta, v, desired)
+        accel, behind_ego = _follow(fixed, s, v, ego_gap, ego, heading, free)
+        accel = self._stop_for_crosswalks(fixed, moving, segment, free, accel)
         wreck = fixed["wreck"]
         accel = torch.where(wreck, -v, accel)
         pose = self._drive(lane, on_lane, off_lane, (x, y, heading, v), accel, wreck, dt)
@@ -439,7 +451,7 @@ class IntersectionReaction:
         return x, y, heading, v
 
     def _stop_for_crosswalks(
-        self, fixed: Fields, moving: Fields, segment: Tensor, desired: Tensor, accel: Tensor
+        self, fixed: Fields, moving: Fields, segment: Tensor, free: Tensor, accel: Tensor
     ) -> Tensor:
         """`accel` lowered, as the world's, for the stop line of the nearest busy crosswalk on
         each vehicle's current lane or the next ``CROSSWALK_LANES_AHEAD`` of its route (busy by
@@ -449,7 +461,6 @@ class IntersectionReaction:
         ahead_of = fixed["cw_slot"] - segment[..., None]
         near = (ahead_of >= 0) & (ahead_of <= CROSSWALK_LANES_AHEAD)
         ahead, stopping = nearest_stop_line(distance, near & moving["busy"][..., None, :])
-        free = idm_free_acceleration(MODEL.delta, v, desired)
         brake = stop_line_acceleration(free, v, ahead)
         return torch.where(
             stopping, torch.minimum(accel, brake).clamp(-MODEL.acc_max, MODEL.acc_max), accel
@@ -551,8 +562,12 @@ class IntersectionReaction:
 
 
 def _segment(starts: Tensor, s: Tensor) -> Tensor:
-    """Which lane of a route each coordinate `s` is on."""
-    return (s[..., None] >= starts[..., 1:]).sum(-1)
+    """Which lane of a route each coordinate `s` is on (lane by lane: a sum over a last
+    dimension of ROUTE - 1 is several times slower)."""
+    segment = (s >= starts[..., 1]).long()
+    for k in range(2, ROUTE):
+        segment += s >= starts[..., k]
+    return segment
 
 
 __all__ = ["PREDICTION_TIMES", "HighwayReaction", "IntersectionReaction", "braking_sum"]

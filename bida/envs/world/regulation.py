@@ -43,7 +43,7 @@ class PriorityRegulation:
         release = s["yielding"]
         s["target_speed"] = torch.where(release, lanes.speed_limit[s["lane"]], s["target_speed"])
         new, last = priority_yields(
-            *self._predict(),
+            *(v.movedim(-1, 0) for v in self._predict()),
             s["x"],
             s["y"],
             s["heading"],
@@ -100,20 +100,21 @@ def yields_dense(
     lane: Tensor,
 ) -> tuple[Tensor, Tensor]:
     """The rule's verdict for road users ``[..., N]`` predicted at poses `x, y, h`
-    ``[..., N, T]`` (their current poses, lane priorities and lanes ``[..., N]``): which of the
+    ``[T, ..., N]`` (their current poses, lane priorities and lanes ``[..., N]``): which of the
     `regulated` ones must stop, and for whom (the highest column it yields to, else -1); every
-    pair and time at once (no host sync)."""
-    n = x.shape[-2]
+    pair and time at once (no host sync). Times lead: reductions over them, and broadcasts
+    against them, run over whole contiguous slices."""
+    n = x.shape[-1]
     upper = torch.ones(n, n, dtype=torch.bool, device=x.device).triu(1)
     length, width = CONFLICT_SIZE
     both = present[..., :, None] & present[..., None, :] & upper
-    xi, yi, hi = x[..., :, None, :], y[..., :, None, :], h[..., :, None, :]
-    xj, yj, hj = x[..., None, :, :], y[..., None, :, :], h[..., None, :, :]
-    near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both[..., None]
-    conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(-1)
-    ax, ay, ah = (v[..., :, None, None] for v in (x_now, y_now, h_now))
-    near = (torch.hypot(xj - ax, yj - ay) <= MODEL.length) & present[..., :, None, None]
-    in_path = (near & corners_inside(ax, ay, ah, xj, yj, hj, length, width)).any(-1)
+    xi, yi, hi = x[..., :, None], y[..., :, None], h[..., :, None]
+    xj, yj, hj = x[..., None, :], y[..., None, :], h[..., None, :]
+    near = (torch.hypot(xj - xi, yj - yi) <= MODEL.length) & both
+    conflict = (near & corners_inside(xi, yi, hi, xj, yj, hj, length, width)).any(0)
+    ax, ay, ah = (v[..., :, None] for v in (x_now, y_now, h_now))
+    near = (torch.hypot(xj - ax, yj - ay) <= MODEL.length) & present[..., :, None]
+    in_path = (near & corners_inside(ax, ay, ah, xj, yj, hj, length, width)).any(0)
     in_path = in_path & present[..., None, :] & ~torch.eye(n, dtype=torch.bool, device=x.device)
     conflict = conflict | conflict.transpose(-1, -2)
     dx = x_now[..., None, :] - x_now[..., :, None]
@@ -145,36 +146,34 @@ def yields_by_pairs(
 ) -> tuple[Tensor, Tensor]:
     """:func:`yields_dense`'s verdict with highway-env's pre-check: only the pairs whose swept
     boxes come within a length of each other are tested, only the conflicting ones judged."""
-    n, times = x.shape[-2:]
+    times, n = x.shape[0], x.shape[-1]
     priority, present, regulated, lane = (
         v.expand_as(x_now) for v in (priority, present, regulated, lane)
     )
     upper = torch.ones(n, n, dtype=torch.bool, device=x.device).triu(1)
     both = present[..., :, None] & present[..., None, :] & upper
-    low_x, high_x = x.amin(-1).minimum(x_now), x.amax(-1).maximum(x_now)
-    low_y, high_y = y.amin(-1).minimum(y_now), y.amax(-1).maximum(y_now)
-    apart = (low_x[..., None, :] - high_x[..., :, None] > MODEL.length) | (
-        low_x[..., :, None] - high_x[..., None, :] > MODEL.length
+    low_x, high_x = x.amin(0).minimum(x_now), x.amax(0).maximum(x_now)
+    low_y, high_y = y.amin(0).minimum(y_now), y.amax(0).maximum(y_now)
+    gap = lambda low, high: torch.maximum(  # noqa: E731
+        low[..., None, :] - high[..., :, None], low[..., :, None] - high[..., None, :]
     )
-    apart |= (low_y[..., None, :] - high_y[..., :, None] > MODEL.length) | (
-        low_y[..., :, None] - high_y[..., None, :] > MODEL.length
-    )
-    scene, i, j = (both & ~apart).reshape(-1, n, n).nonzero(as_tuple=True)
+    close = torch.maximum(gap(low_x, high_x), gap(low_y, high_y)) <= MODEL.length
+    scene, i, j = (both & close).reshape(-1, n, n).nonzero(as_tuple=True)
     row_i, row_j = scene * n + i, scene * n + j  # the pair's road users, flat
-    paths = [v.reshape(-1, times) for v in (x, y, h)]
-    path_i, path_j = ([p.index_select(0, r) for p in paths] for r in (row_i, row_j))
+    paths = [v.reshape(times, -1) for v in (x, y, h)]
+    path_i, path_j = ([p.index_select(1, r) for p in paths] for r in (row_i, row_j))  # [T, K]
     conflict = _meet(path_i, path_j)
     row_i, row_j, i, j = (v[conflict] for v in (row_i, row_j, i, j))
-    path_i, path_j = ([p[conflict] for p in path] for path in (path_i, path_j))
+    path_i, path_j = ([p[:, conflict] for p in path] for path in (path_i, path_j))
     now = [v.reshape(-1) for v in (x_now, y_now, h_now)]
-    now_i, now_j = ([v.index_select(0, r)[:, None] for v in now] for r in (row_i, row_j))
+    now_i, now_j = ([v.index_select(0, r)[None] for v in now] for r in (row_i, row_j))
     # the deviation: on different lanes, the one whose path the other already stands in yields
     j_blocks_i, i_blocks_j = _meet(now_j, path_i), _meet(now_i, path_j)
     flat_lane, flat_priority = lane.reshape(-1), priority.reshape(-1)
     decided = (j_blocks_i != i_blocks_j) & (flat_lane[row_i] != flat_lane[row_j])
     ahead = lambda a, b: torch.cos(a[2]) * (b[0] - a[0]) + torch.sin(a[2]) * (b[1] - a[1])  # noqa: E731
     p_i, p_j = flat_priority[row_i], flat_priority[row_j]
-    i_yields = (p_i < p_j) | ((p_i == p_j) & (ahead(now_i, now_j) > ahead(now_j, now_i))[:, 0])
+    i_yields = (p_i < p_j) | ((p_i == p_j) & (ahead(now_i, now_j) > ahead(now_j, now_i))[0])
     i_yields = torch.where(decided, j_blocks_i, i_yields)
     yielder, column = torch.where(i_yields, row_i, row_j), torch.where(i_yields, j, i)
     regulated_yielder = regulated.reshape(-1)[yielder]
@@ -187,12 +186,12 @@ def yields_by_pairs(
 
 
 def _meet(a: list[Tensor], b: list[Tensor]) -> Tensor:
-    """Whether the conflict rectangles at poses a (x, y, heading; ``[K, T]`` or ``[K, 1]``) and
-    b ``[K, T]`` meet at any time ``[K]``."""
+    """Whether the conflict rectangles at poses a (x, y, heading; ``[T, K]`` or ``[1, K]``) and
+    b ``[T, K]`` meet at any time ``[K]``."""
     near = torch.hypot(b[0] - a[0], b[1] - a[1]) <= MODEL.length
-    k, t = near.nonzero(as_tuple=True)
-    at = lambda v: v.expand_as(near)[k, t]  # noqa: E731
+    t, k = near.nonzero(as_tuple=True)
+    at = lambda v: v.expand_as(near)[t, k]  # noqa: E731
     hit = corners_inside(*(at(v) for v in a), *(at(v) for v in b), *CONFLICT_SIZE)
-    met = torch.zeros(near.shape[0], dtype=torch.bool, device=near.device)
+    met = torch.zeros(near.shape[1], dtype=torch.bool, device=near.device)
     met[k[hit]] = True
     return met
