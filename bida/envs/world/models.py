@@ -255,31 +255,25 @@ def corners_inside(
     whether a corner, edge midpoint or the centre of one lies in the other, with its
     point-in-rectangle test (which rotates the offset by +angle) kept as it is."""
     half_l, half_w = length / 2, width / 2
-    local = torch.tensor(
+    dims = max(v.dim() for v in (xi, yi, hi, xj, yj, hj))
+    lx, ly = torch.tensor(
         [
-            [-half_l, -half_w],
-            [-half_l, half_w],
-            [half_l, half_w],
-            [half_l, -half_w],
-            [0.0, 0.0],
-            [-half_l, 0.0],
-            [half_l, 0.0],
-            [0.0, -half_w],
-            [0.0, half_w],
+            [-half_l, -half_l, half_l, half_l, 0.0, -half_l, half_l, 0.0, 0.0],
+            [-half_w, half_w, half_w, -half_w, 0.0, 0.0, 0.0, -half_w, half_w],
         ],
         dtype=xi.dtype,
         device=xi.device,
-    )
+    ).view(2, 9, *[1] * dims)  # the points lead: whole contiguous slices, an outer ``any``
+    cos_i, sin_i, cos_j, sin_j = torch.cos(hi), torch.sin(hi), torch.cos(hj), torch.sin(hj)
 
-    def inside(xa, ya, ha, xb, yb, hb):
-        ca, sa = torch.cos(ha)[..., None], torch.sin(ha)[..., None]
-        px = xa[..., None] + ca * local[:, 0] - sa * local[:, 1] - xb[..., None]
-        py = ya[..., None] + sa * local[:, 0] + ca * local[:, 1] - yb[..., None]
-        cb, sb = torch.cos(hb)[..., None], torch.sin(hb)[..., None]
+    def inside(xa, ya, ca, sa, xb, yb, cb, sb):
+        px = xa + ca * lx - sa * ly - xb
+        py = ya + sa * lx + ca * ly - yb
         u, v = cb * px - sb * py, sb * px + cb * py
-        return ((u.abs() <= half_l) & (v.abs() <= half_w)).any(-1)
+        return ((u.abs() <= half_l) & (v.abs() <= half_w)).any(0)
 
-    return inside(xi, yi, hi, xj, yj, hj) | inside(xj, yj, hj, xi, yi, hi)
+    i, j = (xi, yi, cos_i, sin_i), (xj, yj, cos_j, sin_j)
+    return inside(*i, *j) | inside(*j, *i)
 
 
 def polygon_collision(

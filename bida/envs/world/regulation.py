@@ -168,7 +168,9 @@ def yields_by_pairs(
     now = [v.reshape(-1) for v in (x_now, y_now, h_now)]
     now_i, now_j = ([v.index_select(0, r)[None] for v in now] for r in (row_i, row_j))
     # the deviation: on different lanes, the one whose path the other already stands in yields
-    j_blocks_i, i_blocks_j = _meet(now_j, path_i), _meet(now_i, path_j)
+    pair = lambda a, b: [torch.cat(v, 1) for v in zip(a, b, strict=True)]  # noqa: E731
+    blocks = _meet(pair(now_j, now_i), pair(path_i, path_j))
+    j_blocks_i, i_blocks_j = blocks[: len(i)], blocks[len(i) :]
     flat_lane, flat_priority = lane.reshape(-1), priority.reshape(-1)
     decided = (j_blocks_i != i_blocks_j) & (flat_lane[row_i] != flat_lane[row_j])
     ahead = lambda a, b: torch.cos(a[2]) * (b[0] - a[0]) + torch.sin(a[2]) * (b[1] - a[1])  # noqa: E731
