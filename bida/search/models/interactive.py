@@ -36,8 +36,8 @@ class Reactive:
     def root(self, source: World | TensorDict, index: Tensor | int | None = None) -> Root:
         root = super().root(source, index)  # type: ignore[misc]
         fixed, moving = self.reaction.observe(self._root_state(source, index))  # type: ignore[attr-defined]
-        for key, value in fixed.items():
-            root.context[FIXED + key] = value
+        for key, value in fixed.items():  # broadcast over the walkers: [B, 1, ...]
+            root.context[FIXED + key] = value[:, None]
         for key, value in moving.items():
             root.state[MOVING + key] = value
         boxes = (root.context[key] for key in ("present", "length", "width"))
@@ -48,7 +48,7 @@ class Reactive:
 
     def _split(self, context: Fields, ego: Fields) -> tuple[Fields, Fields, Fields]:
         """The reaction's fixed fields (broadcast over the walkers), moving fields, and ego."""
-        fixed = {k[len(FIXED) :]: v[:, None] for k, v in context.items() if k.startswith(FIXED)}
+        fixed = {k[len(FIXED) :]: v for k, v in context.items() if k.startswith(FIXED)}
         moving = {k[len(MOVING) :]: v for k, v in ego.items() if k.startswith(MOVING)}
         pose = {key: ego[key] for key in ("x", "y", "heading", "speed")}
         if "target_lane" in ego:
