@@ -88,7 +88,7 @@ from bida.envs.world.pedestrians import (
     occupied_crosswalks,
     steps_blocked,
 )
-from bida.envs.world.regulation import PREDICTION_TIMES, priority_yields
+from bida.envs.world.regulation import PREDICTION_TIMES, RuleInputs, priority_yields
 
 Fields = dict[str, Tensor]
 
@@ -299,8 +299,8 @@ class IntersectionReaction:
         limit = lanes.speed_limit[lane]
         cruising = (speed >= HELD_BELOW) & (state["accel"][:, 1:] <= ACCELERATING)
         # the priority rule's road users: the ego (column 0, who never yields), the vehicles
-        with_ego = torch.cat([present.new_ones(len(present), 1), present], -1)
-        regulated = torch.ones_like(with_ego)
+        users_present = _with_ego(present.new_ones(len(present)), present)
+        regulated = torch.ones_like(users_present)
         regulated[:, 0] = False
         fixed = {
             "rest": rest,
@@ -318,7 +318,7 @@ class IntersectionReaction:
             "leader": leader,
             "offset": offset,
             "present": present,
-            "present_with_ego": with_ego,
+            "present_with_ego": users_present,
             "regulated": regulated,
             "cw": cw,
             "walk_sign": sign,
@@ -355,18 +355,19 @@ class IntersectionReaction:
         ego_s, ego_lane = self._ego_on_route(ego)
         rest = fixed["rest"].expand(*s.shape, ROUTE)
         lane = rest.gather(-1, _segment(fixed["starts"], s)[..., None])[..., 0]
-        with_ego = lambda e, o: torch.cat([e[..., None], o.expand_as(s)], -1)  # noqa: E731
-        ids = with_ego(torch.full_like(ego_lane, self.ego_route_id), fixed["route_id"])
-        speed = with_ego(ego["speed"], moving["speed"])
-        lanes = with_ego(ego_lane, lane)
-        ahead = with_ego(ego_s, s) + speed * self.times.view(-1, *[1] * s.dim())  # [T, ...]
+        ids = _with_ego(torch.full_like(ego_lane, self.ego_route_id), fixed["route_id"])
+        speed = _with_ego(ego["speed"], moving["speed"])
+        lanes = _with_ego(ego_lane, lane)
+        ahead = _with_ego(ego_s, s) + speed * self.times.view(-1, *[1] * s.dim())  # [T, ...]
         yielding, to = priority_yields(
-            *self.routes.pose(ids, ahead),
-            *(with_ego(ego[key], moving[key]) for key in ("x", "y", "heading")),
-            self.lanes.priority[lanes],
-            fixed["present_with_ego"],
-            fixed["regulated"],
-            lanes,
+            RuleInputs(
+                *self.routes.pose(ids, ahead),
+                *(_with_ego(ego[key], moving[key]) for key in ("x", "y", "heading")),
+                self.lanes.priority[lanes],
+                fixed["present_with_ego"],
+                fixed["regulated"],
+                lanes,
+            )
         )
         moving["yielding"], moving["yield_to"] = yielding[..., 1:], to[..., 1:]
 
@@ -492,10 +493,7 @@ class IntersectionReaction:
         )
         px, py = self._crosswalk_point(fixed, after)
         entering = entering_carriageway(fixed["walk_from"], fixed["walk_to"], along, after)
-        users = [
-            torch.cat([ego[key][..., None], moving[key]], -1)
-            for key in ("x", "y", "heading", "speed")
-        ]
+        users = [_with_ego(ego[key], moving[key]) for key in ("x", "y", "heading", "speed")]
         qx, qy = self._crosswalk_point(fixed, along)
         blocked = steps_blocked(px, py, qx, qy, entering, *users, fixed["present_with_ego"])
         return torch.where(blocked, along, after)
@@ -559,6 +557,12 @@ class IntersectionReaction:
         k = route_index(self.ego_route, lane)
         along, _ = self.lanes.local_coordinates(lane, ego["x"], ego["y"])
         return self.ego_starts[k] + along, lane
+
+
+def _with_ego(ego: Tensor, others: Tensor) -> Tensor:
+    """Road users' values ``[..., 1 + M]``: the ego's ``[...]`` in column 0, then the others'
+    (broadcast to the ego's shape)."""
+    return torch.cat([ego[..., None], others.expand(*ego.shape, others.shape[-1])], -1)
 
 
 def _segment(starts: Tensor, s: Tensor) -> Tensor:

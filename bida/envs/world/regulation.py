@@ -13,6 +13,8 @@ wrecks slid on into the ego.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from tensordict import TensorDict
 from torch import Tensor
@@ -43,14 +45,16 @@ class PriorityRegulation:
         release = s["yielding"]
         s["target_speed"] = torch.where(release, lanes.speed_limit[s["lane"]], s["target_speed"])
         new, last = priority_yields(
-            *(v.movedim(-1, 0) for v in self._predict()),
-            s["x"],
-            s["y"],
-            s["heading"],
-            lanes.priority[s["lane"]],
-            s["present"],
-            self._sv,
-            s["lane"],
+            RuleInputs(
+                *(v.movedim(-1, 0) for v in self._predict()),
+                s["x"],
+                s["y"],
+                s["heading"],
+                lanes.priority[s["lane"]],
+                s["present"],
+                self._sv,
+                s["lane"],
+            )
         )
         s["target_speed"] = torch.where(new, torch.zeros_like(s["target_speed"]), s["target_speed"])
         s["yielding"] = new
@@ -79,31 +83,36 @@ class PriorityRegulation:
         return lanes.pose(current, lon)
 
 
-def priority_yields(*args: Tensor) -> tuple[Tensor, Tensor]:
-    """The rule's verdict (:func:`yields_dense`'s arguments and result), on the CPU over the
-    pairs that can come close (:func:`yields_by_pairs`), elsewhere all pairs at once. Shared by
-    the world and the search's interactive model."""
-    verdict = yields_by_pairs if args[0].device.type == "cpu" else yields_dense
-    return verdict(*args)
+class RuleInputs(NamedTuple):
+    """What the rule judges, for road users ``[..., N]``: their poses predicted at its times
+    ``[T, ..., N]`` (times lead: reductions over them, and broadcasts against them, run over
+    whole contiguous slices), their current poses, lane priorities, presence, whether the rule
+    regulates them (the ego: no) and lanes ``[..., N]``."""
+
+    x: Tensor
+    y: Tensor
+    h: Tensor
+    x_now: Tensor
+    y_now: Tensor
+    h_now: Tensor
+    priority: Tensor
+    present: Tensor
+    regulated: Tensor
+    lane: Tensor
 
 
-def yields_dense(
-    x: Tensor,
-    y: Tensor,
-    h: Tensor,
-    x_now: Tensor,
-    y_now: Tensor,
-    h_now: Tensor,
-    priority: Tensor,
-    present: Tensor,
-    regulated: Tensor,
-    lane: Tensor,
-) -> tuple[Tensor, Tensor]:
-    """The rule's verdict for road users ``[..., N]`` predicted at poses `x, y, h`
-    ``[T, ..., N]`` (their current poses, lane priorities and lanes ``[..., N]``): which of the
-    `regulated` ones must stop, and for whom (the highest column it yields to, else -1); every
-    pair and time at once (no host sync). Times lead: reductions over them, and broadcasts
-    against them, run over whole contiguous slices."""
+def priority_yields(rule: RuleInputs) -> tuple[Tensor, Tensor]:
+    """The rule's verdict: which of the regulated road users must stop, and for whom (the
+    highest column each yields to, else -1), ``[..., N]`` each. On the CPU over the pairs that
+    can come close (:func:`yields_by_pairs`), elsewhere all pairs at once (:func:`yields_dense`).
+    Shared by the world and the search's interactive model."""
+    verdict = yields_by_pairs if rule.x.device.type == "cpu" else yields_dense
+    return verdict(rule)
+
+
+def yields_dense(rule: RuleInputs) -> tuple[Tensor, Tensor]:
+    """:func:`priority_yields` over every pair and time at once (no host sync)."""
+    x, y, h, x_now, y_now, h_now, priority, present, regulated, lane = rule
     n = x.shape[-1]
     upper = torch.ones(n, n, dtype=torch.bool, device=x.device).triu(1)
     length, width = CONFLICT_SIZE
@@ -132,20 +141,10 @@ def yields_dense(
     return yields.any(-1), torch.where(yields, columns, -1).amax(-1)
 
 
-def yields_by_pairs(
-    x: Tensor,
-    y: Tensor,
-    h: Tensor,
-    x_now: Tensor,
-    y_now: Tensor,
-    h_now: Tensor,
-    priority: Tensor,
-    present: Tensor,
-    regulated: Tensor,
-    lane: Tensor,
-) -> tuple[Tensor, Tensor]:
-    """:func:`yields_dense`'s verdict with highway-env's pre-check: only the pairs whose swept
-    boxes come within a length of each other are tested, only the conflicting ones judged."""
+def yields_by_pairs(rule: RuleInputs) -> tuple[Tensor, Tensor]:
+    """:func:`priority_yields` with highway-env's pre-check: only the pairs whose swept boxes
+    come within a length of each other are tested, only the conflicting ones judged."""
+    x, y, h, x_now, y_now, h_now, priority, present, regulated, lane = rule
     times, n = x.shape[0], x.shape[-1]
     priority, present, regulated, lane = (
         v.expand_as(x_now) for v in (priority, present, regulated, lane)

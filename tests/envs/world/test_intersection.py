@@ -181,9 +181,9 @@ def test_the_priority_rule_over_close_pairs_decides_as_over_all_pairs(monkeypatc
     calls = []
     real = regulation.priority_yields
 
-    def record(*args):
-        calls.append(args)
-        return real(*args)
+    def record(rule):
+        calls.append(rule)
+        return real(rule)
 
     monkeypatch.setattr(regulation, "priority_yields", record)
     world = IntersectionWorld(IntersectionConfig(vehicles_count=12), batch=64, seed=3)
@@ -192,11 +192,11 @@ def test_the_priority_rule_over_close_pairs_decides_as_over_all_pairs(monkeypatc
         world.step(torch.full((64,), FASTER))
     assert len(calls) >= 40
     yielders = overridden = 0
-    for args in calls:
-        by_pairs, dense = regulation.yields_by_pairs(*args), regulation.yields_dense(*args)
+    for rule in calls:
+        by_pairs, dense = regulation.yields_by_pairs(rule), regulation.yields_dense(rule)
         assert torch.equal(by_pairs[0], dense[0]) and torch.equal(by_pairs[1], dense[1])
         yielders += int(dense[0].sum())
-        plain = regulation.yields_dense(*args[:9], torch.zeros_like(args[9]))
+        plain = regulation.yields_dense(rule._replace(lane=torch.zeros_like(rule.lane)))
         overridden += int((plain[0] != dense[0]).sum())  # one lane for all: no deviation
     assert yielders > 100 and overridden > 0
 
