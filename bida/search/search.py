@@ -24,6 +24,10 @@ Rules beyond the paper, chosen here:
   ``max_depth`` (its evaluation), and a node whose every legal edge leads to a solved child (value
   ``max_a r + gamma V(child)``) have a known value. The edge into a solved child holds that
   exact Q; no walker enters a solved node again, so a known value is never charged twice.
+  Every other edge's Q is the mean of its returns raised to the best return of a path the tree
+  holds from it to a solved node: the model is deterministic, so that path can be taken, and
+  the mean alone sinks below it once walkers, kept out of a solved win, explore its siblings
+  (MCTS-solver's proven values as lower bounds, in the manner of score-bounded MCTS).
 * backup as Algorithm 1 (R <- r + gamma R from R = V(s_{t+1})): the edge at depth tau gets
   sum_{t' >= tau} gamma^(t' - tau) r_t' + gamma^(t + 1 - tau) V(s_{t+1}) (eq. 16 up to the
   exponent of the leaf's discount, which Algorithm 1 fixes); an edge several walkers of a wave
@@ -365,39 +369,66 @@ class _Run:
         weight = on_path.to(returns.dtype).flatten(1)
         returns = (returns + bootstrap * leaf_value[..., None]).flatten(1) * weight
         edge = (nodes * t["child_q"].shape[-1] + actions).flatten(1)
-        q, visits = t["child_q"].view(b, -1), t["child_visits"].view(b, -1)
+        mean, visits = t["child_mean"].view(b, -1), t["child_visits"].view(b, -1)
         count = torch.zeros_like(visits).scatter_add_(1, edge, weight)
-        total = torch.zeros_like(q).scatter_add_(1, edge, returns)
+        total = torch.zeros_like(mean).scatter_add_(1, edge, returns)
         after = visits + count
-        q.copy_(torch.where(count > 0, (q * visits + total) / after.clamp(min=1.0), q))
+        mean.copy_(torch.where(count > 0, (mean * visits + total) / after.clamp(min=1.0), mean))
         visits.copy_(after)
-        touched = q.gather(1, edge)
+        touched = mean.gather(1, edge)
         torch.minimum(t["q_low"], touched.amin(-1), out=t["q_low"])
         torch.maximum(t["q_high"], touched.amax(-1), out=t["q_high"])
 
     def _solve(self) -> None:
         """Mark what the new nodes settle (see the module): edges into solved children take
         their exact Q, and a node whose every edge leads to a solved child is solved with the
-        best of them, up the tree; a tree is at most ``max_depth`` deep, so as many passes."""
+        best of them, up the tree; a tree is at most ``max_depth`` deep, so as many passes.
+        Then every visited edge's Q is its mean return raised to the best return of a path the
+        tree holds from it to a solved node (:meth:`_proven`)."""
         t, gamma = self.t, self.config.discount
-        children, q, reward, value, solved, legal = self._in_use(
-            "children", "child_q", "reward", "value", "solved", "legal"
+        children, q, mean, visits, reward, value, solved, legal = self._in_use(
+            "children",
+            "child_q",
+            "child_mean",
+            "child_visits",
+            "reward",
+            "value",
+            "solved",
+            "legal",
         )
+        child = children.clamp(min=0)
         for _ in range(self.config.max_depth):
-            child = children.clamp(min=0)
             exact = at_children(reward, child) + gamma * at_children(value, child)
             into = (children != NONE) & at_children(solved, child)
-            q.copy_(torch.where(into, exact, q))
             settled = (into | ~legal).all(-1) & into.any(-1) & ~solved
             if not _any(settled):
                 break
             best = torch.where(into, exact, torch.full_like(exact, float("-inf"))).amax(-1)
             value.copy_(torch.where(settled, best, value))
             solved |= settled
+        bound = self._proven(children, reward, value, solved)
+        q.copy_(torch.where(into, exact, torch.where(visits > 0, torch.maximum(mean, bound), q)))
         known = torch.where(into, q, torch.full_like(q, float("inf"))).flatten(1)
         torch.minimum(t["q_low"], known.amin(-1), out=t["q_low"])
-        known = torch.where(into, q, torch.full_like(q, float("-inf"))).flatten(1)
+        known = torch.where(into | (visits > 0), q, torch.full_like(q, float("-inf"))).flatten(1)
         torch.maximum(t["q_high"], known.amax(-1), out=t["q_high"])
+
+    def _proven(self, children: Tensor, reward: Tensor, value: Tensor, solved: Tensor) -> Tensor:
+        """``[B, N, A]``: the best return along a path the tree holds from each edge to a solved
+        node (that node's exact value at its end; -inf where the edge leads to none). The model
+        is deterministic, so the path can be taken: a lower bound of the edge's Q that the mean
+        of the returns lacks once walkers, kept out of a solved node, explore its siblings."""
+        gamma, low = self.config.discount, float("-inf")
+        child, expanded = children.clamp(min=0), children != NONE
+        proven = torch.where(solved, value, torch.full_like(value, low))
+        for _ in range(self.config.max_depth + 1):
+            through = at_children(reward, child) + gamma * at_children(proven, child)
+            through = torch.where(expanded, through, torch.full_like(through, low))
+            raised = torch.where(solved, proven, torch.maximum(proven, through.amax(-1)))
+            if not _any(raised > proven):
+                break
+            proven = raised
+        return through
 
 
 def _seeds(seed: int | Tensor, batch: int, root: TensorDict) -> Tensor:

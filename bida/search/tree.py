@@ -20,10 +20,13 @@ NONE = -1
 @tensorclass
 class Tree:
     """Batch size ``[B]``. Edge statistics (``child_q``, ``child_visits``) are Q(s, a) and
-    N(s, a) of eq. 10-16; ``value`` is a node's evaluation R when it was created (V_psi(s) or a
-    rollout return; 0 at terminal nodes; the root's V_psi(s_0) for ``bida``), replaced by the
-    exact value once the node is ``solved``: terminal, at the depth limit, or every edge leads to
-    a solved child (then the best of ``r + gamma V(child)``, and those edges' Q are exact)."""
+    N(s, a) of eq. 10-16: Q is the mean of the returns backed up through the edge
+    (``child_mean``), raised to the best return of a path the tree holds to a solved node below
+    it (the model is deterministic, so that path can be taken). ``value`` is a node's evaluation
+    R when it was created (V_psi(s) or a rollout return; 0 at terminal nodes; the root's
+    V_psi(s_0) for ``bida``), replaced by the exact value once the node is ``solved``: terminal,
+    at the depth limit, or every edge leads to a solved child (then the best of
+    ``r + gamma V(child)``, and those edges' Q are exact)."""
 
     states: TensorDict  # [B, N] model states
     parent: Tensor  # [B, N] long
@@ -36,6 +39,7 @@ class Tree:
     children: Tensor  # [B, N, A] long
     child_visits: Tensor  # [B, N, A]
     child_q: Tensor  # [B, N, A]
+    child_mean: Tensor  # [B, N, A] the mean of the returns backed up through the edge
     prior: Tensor  # [B, N, A], 0 on actions that are not legal
     legal: Tensor  # [B, N, A] bool, the model's distinct actions (see TransitionModel.legal)
     n_nodes: Tensor  # [B] long, nodes in use
@@ -47,7 +51,7 @@ class Tree:
         """A tree holding only the roots (`root`, batch ``[B]``), room for `nodes` nodes."""
         b, dev = root.batch_size[0], root.device
         width = torch.finfo(dtype).bits // 8
-        per_node = row_bytes(root) + 8 * 3 + width * 2 + 2 + actions * (8 + 3 * width + 1)
+        per_node = row_bytes(root) + 8 * 3 + width * 2 + 2 + actions * (8 + 4 * width + 1)
         require_memory("search.simulations", b * nodes * per_node, f"{b} trees of {nodes} nodes")
         states = root.unsqueeze(1).expand(b, nodes).clone()
 
@@ -66,6 +70,7 @@ class Tree:
             children=full((nodes, actions), NONE, torch.long),
             child_visits=full((nodes, actions), 0.0),
             child_q=full((nodes, actions), 0.0),
+            child_mean=full((nodes, actions), 0.0),
             prior=full((nodes, actions), 1.0 / actions),
             legal=full((nodes, actions), True, torch.bool),
             n_nodes=full((), 1, torch.long),

@@ -107,9 +107,9 @@ def uniform_prior(actions: int):
 @pytest.mark.parametrize("parallel", [1, 16])
 @pytest.mark.parametrize("method", ["bida", "mcts"])
 def test_root_q_converges_to_the_optimal_values(method, parallel):
-    """Q is a mean of returns of real paths (rewards >= 0, leaf value 0): a lower bound of Q*
-    that rises to it as the tree grows, and is Q* once every node is added (solved); PUCT / UCB1
-    at the root, so the budget is spent whole."""
+    """Q is a mean of returns of real paths raised to the best held path's (rewards >= 0, leaf
+    value 0): a lower bound of Q* that rises to it as the tree grows, and is Q* once every node
+    is added (solved); PUCT / UCB1 at the root, so the budget is spent whole."""
     mdp = tree_mdp(actions=3, depth=5)
     gamma = 0.9
     truth = optimal_root_q(mdp, gamma).float()
@@ -123,8 +123,8 @@ def test_root_q_converges_to_the_optimal_values(method, parallel):
         q, visited = result.tree.child_q[0, 0], result.tree.child_visits[0, 0] > 0
         assert (q[visited] <= truth[visited] + 1e-5).all()
         assert int(result.tree.n_nodes[0]) == budget + 1  # every simulation a new node
-        errors.append(float(truth[best] - q[best]))
-    assert errors[0] > 1e-3  # a part of the tree: a mean of returns below Q*
+        errors.append(float((truth - q)[visited].max()))
+    assert errors[0] > 1e-3  # a part of the tree: some visited edge below its Q*
     assert bool(result.tree.solved[0, 0]) and errors[2] < 1e-5
     torch.testing.assert_close(result.tree.child_q[0, 0], truth)
     assert int(result.action) == best
@@ -322,6 +322,7 @@ def test_actions_that_are_not_legal_get_no_node_and_are_never_chosen(method, roo
     """Action 1 is not legal anywhere and the prior puts 0.97 on it: no edge 1 is expanded, no
     prior mass stays on it, and the decision is another action; with it legal, it is taken."""
     mdp = tree_mdp(actions=3, depth=4)
+    mdp.reward[0, 1] = 10.0  # action 1 at the root is worth a lot
     allowed = torch.ones_like(mdp.allowed)
     allowed[:, 1] = False
     masked = TableMDP(mdp.next_state, mdp.reward, mdp.terminal, allowed)
@@ -330,20 +331,14 @@ def test_actions_that_are_not_legal_get_no_node_and_are_never_chosen(method, roo
         prior = torch.tensor([0.015, 0.97, 0.015], dtype=observation.dtype)
         return prior.expand(*observation.shape[:-1], 3)
 
-    best = torch.zeros(mdp.n_states, dtype=torch.float64)
-    best[mdp.next_state[0, 1]] = 10.0  # what lies behind action 1 is worth a lot
-
-    def value(observation: torch.Tensor) -> torch.Tensor:
-        return observation @ best
-
     config = SearchConfig(simulations=30, parallel=4, max_depth=4, root=root_rule)
     for model, takes_it in ((masked, False), (mdp, True)):
-        result = run(model, model.root([0]), config, peaked, value, method=method)
+        result = run(model, model.root([0]), config, peaked, zero_value, method=method)
         tree = result.tree
         size = int(tree.n_nodes[0])
         expanded_one = (tree.action[0, 1:size] == 1).any()
         assert bool(expanded_one) == takes_it
-        if method == "bida":  # the value behind action 1 makes BIDA take it when it may
+        if method == "bida":  # its reward makes BIDA take action 1 when it may
             assert (int(result.action) == 1) == takes_it
         if not takes_it:
             assert int(result.action) != 1
@@ -363,6 +358,39 @@ def test_a_node_whose_legal_edges_are_solved_is_solved():
             masked, masked.root([0]), config, uniform_prior(3), zero_value, method=method
         ).tree
         assert bool(tree.solved[0, 0]) and int(tree.n_nodes[0]) == 7, method
+
+
+def win_beside_a_sink_mdp() -> TableMDP:
+    """Root action 0 leads to a node where action 0 wins at once (+10, terminal) and actions 1-2
+    enter an endless sink (-0.1 a step); root actions 1-2 enter an endless plain paying +0.3 a
+    step. Q*: 9.5 for root action 0, 6.0 at most for the plain within the depth limit."""
+    next_state = torch.tensor([[1, 2, 2], [3, 4, 4], [5, 5, 5], [3, 3, 3], [4, 4, 4], [5, 5, 5]])
+    reward = torch.tensor(
+        [[0.0] * 3, [10.0, -0.1, -0.1], [0.3] * 3, [0.0] * 3, [-0.1] * 3, [0.3] * 3],
+        dtype=torch.float64,
+    )
+    terminal = torch.tensor([False, False, False, True, False, False])
+    return TableMDP(next_state, reward, terminal)
+
+
+@pytest.mark.parametrize("root_rule", ["gumbel", "puct"])
+@pytest.mark.parametrize("parallel", [1, 16])
+def test_a_known_win_below_an_edge_bounds_its_q_from_below(root_rule, parallel):
+    """The win is solved after one visit and walkers never enter it again, so the returns
+    through its parent come from the sink: their mean falls below the plain's. A path the tree
+    holds is one the deterministic model can take, so the edge's Q is at least that path's
+    return (gamma x 10), and the search takes the win."""
+    mdp, gamma = win_beside_a_sink_mdp(), 0.95
+    config = SearchConfig(
+        simulations=100, parallel=parallel, max_depth=7, gamma=gamma, root=root_rule
+    )
+    result = run(mdp, mdp.root([0]), config, uniform_prior(3), zero_value)
+    tree = result.tree
+    below = int(tree.children[0, 0, 0])
+    assert bool(tree.solved[0, int(tree.children[0, below, 0])])  # the win, solved
+    assert int(tree.child_visits[0, below, 1:].sum()) > 10  # the sink explored beside it
+    assert float(tree.child_q[0, 0, 0]) >= gamma * 10.0 - 1e-9
+    assert int(result.action) == 0
 
 
 def test_the_models_legal_actions_drop_what_would_repeat_idle():
