@@ -25,9 +25,10 @@ Rules beyond the paper, chosen here:
   ``max_a r + gamma V(child)``) have a known value. The edge into a solved child holds that
   exact Q; no walker enters a solved node again, so a known value is never charged twice.
   Every other edge's Q is the mean of its returns raised to the best return of a path the tree
-  holds from it to a solved node: the model is deterministic, so that path can be taken, and
+  holds from it to a terminal node: the model is deterministic, so that path can be taken, and
   the mean alone sinks below it once walkers, kept out of a solved win, explore its siblings
-  (MCTS-solver's proven values as lower bounds, in the manner of score-bounded MCTS).
+  (proven values as lower bounds, in the manner of score-bounded MCTS; a depth-limit node's
+  value is an estimate and bounds nothing).
 * backup as Algorithm 1 (R <- r + gamma R from R = V(s_{t+1})): the edge at depth tau gets
   sum_{t' >= tau} gamma^(t' - tau) r_t' + gamma^(t + 1 - tau) V(s_{t+1}) (eq. 16 up to the
   exponent of the leaf's discount, which Algorithm 1 fixes); an edge several walkers of a wave
@@ -384,9 +385,9 @@ class _Run:
         their exact Q, and a node whose every edge leads to a solved child is solved with the
         best of them, up the tree; a tree is at most ``max_depth`` deep, so as many passes.
         Then every visited edge's Q is its mean return raised to the best return of a path the
-        tree holds from it to a solved node (:meth:`_proven`)."""
+        tree holds from it to a terminal node (:meth:`_proven`)."""
         t, gamma = self.t, self.config.discount
-        children, q, mean, visits, reward, value, solved, legal = self._in_use(
+        children, q, mean, visits, reward, value, solved, terminal, legal = self._in_use(
             "children",
             "child_q",
             "child_mean",
@@ -394,6 +395,7 @@ class _Run:
             "reward",
             "value",
             "solved",
+            "terminal",
             "legal",
         )
         child = children.clamp(min=0)
@@ -406,25 +408,27 @@ class _Run:
             best = torch.where(into, exact, torch.full_like(exact, float("-inf"))).amax(-1)
             value.copy_(torch.where(settled, best, value))
             solved |= settled
-        bound = self._proven(children, reward, value, solved)
+        bound = self._proven(children, reward, terminal)
         q.copy_(torch.where(into, exact, torch.where(visits > 0, torch.maximum(mean, bound), q)))
         known = torch.where(into, q, torch.full_like(q, float("inf"))).flatten(1)
         torch.minimum(t["q_low"], known.amin(-1), out=t["q_low"])
         known = torch.where(into | (visits > 0), q, torch.full_like(q, float("-inf"))).flatten(1)
         torch.maximum(t["q_high"], known.amax(-1), out=t["q_high"])
 
-    def _proven(self, children: Tensor, reward: Tensor, value: Tensor, solved: Tensor) -> Tensor:
-        """``[B, N, A]``: the best return along a path the tree holds from each edge to a solved
-        node (that node's exact value at its end; -inf where the edge leads to none). The model
-        is deterministic, so the path can be taken: a lower bound of the edge's Q that the mean
-        of the returns lacks once walkers, kept out of a solved node, explore its siblings."""
+    def _proven(self, children: Tensor, reward: Tensor, terminal: Tensor) -> Tensor:
+        """``[B, N, A]``: the best return along a path the tree holds from each edge to a
+        terminal node (-inf where the edge leads to none). The model is deterministic, so the
+        path can be taken: a lower bound of the edge's Q that the mean of the returns lacks once
+        walkers, kept out of a solved win, explore its siblings. Only terminal nodes end such a
+        path: a depth-limit node's value is an estimate, and a best of many estimates is biased
+        upwards."""
         gamma, low = self.config.discount, float("-inf")
         child, expanded = children.clamp(min=0), children != NONE
-        proven = torch.where(solved, value, torch.full_like(value, low))
+        proven = torch.where(terminal, torch.zeros_like(reward), torch.full_like(reward, low))
         for _ in range(self.config.max_depth + 1):
             through = at_children(reward, child) + gamma * at_children(proven, child)
             through = torch.where(expanded, through, torch.full_like(through, low))
-            raised = torch.where(solved, proven, torch.maximum(proven, through.amax(-1)))
+            raised = torch.where(terminal, proven, torch.maximum(proven, through.amax(-1)))
             if not _any(raised > proven):
                 break
             proven = raised

@@ -21,9 +21,9 @@ NONE = -1
 class Tree:
     """Batch size ``[B]``. Edge statistics (``child_q``, ``child_visits``) are Q(s, a) and
     N(s, a) of eq. 10-16: Q is the mean of the returns backed up through the edge
-    (``child_mean``), raised to the best return of a path the tree holds to a solved node below
-    it (the model is deterministic, so that path can be taken). ``value`` is a node's evaluation
-    R when it was created (V_psi(s) or a rollout return; 0 at terminal nodes; the root's
+    (``child_mean``), raised to the best return of a path the tree holds to a terminal node
+    below it (the model is deterministic, so that path can be taken). ``value`` is a node's
+    evaluation R when it was created (V_psi(s) or a rollout return; 0 at terminal nodes; the root's
     V_psi(s_0) for ``bida``), replaced by the exact value once the node is ``solved``: terminal,
     at the depth limit, or every edge leads to a solved child (then the best of
     ``r + gamma V(child)``, and those edges' Q are exact)."""
