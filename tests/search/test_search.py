@@ -363,7 +363,7 @@ def test_a_node_whose_legal_edges_are_solved_is_solved():
 def win_beside_a_sink_mdp() -> TableMDP:
     """Root action 0 leads to a node where action 0 wins at once (+10, terminal) and actions 1-2
     enter an endless sink (-0.1 a step); root actions 1-2 enter an endless plain paying +0.3 a
-    step. Q*: 9.5 for root action 0, 6.0 at most for the plain within the depth limit."""
+    step. Q*: 9.5 for root action 0; within the depth limit the plain returns at most 1.8."""
     next_state = torch.tensor([[1, 2, 2], [3, 4, 4], [5, 5, 5], [3, 3, 3], [4, 4, 4], [5, 5, 5]])
     reward = torch.tensor(
         [[0.0] * 3, [10.0, -0.1, -0.1], [0.3] * 3, [0.0] * 3, [-0.1] * 3, [0.3] * 3],
