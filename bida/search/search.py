@@ -36,8 +36,8 @@ Rules beyond the paper, chosen here:
 * the decision (``decision=visits``) is the root's most visited unsolved action, ties broken by
   Q: the count is what the search converged on and is robust to one lucky return; a solved root
   action whose exact Q is higher wins over it (and when every root action is solved, the best
-  exact Q). ``decision=q`` takes the highest Q among visited root actions (the paper's
-  "highest-value child").
+  exact Q, under the Gumbel root too). ``decision=q`` takes the highest Q among visited root
+  actions (the paper's "highest-value child").
 * rolling optimisation: a fresh tree per decision (no subtree reuse: the world moves its
   vehicles with IDM / MOBIL, not the model's constant velocity, so the old subtree is stale).
 """
@@ -172,10 +172,16 @@ class _Run:
             self.gumbel = GumbelRoot(settings, self.seeds, prior, legal, self.config.simulations)
 
     def decide(self) -> Tensor:
-        """The decision ``[B]``: the Gumbel root's, or :func:`decide` under the config's rule."""
+        """The decision ``[B]``: the Gumbel root's, or :func:`decide` under the config's rule;
+        at a solved root the best exact Q under either (the Gumbel root's visits there are
+        not a halving's outcome: its schedule visits solved actions at no cost)."""
         if self.gumbel is None:
             return decide(self.tree, self.config.decision)
-        return self.gumbel.decide(self._root_scores(), self.t["child_visits"][:, 0])
+        action = self.gumbel.decide(self._root_scores(), self.t["child_visits"][:, 0])
+        solved = self.t["solved"][:, 0]
+        if not _any(solved):
+            return action
+        return torch.where(solved, decide(self.tree, Decision.visits), action)
 
     def _root_scores(self) -> Tensor:
         t = self.t

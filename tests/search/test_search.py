@@ -252,6 +252,23 @@ def test_a_root_with_every_action_solved_picks_the_best_exact_q():
     assert int(result.action) == 1
 
 
+@pytest.mark.parametrize("parallel", [1, 16])
+def test_a_solved_root_takes_its_best_exact_q_whatever_the_gumbel_noise(parallel):
+    """A collision (-10) the prior leans on beside a success (+10) and another collision, each
+    a terminal child: the root is solved after three nodes and the search ends there, before
+    any halving. The Gumbel score (noise + logits + sigma(Q) at one visit each) would take a
+    collision on some seeds; a solved root's exact values decide instead, on every seed."""
+    reward = torch.tensor([[-10.0, 10.0, -10.0]] + [[0.0] * 3] * 3, dtype=torch.float64)
+    next_state = torch.tensor([[1, 2, 3]] + [[0] * 3] * 3)
+    mdp = TableMDP(next_state, reward, torch.tensor([False, True, True, True]))
+    leaning = lambda o: torch.tensor([0.97, 0.015, 0.015]).expand(*o.shape[:-1], 3)  # noqa: E731
+    config = SearchConfig(simulations=100, parallel=parallel, max_depth=4, root="gumbel")
+    for seed in range(50):
+        result = run(mdp, mdp.root([0]), config, leaning, zero_value, seed)
+        assert bool(result.tree.solved[0, 0]) and int(result.tree.n_nodes[0]) == 4
+        assert int(result.action) == 1, seed
+
+
 def trap_mdp(depth: int = 7) -> TableMDP:
     """Three actions at every node; action 0 pays 0.1 now, then -0.1 at every step below it
     (a trap whose first step looks good); actions 1 and 2 pay nothing. Q*: -0.40, 0, 0."""
