@@ -404,32 +404,31 @@ class _Run:
             "terminal",
             "legal",
         )
-        child = children.clamp(min=0)
+        child, expanded = children.clamp(min=0), children != NONE
         for _ in range(self.config.max_depth):
             exact = at_children(reward, child) + gamma * at_children(value, child)
-            into = (children != NONE) & at_children(solved, child)
+            into = expanded & at_children(solved, child)
             settled = (into | ~legal).all(-1) & into.any(-1) & ~solved
             if not _any(settled):
                 break
             best = torch.where(into, exact, torch.full_like(exact, float("-inf"))).amax(-1)
             value.copy_(torch.where(settled, best, value))
             solved |= settled
-        bound = self._proven(children, reward, terminal)
+        bound = self._proven(child, expanded, reward, terminal)
         q.copy_(torch.where(into, exact, torch.where(visits > 0, torch.maximum(mean, bound), q)))
         known = torch.where(into, q, torch.full_like(q, float("inf"))).flatten(1)
         torch.minimum(t["q_low"], known.amin(-1), out=t["q_low"])
         known = torch.where(into | (visits > 0), q, torch.full_like(q, float("-inf"))).flatten(1)
         torch.maximum(t["q_high"], known.amax(-1), out=t["q_high"])
 
-    def _proven(self, children: Tensor, reward: Tensor, terminal: Tensor) -> Tensor:
-        """``[B, N, A]``: the best return along a path the tree holds from each edge to a
-        terminal node (-inf where the edge leads to none). The model is deterministic, so the
-        path can be taken: a lower bound of the edge's Q that the mean of the returns lacks once
-        walkers, kept out of a solved win, explore its siblings. Only terminal nodes end such a
-        path: a depth-limit node's value is an estimate, and a best of many estimates is biased
-        upwards."""
+    def _proven(self, child: Tensor, expanded: Tensor, reward: Tensor, terminal: Tensor) -> Tensor:
+        """``[B, N, A]``: the best return along a path the tree holds from each edge (its
+        `child` node where `expanded`) to a terminal node (-inf where the edge leads to none).
+        The model is deterministic, so the path can be taken: a lower bound of the edge's Q
+        that the mean of the returns lacks once walkers, kept out of a solved win, explore its
+        siblings. Only terminal nodes end such a path: a depth-limit node's value is an
+        estimate, and a best of many estimates is biased upwards."""
         gamma, low = self.config.discount, float("-inf")
-        child, expanded = children.clamp(min=0), children != NONE
         proven = torch.where(terminal, torch.zeros_like(reward), torch.full_like(reward, low))
         for _ in range(self.config.max_depth + 1):
             through = at_children(reward, child) + gamma * at_children(proven, child)
