@@ -1,14 +1,14 @@
 """Time per call of the lattice planner and the MPC, against an unwarmed IPOPT solve.
 
-Records the MPC calls (state, reference, previous controls) of closed-loop highway episodes of
-the rule-based decision-maker, then replays the same sequence with the configured solver
-(warm-started), IPOPT warm-started and IPOPT cold (built once, every call from the reference as
-initial guess), all in this run. Prints p50 / p99 per call and the ratios to cold IPOPT. Then
-the lattice planner per plan in the same episodes with each prediction of the others
-(``motion.prediction``: interactive, the default, against cv as its peer). Last, for the
-closed loop on a batched world, the solver mapped over ``--scenes`` scenes (CasADi's
-``Function.map``, serial: one call solves every scene's problem) against one call per scene, on
-the same calls in groups of that size, each from its reference (cold, so both start alike).
+Records the MPC calls (state, reference, previous controls) of closed-loop highway episodes of the
+rule-based decision-maker, then replays the same sequence with the configured solver (warm-
+started), the same SQP with the other QP solver (HPIPM or qrqp), IPOPT warm-started and IPOPT cold
+(built once, every call from the reference as initial guess), all in this run. Prints p50 / p99 per
+call and the ratios to cold IPOPT. Then the lattice planner per plan in the same episodes with each
+prediction of the others (``motion.prediction``: interactive, the default, against cv as its peer).
+Last, for the closed loop on a batched world, the solver mapped over ``--scenes`` scenes (CasADi's
+``Function.map``, serial: one call solves every scene's problem) against one call per scene, on the
+same calls in groups of that size, each from its reference (cold, so both start alike).
 
     python benchmarks/mpc_latency.py [--episodes 2] [--scenario highway|intersection] [--scenes 16]
 """
@@ -23,7 +23,7 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from bida.baselines.rule import rule_episodes
 from bida.motion.closed_loop import LowerLevel
-from bida.motion.config import load_motion_config
+from bida.motion.config import QPSolver, load_motion_config
 from bida.motion.mpc import MPC
 
 
@@ -59,8 +59,13 @@ def main() -> None:
             calls.append((state, plan.reference(step.t + lower.steps, Vehicle.LENGTH), previous))
     period = 0.05
     ipopt = MPC(load_motion_config(mpc={"solver": "ipopt", "max_iter": 100}).mpc)
+    other_qp = next(q for q in QPSolver if q != cfg.mpc.qpsol)
+    sqp = MPC(load_motion_config(mpc={"qpsol": other_qp}).mpc)
     timings = {
-        f"{cfg.mpc.solver} warm (configured)": replay(lower.mpc, calls, period, warm=True),
+        f"{cfg.mpc.solver} + {cfg.mpc.qpsol} warm (configured)": replay(
+            lower.mpc, calls, period, warm=True
+        ),
+        f"{cfg.mpc.solver} + {other_qp} warm": replay(sqp, calls, period, warm=True),
         "ipopt warm": replay(ipopt, calls, period, warm=True),
         "ipopt cold": replay(ipopt, calls, period, warm=False),
     }
@@ -73,7 +78,7 @@ def main() -> None:
         p50, p99 = np.percentile(t, [50, 99])
         b50, b99 = np.percentile(baseline, [50, 99])
         print(
-            f"  {name:28s} p50 {1e3 * p50:6.3f} ms ({b50 / p50:5.2f}x faster than ipopt cold)"
+            f"  {name:36s} p50 {1e3 * p50:6.3f} ms ({b50 / p50:5.2f}x faster than ipopt cold)"
             f"  p99 {1e3 * p99:6.3f} ms ({b99 / p99:5.2f}x)"
         )
     lateral = np.abs(np.concatenate([t.column("lateral_error") for t in traces]))

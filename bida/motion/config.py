@@ -165,17 +165,38 @@ class Solver(StrEnum):
     """The CasADi ``nlpsol`` plugin the MPC solves with."""
 
     sqpmethod = auto()
-    """SQP with qrqp QPs"""
+    """SQP, its QPs by ``qpsol``"""
     ipopt = auto()
     """interior point"""
 
 
+class QPSolver(StrEnum):
+    """The CasADi ``conic`` plugin of the SQP's QPs."""
+
+    hpipm = auto()
+    """interior point over the horizon's stages (Riccati recursion): its cost barely grows with
+    the bounds that are active, as at a standstill"""
+    qrqp = auto()
+    """CasADi's own active-set solver on the sparse QP"""
+
+
 def _solver_options() -> dict[str, Any]:
-    """``casadi.nlpsol`` options of each solver: quiet, failures left to the fallback."""
+    """``casadi.nlpsol`` options of each solver, and ``casadi.conic`` options of each QP solver
+    (the SQP's): quiet, failures left to the fallback."""
     return {
+        "hpipm": {
+            "error_on_fail": False,
+            "inf": 1e3,  # bounds beyond are none: positions are posed relative to the ego
+            # residuals far below the SQP's tolerances: with HPIPM's defaults (1e-8 in
+            # "speed" and "robust" alike) the SQP's steps stall short of its own tolerance
+            "hpipm": {
+                "mode": "speed",
+                "iter_max": 100,
+                **{f"res_{r}_max": 1e-10 for r in ("g", "b", "d", "m")},
+            },
+        },
+        "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
         "sqpmethod": {
-            "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
             "print_header": False,
             "print_iteration": False,
             "print_status": False,
@@ -227,16 +248,20 @@ class MPCConfig:
     max_speed: float = 40.0
     """speed bound [m/s] (highway-env's Vehicle.MAX_SPEED)"""
     solver: Solver = Solver.sqpmethod
-    """sqpmethod (SQP with qrqp QPs) or ipopt"""
+    """sqpmethod (SQP) or ipopt"""
+    qpsol: QPSolver = QPSolver.hpipm
+    """the SQP's QP solver: hpipm or qrqp (the same solutions, to solver tolerance)"""
     max_iter: int = 10
     """SQP / IPOPT iterations per call"""
     solver_options: dict[str, Any] = field(default_factory=_solver_options)
-    """casadi.nlpsol options of each solver, by its name"""
+    """casadi.nlpsol options of each solver and casadi.conic options of each QP solver, by its
+    name"""
     fallback_decel: float = -4.0
     """on solver failure: brake with this along the current lane [m/s^2]"""
 
     def __post_init__(self) -> None:
         self.solver = choice(Solver, self.solver, "solver")
+        self.qpsol = choice(QPSolver, self.qpsol, "qpsol")
         require(self.horizon >= 1, "horizon", f"must be >= 1, got {self.horizon}")
         require(self.dt > 0, "dt", f"must be > 0, got {self.dt}")
         require(self.substeps >= 1, "substeps", "must be >= 1")

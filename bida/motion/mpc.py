@@ -1,14 +1,15 @@
 """Tracking MPC on highway-env's kinematic bicycle, built once as a CasADi ``nlpsol``.
 
-The plant is :meth:`highway_env.vehicle.kinematics.Vehicle.step`: slip angle
-``beta = atan(tan(delta) / 2)``, ``x' = v cos(psi + beta)``, ``y' = v sin(psi + beta)``,
-``psi' = v sin(beta) / (LENGTH / 2)``, ``v' = a``, integrated with forward Euler in
-``substeps`` steps per MPC interval (the simulator's own step when ``dt / substeps`` is its
-period). The vehicle length is read from highway-env. Multiple shooting, bounds on acceleration,
-steering, speed and steering rate; each call is warm-started from the previous solution moved
-forward by the control period (primal only: warm multipliers made the SQP stall when the
-first steering-rate bound changes). A failed or ill-posed solve never raises: the result carries a
-fallback (brake, hold the given lane-keeping steering) and says why.
+The plant is :meth:`highway_env.vehicle.kinematics.Vehicle.step`: slip angle ``beta =
+atan(tan(delta) / 2)``, ``x' = v cos(psi + beta)``, ``y' = v sin(psi + beta)``, ``psi' = v
+sin(beta) / (LENGTH / 2)``, ``v' = a``, integrated with forward Euler in ``substeps`` steps per MPC
+interval (the simulator's own step when ``dt / substeps`` is its period). The vehicle length is
+read from highway-env. Multiple shooting, bounds on acceleration, steering, speed and steering
+rate, posed in stages (each stage's state carries the controls applied before it) so that the SQP's
+QPs go to HPIPM's Riccati-based interior point; each call is warm-started from the previous
+solution moved forward by the control period (primal only: warm multipliers made the SQP stall when
+the first steering-rate bound changes). A failed or ill-posed solve never raises: the result
+carries a fallback (brake, hold the given lane-keeping steering) and says why.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ small to change it (at a standstill with a standing reference, the warm start is
 FEASIBILITY_TOLERANCE = 1e-6
 """largest bound violation [model units] of an accepted stalled iterate"""
 CONTROL = ("acceleration", "steering")
+AUGMENTED = len(STATE) + len(CONTROL)
+"""a stage's state in the problem: the bicycle's and the controls applied before it"""
+STAGE = AUGMENTED + len(CONTROL)
+"""variables per stage but the last: its state and its controls"""
 
 
 def bicycle_step(state, control, dt: float, length: float = Vehicle.LENGTH):
@@ -72,70 +77,84 @@ class MPC:
 
     # --- construction --------------------------------------------------------------------
     def _build(self):
+        """The problem in stages, as structure-exploiting QP solvers take it: variables
+        ``[s_0, u_0, s_1, u_1, ..., s_N]``, each stage's state ``s_k`` the bicycle's four
+        (relative to the ego's position now) and the controls applied before it (so that the
+        rate terms and bounds stay within a stage); constraints ``[gap_0, con_0, gap_1, ...]``."""
         cfg, n = self.cfg, self.cfg.horizon
-        X = ca.SX.sym("X", 4, n + 1)
-        U = ca.SX.sym("U", 2, n)
+        s = [ca.SX.sym(f"s{k}", AUGMENTED) for k in range(n + 1)]
+        u = [ca.SX.sym(f"u{k}", 2) for k in range(n)]
         x0 = ca.SX.sym("x0", 4)
         ref = ca.SX.sym("ref", 4, n + 1)
         u_prev = ca.SX.sym("u_prev", 2)
         h = cfg.dt / cfg.substeps
-
-        def model(state, control):
-            for _ in range(cfg.substeps):
-                state = bicycle_step(state, control, h, self.length)
-            return state
-
+        inf, rate = np.inf, cfg.max_steering_rate * cfg.dt
+        state_low = [-inf, -inf, -inf, 0.0, -inf, -inf]
+        state_high = [inf, inf, inf, cfg.max_speed, inf, inf]
+        w, g, lbx, ubx, lbg, ubg = [], [], [], [], [], []
         cost = 0
-        g = [X[:, 0] - x0]
-        for k in range(n):
-            g.append(X[:, k + 1] - model(X[:, k], U[:, k]))
-        previous = u_prev
-        for k in range(n):
-            du = U[:, k] - previous
-            cost += cfg.w_accel * U[0, k] ** 2 + cfg.w_steering * U[1, k] ** 2
+        for k in range(n + 1):
+            w.append(s[k])
+            lbx += state_low
+            ubx += state_high
+            if k:
+                cost += self._tracking(s[k], ref[:, k], cfg.terminal_factor if k == n else 1.0)
+            if k == n:
+                break
+            w.append(u[k])
+            lbx += [cfg.accel_limits[0], -cfg.max_steering]
+            ubx += [cfg.accel_limits[1], cfg.max_steering]
+            du = u[k] - s[k][4:]
+            cost += cfg.w_accel * u[k][0] ** 2 + cfg.w_steering * u[k][1] ** 2
             cost += cfg.w_accel_rate * du[0] ** 2 + cfg.w_steering_rate * du[1] ** 2
+            moved = s[k][:4]
+            for _ in range(cfg.substeps):
+                moved = bicycle_step(moved, u[k], h, self.length)
+            g.append(ca.vertcat(moved, u[k]) - s[k + 1])
+            lbg += [0.0] * AUGMENTED
+            ubg += [0.0] * AUGMENTED
+            if k == 0:
+                g.append(s[0] - ca.vertcat(x0, u_prev))
+                lbg += [0.0] * AUGMENTED
+                ubg += [0.0] * AUGMENTED
             g.append(du[1])
-            previous = U[:, k]
-        for k in range(1, n + 1):
-            weight = cfg.terminal_factor if k == n else 1.0
-            ex, ey = X[0, k] - ref[0, k], X[1, k] - ref[1, k]
-            c, s = ca.cos(ref[2, k]), ca.sin(ref[2, k])
-            cost += weight * (
-                cfg.w_longitudinal * (c * ex + s * ey) ** 2
-                + cfg.w_lateral * (-s * ex + c * ey) ** 2
-                + cfg.w_heading * (X[2, k] - ref[2, k]) ** 2
-                + cfg.w_speed * (X[3, k] - ref[3, k]) ** 2
-            )
-        w = ca.vertcat(ca.vec(X), ca.vec(U))
+            lbg.append(-rate)
+            ubg.append(rate)
         p = ca.vertcat(x0, ca.vec(ref), u_prev)
-        problem = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        problem = {"x": ca.vertcat(*w), "p": p, "f": cost, "g": ca.vertcat(*g)}
         solver = ca.nlpsol("mpc", cfg.solver, problem, self._solver_options())
+        return solver, *(np.array(b, dtype=float) for b in (lbx, ubx, lbg, ubg))
 
-        inf = np.inf
-        lbx = np.concatenate(
-            [
-                np.tile([-inf, -inf, -inf, 0.0], n + 1),
-                np.tile([cfg.accel_limits[0], -cfg.max_steering], n),
-            ]
+    def _tracking(self, state, ref, weight: float):
+        """One step's tracking cost: along- and across-path position, heading and speed."""
+        cfg = self.cfg
+        ex, ey = state[0] - ref[0], state[1] - ref[1]
+        c, s = ca.cos(ref[2]), ca.sin(ref[2])
+        return weight * (
+            cfg.w_longitudinal * (c * ex + s * ey) ** 2
+            + cfg.w_lateral * (-s * ex + c * ey) ** 2
+            + cfg.w_heading * (state[2] - ref[2]) ** 2
+            + cfg.w_speed * (state[3] - ref[3]) ** 2
         )
-        ubx = np.concatenate(
-            [
-                np.tile([inf, inf, inf, cfg.max_speed], n + 1),
-                np.tile([cfg.accel_limits[1], cfg.max_steering], n),
-            ]
-        )
-        rate = cfg.max_steering_rate * cfg.dt
-        lbg = np.concatenate([np.zeros(4 * (n + 1)), np.full(n, -rate)])
-        ubg = np.concatenate([np.zeros(4 * (n + 1)), np.full(n, rate)])
-        return solver, lbx, ubx, lbg, ubg
 
     def _solver_options(self) -> dict:
-        cfg = self.cfg
+        cfg, n = self.cfg, self.cfg.horizon
         options = dict(cfg.solver_options.get(cfg.solver, {}))
         if cfg.solver == "ipopt":
             options["ipopt"] = {**options.get("ipopt", {}), "max_iter": cfg.max_iter}
-        else:
-            options["max_iter"] = cfg.max_iter
+            return options
+        options["max_iter"] = cfg.max_iter
+        options["qpsol"] = str(cfg.qpsol)
+        qp = dict(cfg.solver_options.get(cfg.qpsol, {}))
+        if cfg.qpsol == "hpipm":
+            stages = {
+                "N": n,
+                "nx": [AUGMENTED] * (n + 1),
+                "nu": [2] * n + [0],
+                "ng": [AUGMENTED + 1] + [1] * (n - 1) + [0],
+            }
+            qp = {**qp, **stages}
+        options["qpsol_options"] = qp
         return options
 
     # --- solving -------------------------------------------------------------------------
@@ -180,8 +199,8 @@ class MPC:
         if not (stats["success"] or stalled) or not np.isfinite(w).all():
             self.reset()
             return self.fallback(state, previous, hold_steering, period, status, start)
-        predicted = w[: 4 * (n + 1)].reshape(n + 1, 4)
-        controls = w[4 * (n + 1) :].reshape(n, 2)
+        predicted, controls = unpack(w, n)
+        predicted[:, :2] += state[:2]
         self._guess = (predicted, controls)
         return MPCResult(
             acceleration=float(controls[0, 0]),
@@ -204,21 +223,24 @@ class MPC:
         warm: bool = True,
     ) -> dict[str, np.ndarray]:
         """The solver's arguments for one call of :meth:`solve` (valid `state` ``[4]`` and
-        `reference` ``[N + 1, 4]``; its headings unwrapped here, in place)."""
-        n = self.cfg.horizon
+        `reference` ``[N + 1, 4]``; its headings unwrapped here, in place). Positions are
+        posed relative to the ego's now (:meth:`solve` adds it back): the same problem, and
+        bounds that a structure-exploiting solver may cap stay far from every state."""
         reference[:, 2] = state[2] + np.unwrap(_wrap(reference[:, 2] - state[2]))
         x_guess, u_guess = self._initial_guess(state, reference, period, warm)
+        origin = np.array([*state[:2], 0.0, 0.0])
+        previous = np.asarray(previous, dtype=float)
         args = {
-            "x0": np.concatenate([x_guess.ravel(), u_guess.ravel()]),
-            "p": np.concatenate([state, reference.ravel(), np.asarray(previous, float)]),
+            "x0": pack(x_guess - origin, u_guess, previous),
+            "p": np.concatenate([state - origin, (reference - origin).ravel(), previous]),
             "lbx": self._lbx,
             "ubx": self._ubx,
             "lbg": self._lbg.copy(),
             "ubg": self._ubg.copy(),
         }
         first_rate = self.cfg.max_steering_rate * period
-        args["lbg"][4 * (n + 1)] = -first_rate
-        args["ubg"][4 * (n + 1)] = first_rate
+        args["lbg"][2 * AUGMENTED] = -first_rate  # the first stage's rate bound, after its
+        args["ubg"][2 * AUGMENTED] = first_rate  # gap and its initial state
         return args
 
     @staticmethod
@@ -285,6 +307,21 @@ class MPC:
             iterations=0,
             solve_time=time.perf_counter() - start,
         )
+
+
+def pack(states: np.ndarray, controls: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """The problem's variables from `states` ``[N + 1, 4]``, `controls` ``[N, 2]`` and the
+    `previous` controls ``[2]`` (applied before the first)."""
+    before = np.vstack([previous, controls])
+    stages = np.hstack([states, before])
+    return np.concatenate([np.hstack([stages[:-1], controls]).ravel(), stages[-1]])
+
+
+def unpack(w: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """States ``[N + 1, 4]`` and controls ``[N, 2]`` of the problem's variables `w`."""
+    stages = w[: n * STAGE].reshape(n, STAGE)
+    states = np.vstack([stages[:, : len(STATE)], w[n * STAGE : n * STAGE + len(STATE)]])
+    return states, stages[:, AUGMENTED:].copy()
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:

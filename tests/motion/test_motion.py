@@ -319,6 +319,57 @@ def test_mpc_failure_falls_back_without_raising(cfg):
     assert stopped.acceleration == pytest.approx(-2.0)  # brakes to a stop, not into reverse
 
 
+def bound_binding_problems(n: int) -> dict[str, tuple]:
+    """(state, reference, previous controls) where a bound of the MPC binds: the speed's at a
+    standstill before a line, the steering rate's in an abrupt lane change, the braking limit's
+    for a stop from 30 m/s within a second."""
+    t = 0.1 * np.arange(n + 1)
+    line = np.stack([np.full(n + 1, 10.0), np.zeros(n + 1), np.zeros(n + 1), np.zeros(n + 1)], 1)
+    jump = np.stack(
+        [100.0 + SPEED * t, np.full(n + 1, 3.5), np.zeros(n + 1), np.full(n + 1, SPEED)], 1
+    )
+    stop = np.stack(
+        [
+            200.0 + np.minimum(SPEED * t - 15.0 * t**2, 15.0),
+            np.zeros(n + 1),
+            np.zeros(n + 1),
+            np.maximum(SPEED - 30.0 * t, 0.0),
+        ],
+        axis=1,
+    )
+    return {
+        "standstill": (np.array([10.2, 0.0, 0.0, 0.0]), line, (-2.0, 0.05)),
+        "lane change": (np.array([100.0, 0.0, 0.0, SPEED]), jump, (0.0, 0.0)),
+        "stop": (np.array([200.0, 0.0, 0.0, SPEED]), stop, (0.0, 0.0)),
+    }
+
+
+@pytest.mark.parametrize("case", ["standstill", "lane change", "stop"])
+def test_the_mpcs_qp_solvers_agree_where_bounds_bind(cfg, case):
+    """HPIPM (the default, over the problem's stages) and qrqp (active set, on the sparse QP)
+    solve the same problem: the same controls where the speed, steering-rate and braking bounds
+    are active, as they are at a standstill, in a sharp change and in a hard stop."""
+    state, reference, previous = bound_binding_problems(cfg.mpc.horizon)[case]
+    solved = {
+        qp: MPC(load_motion_config(mpc={"qpsol": qp}).mpc).solve(
+            state, reference, previous, period=0.05, warm=False
+        )
+        for qp in ("hpipm", "qrqp")
+    }
+    for result in solved.values():
+        assert result.success, result.status
+    hpipm, qrqp = solved["hpipm"], solved["qrqp"]
+    assert np.abs(hpipm.controls - qrqp.controls).max() < 1e-4
+    assert np.abs(hpipm.predicted - qrqp.predicted).max() < 1e-4
+    mpc = cfg.mpc
+    binding = {
+        "standstill": hpipm.predicted[1:, 3].max() < 1e-6,  # held at 0 by the speed's bound
+        "lane change": abs(hpipm.steering - previous[1]) > mpc.max_steering_rate * 0.05 - 1e-6,
+        "stop": hpipm.controls[:, 0].min() < mpc.accel_limits[0] + 1e-6,
+    }
+    assert binding[case]
+
+
 def test_mpc_config_is_validated():
     with pytest.raises(ConfigError) as error:
         load_motion_config(mpc={"horizon": 0})
