@@ -29,6 +29,12 @@ STALLS = ("Search_Direction_Becomes_Too_Small",)
 small to change it (at a standstill with a standing reference, the warm start is the optimum)"""
 FEASIBILITY_TOLERANCE = 1e-6
 """largest bound violation [model units] of an accepted stalled iterate"""
+UNCHANGED = 1e-9
+"""largest change of any parameter [model units] within which a problem is the one solved last,
+its solution reused (three orders below the SQP's own tolerances, 1e-6): a standing ego before a
+standing reference poses the same problem step after step"""
+REUSED = "Unchanged_Problem"
+"""the status of a result reused from the last solve"""
 CONTROL = ("acceleration", "steering")
 AUGMENTED = len(STATE) + len(CONTROL)
 """a stage's state in the problem: the bicycle's and the controls applied before it"""
@@ -74,6 +80,8 @@ class MPC:
         self.length = length
         self.solver, self._lbx, self._ubx, self._lbg, self._ubg = self._build()
         self._guess: tuple[np.ndarray, np.ndarray] | None = None
+        self._solved: tuple[np.ndarray, np.ndarray] | None = None
+        """the last problem solved (its parameters and first rate bound) and its variables"""
 
     # --- construction --------------------------------------------------------------------
     def _build(self):
@@ -161,6 +169,7 @@ class MPC:
     def reset(self) -> None:
         """Forget the warm start (a new episode, or a jump in the reference)."""
         self._guess = None
+        self._solved = None
 
     def solve(
         self,
@@ -176,7 +185,9 @@ class MPC:
         steps from now) from `state` (x, y, heading, speed), given the `previous` applied
         controls. The first control is applied for `period` seconds (``dt`` by default): its
         steering-rate bound and the warm-start shift use it. `hold_steering` is the fallback's
-        steering (e.g. highway-env's lane keeping); `warm=False` solves from a cold guess."""
+        steering (e.g. highway-env's lane keeping); `warm=False` solves from a cold guess.
+        A warm call posing the last solved problem again (within ``UNCHANGED``, positions
+        relative to the ego) reuses its solution."""
         cfg, n = self.cfg, self.cfg.horizon
         period = cfg.dt if period is None else period
         state = np.asarray(state, dtype=float)
@@ -187,6 +198,9 @@ class MPC:
         if not (np.isfinite(state).all() and np.isfinite(reference).all()):
             return self.fallback(state, previous, hold_steering, period, "non-finite input", start)
         args = self.arguments(state, reference, previous, period, warm)
+        problem = np.append(args["p"], args["ubg"][2 * AUGMENTED])
+        if warm and self._solved is not None and _within(problem, self._solved[0], UNCHANGED):
+            return self._result(self._solved[1], state, REUSED, 0, start)
         try:
             solution = self.solver(**args)
             stats = self.solver.stats()
@@ -199,7 +213,15 @@ class MPC:
         if not (stats["success"] or stalled) or not np.isfinite(w).all():
             self.reset()
             return self.fallback(state, previous, hold_steering, period, status, start)
-        predicted, controls = unpack(w, n)
+        self._solved = (problem, w)
+        return self._result(w, state, status, int(stats.get("iter_count", -1)), start)
+
+    def _result(
+        self, w: np.ndarray, state: np.ndarray, status: str, iterations: int, start: float
+    ) -> MPCResult:
+        """The solution `w` of a problem posed relative to `state` as a result; it becomes
+        the next call's warm start."""
+        predicted, controls = unpack(w, self.cfg.horizon)
         predicted[:, :2] += state[:2]
         self._guess = (predicted, controls)
         return MPCResult(
@@ -210,7 +232,7 @@ class MPC:
             status=status,
             success=True,
             fallback=False,
-            iterations=int(stats.get("iter_count", -1)),
+            iterations=iterations,
             solve_time=time.perf_counter() - start,
         )
 
@@ -322,6 +344,10 @@ def unpack(w: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     stages = w[: n * STAGE].reshape(n, STAGE)
     states = np.vstack([stages[:, : len(STATE)], w[n * STAGE : n * STAGE + len(STATE)]])
     return states, stages[:, AUGMENTED:].copy()
+
+
+def _within(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
+    return bool(np.abs(a - b).max() <= tolerance)
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ from bida.motion.closed_loop import LowerLevel, run_episode
 from bida.motion.config import load_motion_config
 from bida.motion.frenet import ReferencePath
 from bida.motion.lattice import FrenetState, LatticePlanner, RoadUsers
-from bida.motion.mpc import MPC, bicycle_step
+from bida.motion.mpc import MPC, REUSED, bicycle_step
 from tests.helpers import walking_on_the_side_crosswalk
 
 LANE_WIDTH = 3.5
@@ -368,6 +368,28 @@ def test_the_mpcs_qp_solvers_agree_where_bounds_bind(cfg, case):
         "stop": hpipm.controls[:, 0].min() < mpc.accel_limits[0] + 1e-6,
     }
     assert binding[case]
+
+
+def test_a_problem_posed_again_reuses_its_solution_and_a_changed_one_is_solved(cfg):
+    """A standing ego before its line poses one problem step after step: solved once, reused
+    (where it stands, for the problem is posed relative to it), and solved anew once any input
+    moves by more than the tolerance or a cold solve is asked for."""
+    state, reference, previous = bound_binding_problems(cfg.mpc.horizon)["standstill"]
+    mpc = MPC(cfg.mpc)
+    first = mpc.solve(state, reference, previous, period=0.05)
+    again = mpc.solve(state, reference, previous, period=0.05)
+    assert first.success and first.status != REUSED and first.iterations >= 1
+    assert again.status == REUSED and again.iterations == 0
+    assert np.array_equal(again.controls, first.controls)
+    moved = np.array([5.0, -2.0, 0.0, 0.0])
+    there = mpc.solve(state + moved, reference + moved, previous, period=0.05)
+    assert there.status == REUSED
+    assert np.allclose(there.predicted, first.predicted + moved, atol=1e-12)
+    nudged = reference.copy()
+    nudged[:, 0] += 1e-6
+    assert mpc.solve(state, nudged, previous, period=0.05).status != REUSED
+    assert mpc.solve(state, nudged, previous, period=0.1).status != REUSED  # another rate bound
+    assert mpc.solve(state, nudged, previous, period=0.1, warm=False).status != REUSED
 
 
 def test_mpc_config_is_validated():
