@@ -91,7 +91,7 @@ class MPC:
         rate terms and bounds stay within a stage); constraints ``[gap_0, con_0, gap_1, ...]``."""
         cfg, n = self.cfg, self.cfg.horizon
         s = [ca.SX.sym(f"s{k}", AUGMENTED) for k in range(n + 1)]
-        u = [ca.SX.sym(f"u{k}", 2) for k in range(n)]
+        u = [ca.SX.sym(f"u{k}", len(CONTROL)) for k in range(n)]
         x0 = ca.SX.sym("x0", 4)
         ref = ca.SX.sym("ref", 4, n + 1)
         u_prev = ca.SX.sym("u_prev", 2)
@@ -112,10 +112,10 @@ class MPC:
             w.append(u[k])
             lbx += [cfg.accel_limits[0], -cfg.max_steering]
             ubx += [cfg.accel_limits[1], cfg.max_steering]
-            du = u[k] - s[k][4:]
+            du = u[k] - s[k][len(STATE) :]
             cost += cfg.w_accel * u[k][0] ** 2 + cfg.w_steering * u[k][1] ** 2
             cost += cfg.w_accel_rate * du[0] ** 2 + cfg.w_steering_rate * du[1] ** 2
-            moved = s[k][:4]
+            moved = s[k][: len(STATE)]
             for _ in range(cfg.substeps):
                 moved = bicycle_step(moved, u[k], h, self.length)
             g.append(ca.vertcat(moved, u[k]) - s[k + 1])
@@ -158,7 +158,7 @@ class MPC:
             stages = {
                 "N": n,
                 "nx": [AUGMENTED] * (n + 1),
-                "nu": [2] * n + [0],
+                "nu": [len(CONTROL)] * n + [0],
                 "ng": [AUGMENTED + 1] + [1] * (n - 1) + [0],
             }
             qp = {**qp, **stages}
