@@ -1,10 +1,11 @@
 """Time per call of the lattice planner and the MPC, against an unwarmed IPOPT solve.
 
 Records the MPC calls (state, reference, previous controls) of closed-loop highway episodes of the
-rule-based decision-maker, then replays the same sequence with the configured solver (warm-
-started), the same SQP with the other QP solver (HPIPM or qrqp), IPOPT warm-started and IPOPT cold
-(built once, every call from the reference as initial guess), all in this run. Prints p50 / p99 per
-call and the ratios to cold IPOPT. Then the lattice planner per plan in the same episodes with each
+rule-based decision-maker, then replays the same sequence with the configured solver (warm-started,
+an unchanged problem's solution reused) and, solving every call: the configured solver, the same
+SQP with the other QP solver (HPIPM or qrqp), IPOPT warm-started and IPOPT cold (built once, every
+call from the reference as initial guess), all in this run. Prints the mean, p50 and p99 per call
+and the ratios to cold IPOPT. Then the lattice planner per plan in the same episodes with each
 prediction of the others (``motion.prediction``: interactive, the default, against cv as its peer).
 Last, for the closed loop on a batched world, the solver mapped over ``--scenes`` scenes (CasADi's
 ``Function.map``, serial: one call solves every scene's problem) against one call per scene, on the
@@ -58,15 +59,21 @@ def main() -> None:
             state = np.array([step.x, step.y, step.heading, step.speed])
             calls.append((state, plan.reference(step.t + lower.steps, Vehicle.LENGTH), previous))
     period = 0.05
-    ipopt = MPC(load_motion_config(mpc={"solver": "ipopt", "max_iter": 100}).mpc)
+
+    def solving_every_call(**overrides) -> MPC:
+        return MPC(load_motion_config(mpc={**overrides, "reuse_tolerance": None}).mpc)
+
     other_qp = next(q for q in QPSolver if q != cfg.mpc.qpsol)
-    sqp = MPC(load_motion_config(mpc={"qpsol": other_qp}).mpc)
+    ipopt = solving_every_call(solver="ipopt", max_iter=100)
     timings = {
-        f"{cfg.mpc.solver} + {cfg.mpc.qpsol} warm (configured)": replay(
+        f"{cfg.mpc.solver} + {cfg.mpc.qpsol} (configured)": replay(
             lower.mpc, calls, period, warm=True
         ),
-        f"{cfg.mpc.solver} + {other_qp} warm": replay(sqp, calls, period, warm=True),
-        "ipopt warm": replay(ipopt, calls, period, warm=True),
+        "the same, every call solved": replay(solving_every_call(), calls, period, warm=True),
+        f"{cfg.mpc.solver} + {other_qp}, every call solved": replay(
+            solving_every_call(qpsol=other_qp), calls, period, warm=True
+        ),
+        "ipopt warm, every call solved": replay(ipopt, calls, period, warm=True),
         "ipopt cold": replay(ipopt, calls, period, warm=False),
     }
     baseline = timings["ipopt cold"]
@@ -78,7 +85,8 @@ def main() -> None:
         p50, p99 = np.percentile(t, [50, 99])
         b50, b99 = np.percentile(baseline, [50, 99])
         print(
-            f"  {name:36s} p50 {1e3 * p50:6.3f} ms ({b50 / p50:5.2f}x faster than ipopt cold)"
+            f"  {name:36s} mean {1e3 * t.mean():6.3f} ms ({baseline.mean() / t.mean():5.2f}x"
+            f" faster than ipopt cold)  p50 {1e3 * p50:6.3f} ms ({b50 / p50:5.2f}x)"
             f"  p99 {1e3 * p99:6.3f} ms ({b99 / p99:5.2f}x)"
         )
     lateral = np.abs(np.concatenate([t.column("lateral_error") for t in traces]))

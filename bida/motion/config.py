@@ -258,6 +258,11 @@ class MPCConfig:
     name"""
     fallback_decel: float = -4.0
     """on solver failure: brake with this along the current lane [m/s^2]"""
+    reuse_tolerance: float | None = 1e-9
+    """a warm call whose every parameter is within this of the last solved problem's (positions
+    relative to the ego) reuses its solution: a standing ego before a standing reference poses
+    the same problem step after step; three orders below the SQP's own tolerances (1e-6).
+    None: solve every call"""
 
     def __post_init__(self) -> None:
         self.solver = choice(Solver, self.solver, "solver")
@@ -276,6 +281,11 @@ class MPCConfig:
         require(self.max_steering_rate > 0, "max_steering_rate", "must be > 0")
         require(self.max_speed > 0, "max_speed", "must be > 0")
         require(self.max_iter >= 0, "max_iter", f"must be >= 0, got {self.max_iter}")
+        require(
+            self.reuse_tolerance is None or self.reuse_tolerance >= 0,
+            "reuse_tolerance",
+            "must be >= 0 or None",
+        )
         require(
             self.accel_limits[0] <= self.fallback_decel < 0,
             "fallback_decel",

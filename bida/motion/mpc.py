@@ -29,10 +29,6 @@ STALLS = ("Search_Direction_Becomes_Too_Small",)
 small to change it (at a standstill with a standing reference, the warm start is the optimum)"""
 FEASIBILITY_TOLERANCE = 1e-6
 """largest bound violation [model units] of an accepted stalled iterate"""
-UNCHANGED = 1e-9
-"""largest change of any parameter [model units] within which a problem is the one solved last,
-its solution reused (three orders below the SQP's own tolerances, 1e-6): a standing ego before a
-standing reference poses the same problem step after step"""
 REUSED = "Unchanged_Problem"
 """the status of a result reused from the last solve"""
 CONTROL = ("acceleration", "steering")
@@ -186,7 +182,7 @@ class MPC:
         controls. The first control is applied for `period` seconds (``dt`` by default): its
         steering-rate bound and the warm-start shift use it. `hold_steering` is the fallback's
         steering (e.g. highway-env's lane keeping); `warm=False` solves from a cold guess.
-        A warm call posing the last solved problem again (within ``UNCHANGED``, positions
+        A warm call posing the last solved problem again (within ``reuse_tolerance``, positions
         relative to the ego) reuses its solution."""
         cfg, n = self.cfg, self.cfg.horizon
         period = cfg.dt if period is None else period
@@ -197,10 +193,10 @@ class MPC:
             return self.fallback(state, previous, hold_steering, period, "bad shape", start)
         if not (np.isfinite(state).all() and np.isfinite(reference).all()):
             return self.fallback(state, previous, hold_steering, period, "non-finite input", start)
-        args = self.arguments(state, reference, previous, period, warm)
-        problem = np.append(args["p"], args["ubg"][2 * AUGMENTED])
-        if warm and self._solved is not None and _within(problem, self._solved[0], UNCHANGED):
+        problem = self._problem(state, reference, previous, period)
+        if warm and self._reusable(problem):
             return self._result(self._solved[1], state, REUSED, 0, start)
+        args = self._arguments(problem, state, reference, period, warm)
         try:
             solution = self.solver(**args)
             stats = self.solver.stats()
@@ -245,22 +241,45 @@ class MPC:
         warm: bool = True,
     ) -> dict[str, np.ndarray]:
         """The solver's arguments for one call of :meth:`solve` (valid `state` ``[4]`` and
-        `reference` ``[N + 1, 4]``; its headings unwrapped here, in place). Positions are
-        posed relative to the ego's now (:meth:`solve` adds it back): the same problem, and
-        bounds that a structure-exploiting solver may cap stay far from every state."""
+        `reference` ``[N + 1, 4]``; its headings unwrapped here, in place)."""
+        problem = self._problem(state, reference, previous, period)
+        return self._arguments(problem, state, reference, period, warm)
+
+    def _problem(self, state, reference, previous, period: float) -> np.ndarray:
+        """What poses a call's problem: the solver's parameters and the first stage's rate
+        bound. Positions are relative to the ego's now (:meth:`solve` adds it back): the same
+        problem, and bounds that a structure-exploiting solver may cap stay far from every
+        state. Unwraps `reference`'s headings in place."""
         reference[:, 2] = state[2] + np.unwrap(_wrap(reference[:, 2] - state[2]))
+        origin = np.array([*state[:2], 0.0, 0.0])
+        return np.concatenate(
+            [
+                state - origin,
+                (reference - origin).ravel(),
+                np.asarray(previous, dtype=float),
+                [self.cfg.max_steering_rate * period],
+            ]
+        )
+
+    def _reusable(self, problem: np.ndarray) -> bool:
+        """Whether `problem` is the last one solved, within ``reuse_tolerance``."""
+        tolerance = self.cfg.reuse_tolerance
+        if tolerance is None or self._solved is None:
+            return False
+        return bool(np.abs(problem - self._solved[0]).max() <= tolerance)
+
+    def _arguments(self, problem, state, reference, period, warm) -> dict[str, np.ndarray]:
         x_guess, u_guess = self._initial_guess(state, reference, period, warm)
         origin = np.array([*state[:2], 0.0, 0.0])
-        previous = np.asarray(previous, dtype=float)
+        parameters, first_rate = problem[:-1], problem[-1]
         args = {
-            "x0": pack(x_guess - origin, u_guess, previous),
-            "p": np.concatenate([state - origin, (reference - origin).ravel(), previous]),
+            "x0": pack(x_guess - origin, u_guess, parameters[-len(CONTROL) :]),
+            "p": parameters,
             "lbx": self._lbx,
             "ubx": self._ubx,
             "lbg": self._lbg.copy(),
             "ubg": self._ubg.copy(),
         }
-        first_rate = self.cfg.max_steering_rate * period
         args["lbg"][2 * AUGMENTED] = -first_rate  # the first stage's rate bound, after its
         args["ubg"][2 * AUGMENTED] = first_rate  # gap and its initial state
         return args
@@ -344,10 +363,6 @@ def unpack(w: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     stages = w[: n * STAGE].reshape(n, STAGE)
     states = np.vstack([stages[:, : len(STATE)], w[n * STAGE : n * STAGE + len(STATE)]])
     return states, stages[:, AUGMENTED:].copy()
-
-
-def _within(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
-    return bool(np.abs(a - b).max() <= tolerance)
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
