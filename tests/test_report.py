@@ -150,8 +150,8 @@ def test_paper_preset_composes_every_cell(scenario):
 def test_paper_preset_sweeps_the_papers_cells_and_methods():
     params = OmegaConf.load(CONF_DIR / "eval" / "paper.yaml").hydra.sweeper.params
     cells = params["+eval/cell"].split(",")
-    assert cells == [f"{s}_{n}" for s, ns in CELLS.items() for n in ns]
-    assert params.method.split(",") == list(METHODS)
+    assert sorted(cells) == sorted(f"{s}_{n}" for s, ns in CELLS.items() for n in ns)
+    assert sorted(params.method.split(",")) == sorted(METHODS)
 
 
 def test_paper_sweep_runs_and_reports(tmp_path):

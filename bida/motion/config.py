@@ -81,6 +81,10 @@ class LatticeConfig:
     """fallbacks braking harder than this are emergencies [m/s^2] (ranked after comfort ones)"""
     circles: int = 3
     """covering circles per road user for the clearance"""
+    clearance_range: float = 30.0
+    """the clearance is measured up to this [m]: users farther from every candidate at every
+    time are left out of its computation (the proximity cost beyond it, exp(-15) a step at the
+    default scale, is below any other term's resolution)"""
     ignore_followers: bool = True
     """users right behind the ego in its lane keep their own distance"""
     replan_tolerance: float = 0.5
@@ -149,6 +153,9 @@ class LatticeConfig:
         )
         require(self.lane_tolerance >= 0, "lane_tolerance", "must be >= 0")
         require(self.circles >= 1, "circles", "must be >= 1")
+        require(
+            self.clearance_range > self.safety_margin, "clearance_range", "must be > safety_margin"
+        )
         require(0 < self.follower_heading < 1.571, "follower_heading", "must lie in (0, pi / 2)")
         require(self.replan_tolerance >= 0, "replan_tolerance", "must be >= 0")
         require(self.proximity_scale > 0, "proximity_scale", "must be > 0")

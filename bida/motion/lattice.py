@@ -658,35 +658,52 @@ class LatticePlanner:
         self, p: _Paths, scene: _Scene, followers: bool, following: bool = True
     ) -> Asking[np.ndarray]:
         """Smallest gap ``[C, K]`` between the ego's and the road users' covering circles, the
-        users where the scene's prediction puts them beside each candidate; without
-        `followers`, those right behind the ego in its lane now are left out; without
-        `following`, so is each user at the times it follows the ego (behind it, overlapping
-        it sideways, heading within ``follower_heading`` of it)."""
-        users = scene.users
+        users where the scene's prediction puts them beside each candidate, capped at
+        ``clearance_range``; without `followers`, those right behind the ego in its lane now
+        are left out; without `following`, so is each user at the times it follows the ego
+        (behind it, overlapping it sideways, heading within ``follower_heading`` of it)."""
+        users, far = scene.users, self.cfg.clearance_range
         keep = np.ones(len(users), dtype=bool)
         if not followers:
             keep = ~self._followers(p.x[0, 0], p.y[0, 0], p.heading[0, 0], users, scene.ego_size)
         if not keep.any():
-            return np.full(p.x.shape, np.inf)
-        n = self.cfg.circles
-        along = ((np.arange(n) + 0.5) / n - 0.5)[None, :]
-        ego_len, ego_width = scene.ego_size
-        ego_r = np.hypot(ego_len / (2 * n), ego_width / 2)
-        ex = p.x[..., None] + np.cos(p.heading)[..., None] * along * ego_len  # [C, K, n]
-        ey = p.y[..., None] + np.sin(p.heading)[..., None] * along * ego_len
+            return np.full(p.x.shape, far)
         poses = yield Request(scene.prediction, p.x, p.y, p.heading, p.v)
         ux, uy, uh = (a[:, keep] for a in poses)  # [C|1, M, K]
-        offset = along * users.length[keep][:, None]  # [M, n]
+        length, width = users.length[keep], users.width[keep]
+        n = self.cfg.circles
+        ego_len, ego_width = scene.ego_size
+        ego_r = np.hypot(ego_len / (2 * n), ego_width / 2)
+        user_r = np.hypot(length / (2 * n), width / 2)  # [M]
+        near = self._near(p, ux, uy, far + (ego_len + length) / 2 + ego_r + user_r)
+        if not near.any():
+            return np.full(p.x.shape, far)
+        ux, uy, uh = ux[:, near], uy[:, near], uh[:, near]
+        length, width, user_r = length[near], width[near], user_r[near]
+        along = ((np.arange(n) + 0.5) / n - 0.5)[None, :]
+        ex = p.x[..., None] + np.cos(p.heading)[..., None] * along * ego_len  # [C, K, n]
+        ey = p.y[..., None] + np.sin(p.heading)[..., None] * along * ego_len
+        offset = along * length[:, None]  # [M, n]
         cx = ux[..., None] + np.cos(uh)[..., None] * offset[None, :, None, :]  # [C|1, M, K, n]
         cy = uy[..., None] + np.sin(uh)[..., None] * offset[None, :, None, :]
-        user_r = np.hypot(users.length[keep] / (2 * n), users.width[keep] / 2)  # [M]
         dx = ex[:, :, :, None, None] - cx.transpose(0, 2, 1, 3)[:, :, None, :, :]
         dy = ey[:, :, :, None, None] - cy.transpose(0, 2, 1, 3)[:, :, None, :, :]
         gap = np.hypot(dx, dy) - ego_r - user_r[None, None, None, :, None]
         if not following:
-            behind = self._following(p, ux, uy, uh, users.width[keep], scene.ego_size[1])
+            behind = self._following(p, ux, uy, uh, width, ego_width)
             gap = np.where(behind.transpose(0, 2, 1)[:, :, None, :, None], np.inf, gap)
-        return gap.min(axis=(2, 3, 4))
+        return np.minimum(gap.min(axis=(2, 3, 4)), far)
+
+    @staticmethod
+    def _near(p: _Paths, ux: np.ndarray, uy: np.ndarray, reach: np.ndarray) -> np.ndarray:
+        """``[M]``: the users (centres ``[C|1, M, K]``) that come within `reach` ``[M]`` of a
+        candidate's centre at some time, by the boxes bounding both over the candidates: a
+        lower bound on every distance, so no user is left out that comes that close."""
+        ex = p.x.min(axis=0), p.x.max(axis=0)  # [K]
+        ey = p.y.min(axis=0), p.y.max(axis=0)
+        gx = np.maximum(np.maximum(ux.min(axis=0) - ex[1], ex[0] - ux.max(axis=0)), 0.0)
+        gy = np.maximum(np.maximum(uy.min(axis=0) - ey[1], ey[0] - uy.max(axis=0)), 0.0)
+        return (np.hypot(gx, gy) < reach[:, None]).any(axis=1)
 
     def _following(self, p: _Paths, ux, uy, uh, width: np.ndarray, ego_width: float) -> np.ndarray:
         """``[C, M, K]``: the users (poses ``[C|1, M, K]``) behind the ego of each candidate,

@@ -23,6 +23,8 @@ hydra:
     dir: multirun/paper
     subdir: ${env.name}_${env.vehicles_count}/${method}
   sweeper:
+    # the longest jobs first (the densest cells, the search baselines), so that the two cores
+    # end together instead of one running the last long job alone
     params:
-      +eval/cell: highway_10,highway_20,highway_30,intersection_6,intersection_8,intersection_10
-      method: bida,mcts,sac,rule
+      +eval/cell: intersection_10,highway_30,highway_20,intersection_8,intersection_6,highway_10
+      method: mcts,rule,bida,sac

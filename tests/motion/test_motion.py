@@ -138,6 +138,40 @@ def test_planner_avoids_the_blocked_candidates_only(cfg, lane_path):
     assert near.feasible and near.cost > free.cost  # proximity costs
 
 
+def test_users_beyond_the_clearance_range_change_no_plan(cfg, lane_path):
+    """The clearance is capped at ``clearance_range``, and users farther than that from every
+    candidate are left out of it: the plan is the one of an uncapped clearance, to the
+    proximity cost beyond the range. The oncoming vehicle is 150 m off at the start and passes
+    the ego within the horizon: a cut by the distance now alone would drop it, and the plan
+    without it differs."""
+    # x, y, heading, speed: a leader, oncoming, standing far ahead, far behind
+    rows = [
+        (315.0, LANE_WIDTH, 0.0, SPEED),
+        (450.0, -LANE_WIDTH, np.pi, SPEED),
+        (900.0, 0.0, 0.0, 0.0),
+        (20.0, LANE_WIDTH, 0.0, SPEED),
+    ]
+
+    def road_users(rows: list[tuple[float, ...]]) -> RoadUsers:
+        n = len(rows)
+        size = np.full(n, Vehicle.LENGTH), np.full(n, Vehicle.WIDTH)
+        return RoadUsers(*(np.array(column) for column in zip(*rows, strict=True)), *size)
+
+    users = road_users(rows)
+    start = lane_change_start(lane_path)
+
+    def plan(users: RoadUsers, clearance_range: float):
+        lattice = replace(cfg.lattice, clearance_range=clearance_range)
+        return LatticePlanner(lattice).plan(lane_path, start, 0.0, SPEED, users, EGO_SIZE)
+
+    capped, uncapped = plan(users, cfg.lattice.clearance_range), plan(users, 1e9)
+    assert capped.feasible
+    assert capped.cost == pytest.approx(uncapped.cost, abs=1e-3)
+    assert np.array_equal(capped.trajectory.y, uncapped.trajectory.y)
+    without_oncoming = road_users([rows[0], *rows[2:]])
+    assert abs(plan(without_oncoming, 1e9).cost - capped.cost) > 0.1
+
+
 def test_a_lane_change_behind_a_slower_leader_follows_it_instead_of_falling_back(lane_path):
     """The target lane's leader, 21 m ahead, drives 6 m/s below the ego and 9 below the target
     speed: every end speed around the target closes on it within the horizon. Without
