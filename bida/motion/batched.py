@@ -18,13 +18,12 @@ import torch
 from torch import Tensor
 
 from bida.envs.world.base import World
-from bida.envs.world.forecast import make_reaction
 from bida.motion.closed_loop import LowerLevel
 from bida.motion.config import MotionConfig, PredictionKind
 from bida.motion.lattice import LatticePlanner
 from bida.motion.mpc import MPC
 from bida.motion.prediction import answered_together
-from bida.motion.scene import WorldEgos, WorldScene
+from bida.motion.scene import WorldEgos, WorldForecasts, WorldScene
 
 
 class BatchedLowerLevel:
@@ -34,12 +33,12 @@ class BatchedLowerLevel:
     def __init__(self, cfg: MotionConfig, world: World, seeds: Sequence[int]) -> None:
         planner, mpc = LatticePlanner(cfg.lattice), MPC(cfg.mpc)
         interactive = cfg.prediction == PredictionKind.interactive
-        reaction = make_reaction(world) if interactive else None
         self.egos = WorldEgos(world)
+        self.forecasts = WorldForecasts(world) if interactive else None
         self.levels = []
         for index, seed in enumerate(seeds):
             level = LowerLevel(cfg, planner=planner, mpc=copy.copy(mpc))
-            level.attach_scene(WorldScene(world, index, reaction, self.egos), seed)
+            level.attach_scene(WorldScene(world, index, self.egos, self.forecasts), seed)
             self.levels.append(level)
         self.active = torch.ones(world.batch, dtype=torch.bool)
         """the scenes whose episodes run (the evaluation clears those that ended)"""
@@ -54,6 +53,8 @@ class BatchedLowerLevel:
 
     def decide(self, world: World) -> None:
         self.egos.read()
+        if self.forecasts is not None:
+            self.forecasts.read()
         answered_together([self.levels[index].deciding() for index in self._live(world)])
 
     def control(self, world: World) -> tuple[Tensor, Tensor]:

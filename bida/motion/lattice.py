@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
 import numpy as np
+import torch
 
 from bida.motion.config import LatticeConfig
 from bida.motion.frenet import ReferencePath
@@ -208,6 +209,17 @@ def _behind(dx, dy, heading, width, ego_width: float) -> np.ndarray:
     ahead = dx * np.cos(heading) + dy * np.sin(heading)
     side = -dx * np.sin(heading) + dy * np.cos(heading)
     return (ahead < 0) & (np.abs(side) < (ego_width + width) / 2)
+
+
+def _circles(
+    x: torch.Tensor, y: torch.Tensor, heading: torch.Tensor, offsets: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Centres ``[..., n]`` of the covering circles of bodies at (x, y, heading) ``[...]``,
+    `offsets` along their heading (broadcast against ``[..., n]``)."""
+    return (
+        x[..., None] + torch.cos(heading)[..., None] * offsets,
+        y[..., None] + torch.sin(heading)[..., None] * offsets,
+    )
 
 
 def _grid(*sizes: int) -> tuple[np.ndarray, ...]:
@@ -680,19 +692,21 @@ class LatticePlanner:
             return np.full(p.x.shape, far)
         ux, uy, uh = ux[:, near], uy[:, near], uh[:, near]
         length, width, user_r = length[near], width[near], user_r[near]
-        along = ((np.arange(n) + 0.5) / n - 0.5)[None, :]
-        ex = p.x[..., None] + np.cos(p.heading)[..., None] * along * ego_len  # [C, K, n]
-        ey = p.y[..., None] + np.sin(p.heading)[..., None] * along * ego_len
-        offset = along * length[:, None]  # [M, n]
-        cx = ux[..., None] + np.cos(uh)[..., None] * offset[None, :, None, :]  # [C|1, M, K, n]
-        cy = uy[..., None] + np.sin(uh)[..., None] * offset[None, :, None, :]
-        dx = ex[:, :, :, None, None] - cx.transpose(0, 2, 1, 3)[:, :, None, :, :]
-        dy = ey[:, :, :, None, None] - cy.transpose(0, 2, 1, 3)[:, :, None, :, :]
-        gap = np.hypot(dx, dy) - ego_r - user_r[None, None, None, :, None]
+        # torch: its broadcasting over these [C, K, n, M n] arrays is ~3x numpy's
+        along = torch.from_numpy((np.arange(n) + 0.5) / n - 0.5)
+        ego = _circles(*(torch.from_numpy(a) for a in (p.x, p.y, p.heading)), along * ego_len)
+        by_time = (torch.from_numpy(a).transpose(1, 2).contiguous() for a in (ux, uy, uh))
+        cx, cy = (
+            c.flatten(2)[:, :, None]  # [C|1, K, 1, M n]
+            for c in _circles(*by_time, torch.from_numpy(length)[:, None] * along)
+        )
+        apart = torch.hypot(ego[0][..., None] - cx, ego[1][..., None] - cy)
+        nearest = apart.unflatten(-1, (len(length), n)).amin(dim=(2, 4))  # [C, K, M]
         if not following:
             behind = self._following(p, ux, uy, uh, width, ego_width)
-            gap = np.where(behind.transpose(0, 2, 1)[:, :, None, :, None], np.inf, gap)
-        return np.minimum(gap.min(axis=(2, 3, 4)), far)
+            nearest = nearest.masked_fill(torch.from_numpy(behind).transpose(1, 2), torch.inf)
+        gap = ((nearest - ego_r) - torch.from_numpy(user_r)).amin(dim=2)
+        return np.minimum(gap.numpy(), far)
 
     @staticmethod
     def _near(p: _Paths, ux: np.ndarray, uy: np.ndarray, reach: np.ndarray) -> np.ndarray:

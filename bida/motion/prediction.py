@@ -10,6 +10,7 @@ priority vehicle yields or not by the T's rule, a pedestrian crosses. It steps e
 
 from __future__ import annotations
 
+import math
 from collections.abc import Generator, Sequence
 from typing import NamedTuple, Protocol, TypeVar
 
@@ -58,21 +59,24 @@ class Reactive:
     def __init__(self, forecast: Forecast, times: np.ndarray, dt: float) -> None:
         self.forecast, self.times, self.dt = forecast, times, dt
         self.coarse = np.arange(int(np.ceil(times[-1] / dt - 1e-9)) + 1) * dt
-        self.keep = forecast.present.numpy()
+        self.keep = forecast.present
+        self._to_coarse = _Interpolation(self.coarse, times)
+        self._to_times = _Interpolation(times, self.coarse)
 
     def __call__(self, x, y, heading, v) -> Poses:
         return answer_together([Request(self, x, y, heading, v)])[0]
 
     def ego(self, x, y, heading, v) -> tuple[torch.Tensor, ...]:
         """Ego trajectories ``[C, K]`` at the planner's times, at the forecast's steps."""
-        unwrapped = (x, y, np.unwrap(heading, axis=-1), v)
-        return tuple(torch.from_numpy(_interp_last(self.coarse, self.times, a)) for a in unwrapped)
+        fine = [torch.from_numpy(a) for a in (x, y, heading, v)]
+        fine[2] = _unwrap(fine[2])
+        return tuple(self._to_coarse(a) for a in fine)
 
     def poses(self, motion: Motion) -> Poses:
         """The forecast's `motion` of the road users at the planner's times."""
-        coarse = [a.numpy()[:, self.keep] for a in (motion.x, motion.y, motion.heading)]
-        coarse[2] = np.unwrap(coarse[2], axis=-1)
-        return tuple(_interp_last(self.times, self.coarse, a) for a in coarse)  # type: ignore[return-value]
+        coarse = [a[:, self.keep] for a in (motion.x, motion.y, motion.heading)]
+        coarse[2] = _unwrap(coarse[2])
+        return tuple(self._to_times(a).numpy() for a in coarse)  # type: ignore[return-value]
 
 
 class Request(NamedTuple):
@@ -148,8 +152,24 @@ def answer_together(requests: Sequence[Request]) -> list[Poses]:
     return answers  # type: ignore[return-value]
 
 
-def _interp_last(t: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """`values` ``[..., len(grid)]`` linearly interpolated at `t` along the last axis."""
-    k = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
-    w = (t - grid[k]) / (grid[k + 1] - grid[k])
-    return values[..., k] * (1 - w) + values[..., k + 1] * w
+class _Interpolation:
+    """Linear interpolation along the last axis from the time grid `grid` to the times `t`."""
+
+    def __init__(self, t: np.ndarray, grid: np.ndarray) -> None:
+        k = np.clip(np.searchsorted(grid, t, side="right") - 1, 0, len(grid) - 2)
+        self.weight = torch.from_numpy((t - grid[k]) / (grid[k + 1] - grid[k]))
+        self.before, self.after = torch.from_numpy(k), torch.from_numpy(k + 1)
+
+    def __call__(self, values: torch.Tensor) -> torch.Tensor:
+        """`values` ``[..., len(grid)]`` at the times ``[..., len(t)]`` (float64)."""
+        values = values.to(self.weight.dtype)
+        return torch.lerp(values[..., self.before], values[..., self.after], self.weight)
+
+
+def _unwrap(angle: torch.Tensor) -> torch.Tensor:
+    """`angle` along the last axis without its jumps of more than pi (``np.unwrap``'s rule)."""
+    step = torch.diff(angle, dim=-1)
+    wrapped = torch.remainder(step + math.pi, 2 * math.pi) - math.pi
+    wrapped = torch.where((wrapped == -math.pi) & (step > 0), math.pi, wrapped)
+    correction = torch.where(step.abs() < math.pi, 0.0, wrapped - step)
+    return torch.cat([angle[..., :1], angle[..., 1:] + correction.cumsum(-1)], -1)

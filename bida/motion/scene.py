@@ -19,7 +19,7 @@ from bida.envs.convert import load_scene, scene_world
 from bida.envs.scenarios.base import Scenario
 from bida.envs.scenarios.pedestrians import Pedestrian
 from bida.envs.world.base import World
-from bida.envs.world.forecast import Forecast, make_reaction
+from bida.envs.world.forecast import Forecast, Observation, make_reaction, observe
 from bida.envs.world.models import MODEL
 
 LaneIndex = tuple[str, str, int]
@@ -166,21 +166,42 @@ class WorldEgos:
         )
 
 
+class WorldForecasts:
+    """Forecasts of the scenes of a world from one observation of all of them, taken at the
+    last :meth:`read` (one observation of the batch per plan instead of one per scene)."""
+
+    def __init__(self, world: World) -> None:
+        self.world, self.reaction = world, make_reaction(world)
+        self.observation: Observation | None = None
+
+    def read(self) -> None:
+        """Observe every scene as it is now."""
+        self.observation = observe(self.world, self.reaction)
+
+    def forecast(self, index: int) -> Forecast:
+        return Forecast(self.world, index, self.reaction, self.observation)
+
+
 class WorldScene:
-    """Scene `index` of a batched world (its road and lane keeping are the world's); `egos`:
-    where its ego is read, shared by the scenes of a batched lower level that reads it at every
-    step (read afresh at every call when not given)."""
+    """Scene `index` of a batched world (its road and lane keeping are the world's); `egos`
+    and `forecasts`: where its ego is read and its others observed, shared by the scenes of a
+    batched lower level that reads them at every step and plan (afresh at every call when not
+    given)."""
 
     def __init__(
-        self, world: World, index: int, reaction=None, egos: WorldEgos | None = None
+        self,
+        world: World,
+        index: int,
+        egos: WorldEgos | None = None,
+        forecasts: WorldForecasts | None = None,
     ) -> None:
         self.world, self.index = world, index
         self.simulation_period = 1.0 / world.p.simulation_frequency
         self.decision_period = 1.0 / world.p.policy_frequency
         self.crosswalk_stops = world.crosswalk_stops
         self.pedestrians = world.walkers > 0
-        self.reaction = reaction
-        self.egos = egos
+        self.egos, self.forecasts = egos, forecasts
+        self.reaction = None
 
     def _egos(self) -> WorldEgos:
         return WorldEgos(self.world) if self.egos is None else self.egos
@@ -215,6 +236,8 @@ class WorldScene:
         return torch.cat(rows).numpy()
 
     def forecast(self) -> Forecast:
+        if self.forecasts is not None:
+            return self.forecasts.forecast(self.index)
         if self.reaction is None:
             self.reaction = make_reaction(self.world)
         return Forecast(self.world, self.index, reaction=self.reaction)

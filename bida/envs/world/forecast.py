@@ -21,7 +21,7 @@ from bida.envs.world.base import World
 from bida.envs.world.highway import HighwayWorld
 from bida.envs.world.intersection import IntersectionWorld
 from bida.envs.world.models import MODEL
-from bida.envs.world.reactive import HighwayReaction, IntersectionReaction
+from bida.envs.world.reactive import Fields, HighwayReaction, IntersectionReaction
 
 
 class Motion(NamedTuple):
@@ -42,40 +42,77 @@ def make_reaction(world: World) -> HighwayReaction | IntersectionReaction:
     raise TypeError(f"no reactive prediction for {type(world).__name__}")
 
 
+class Observation(NamedTuple):
+    """Scenes of a world as a reaction observes them at one time: its fields and the ego's
+    lane by rows ``[B, ...]``; which columns hold a road user ``[B, M]``, their sizes ``[M]``
+    and their poses now (x, y, heading, speed) ``[B, M]``."""
+
+    fixed: Fields
+    moving: Fields
+    ego_lane: Tensor
+    present: Tensor
+    length: Tensor
+    width: Tensor
+    now: tuple[Tensor, ...]
+
+
+def observe(
+    world: World, reaction: HighwayReaction | IntersectionReaction, rows: slice = slice(None)
+) -> Observation:
+    """The scenes `rows` of `world` as `reaction` observes them now: one observation of the
+    batch serves every scene's forecast (:class:`Forecast`'s `observation`)."""
+    state = world.state[rows]
+    fixed, moving = reaction.observe(state)
+    vehicles = state["present"][:, 1:]
+    walkers = (
+        torch.ones_like(state["walk_along"], dtype=torch.bool)
+        if isinstance(world, IntersectionWorld)
+        else vehicles[:, :0]
+    )
+    counts = torch.tensor([vehicles.shape[1], walkers.shape[1]])
+    length, width = (
+        torch.tensor(sizes, dtype=world.dtype).repeat_interleave(counts)
+        for sizes in ((MODEL.length, Pedestrian.LENGTH), (MODEL.width, Pedestrian.WIDTH))
+    )
+    return Observation(
+        fixed,
+        moving,
+        state["lane"][:, 0],
+        torch.cat([vehicles, walkers], -1),
+        length,
+        width,
+        reaction.poses(fixed, moving),
+    )
+
+
 class Forecast:
     """Scene `index` of `world` as observed now, ready to roll forward beside ego plans
-    (`reaction`: `world`'s :func:`make_reaction`, built anew when not given)."""
+    (`reaction`: `world`'s :func:`make_reaction`, built anew when not given; `observation`:
+    :func:`observe` of every scene of `world` now, taken for this scene alone when not
+    given)."""
 
     def __init__(
         self,
         world: World,
         index: int = 0,
         reaction: HighwayReaction | IntersectionReaction | None = None,
+        observation: Observation | None = None,
     ) -> None:
-        state = world.state[index : index + 1]
         self.reaction = make_reaction(world) if reaction is None else reaction
-        self.fixed, self.moving = self.reaction.observe(state)
-        self.ego_lane = state["lane"][:, 0]
-        vehicles = state["present"][0, 1:]
-        walkers = (
-            torch.ones_like(state["walk_along"][0], dtype=torch.bool)
-            if isinstance(world, IntersectionWorld)
-            else vehicles[:0]
-        )
-        self.present = torch.cat([vehicles, walkers])
-        size = lambda n, length, width: (  # noqa: E731
-            torch.full((n,), length, dtype=world.dtype),
-            torch.full((n,), width, dtype=world.dtype),
-        )
-        v_length, v_width = size(len(vehicles), MODEL.length, MODEL.width)
-        w_length, w_width = size(len(walkers), Pedestrian.LENGTH, Pedestrian.WIDTH)
-        self.length = torch.cat([v_length, w_length])
-        self.width = torch.cat([v_width, w_width])
+        if observation is None:
+            observation, index = observe(world, self.reaction, slice(index, index + 1)), 0
+        row = slice(index, index + 1)
+        self.fixed = {key: value[row] for key, value in observation.fixed.items()}
+        self.moving = {key: value[row] for key, value in observation.moving.items()}
+        self.ego_lane = observation.ego_lane[row]
+        self.present = observation.present[index]
+        self.length, self.width = observation.length, observation.width
+        self._now = tuple(a[index] for a in observation.now)
         self.dtype = world.dtype
 
     def now(self) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """(x, y, heading, speed) ``[M]`` of the road users as observed."""
-        return tuple(a[0] for a in self.reaction.poses(self.fixed, self.moving))  # type: ignore[return-value]
+        return self._now  # type: ignore[return-value]
 
     def roll(self, x: Tensor, y: Tensor, heading: Tensor, speed: Tensor, dt: float) -> Motion:
         """The road users at the ``K`` times ``k dt`` (k = 0..K-1) beside the ego trajectories

@@ -152,6 +152,33 @@ def test_an_ego_controller_drives_the_worlds_ego_as_highway_envs(scenario):
 
 
 @pytest.mark.parametrize("scenario", ["highway", "intersection"])
+def test_a_forecast_from_the_worlds_observation_is_the_scenes_own(scenario):
+    """One observation of every scene (what a batched lower level takes per plan) gives each
+    scene the forecast it gets observed alone: the same road users now and the same roll."""
+    from bida.envs.world.forecast import Forecast, make_reaction, observe
+
+    world = seeded_world(scenario_spec(scenario).config(vehicles_count=8), 41, 3)
+    for action in ACTIONS[scenario][:4]:
+        world.step(torch.full((3,), action))
+    reaction = make_reaction(world)
+    observation = observe(world, reaction)
+    t = torch.arange(9, dtype=world.dtype) * 0.25
+    for i in range(3):
+        alone, shared = Forecast(world, i, reaction), Forecast(world, i, reaction, observation)
+        assert torch.equal(alone.present, shared.present) and alone.present.any()
+        for a, b in zip(alone.now(), shared.now(), strict=True):
+            assert torch.equal(a, b)
+        s = world.state
+        x, y, heading, speed = (s[key][i, 0].expand(2, 1) for key in ("x", "y", "heading", "speed"))
+        ego = (x + speed * torch.cos(heading) * t, y + speed * torch.sin(heading) * t)
+        ego = (*ego, heading.expand(-1, 9), speed.expand(-1, 9))
+        for a, b in zip(alone.roll(*ego, 0.25), shared.roll(*ego, 0.25), strict=True):
+            assert torch.equal(a, b)
+    scenes = [Forecast(world, i, reaction, observation).now()[0] for i in range(3)]
+    assert not torch.equal(scenes[0], scenes[1])  # each its own scene
+
+
+@pytest.mark.parametrize("scenario", ["highway", "intersection"])
 def test_forecasts_rolled_together_are_each_scenes_own(scenario):
     from bida.envs.world.forecast import Forecast, make_reaction, roll_together
 
