@@ -83,8 +83,8 @@ class LatticeConfig:
     """covering circles per road user for the clearance"""
     clearance_range: float = 30.0
     """the clearance is measured up to this [m]: users farther from every candidate at every
-    time are left out of its computation (the proximity cost beyond it, exp(-15) a step at the
-    default scale, is below any other term's resolution)"""
+    time are left out of its computation (beyond it the proximity cost's integrand is below
+    exp(-15) at the default proximity_scale)"""
     ignore_followers: bool = True
     """users right behind the ego in its lane keep their own distance"""
     replan_tolerance: float = 0.5
