@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from bida.envs.world.forecast import Forecast, Motion, roll_together
+from bida.envs.world.models import wrap_to_pi
 
 Poses = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -169,7 +170,7 @@ class _Interpolation:
 def _unwrap(angle: torch.Tensor) -> torch.Tensor:
     """`angle` along the last axis without its jumps of more than pi (``np.unwrap``'s rule)."""
     step = torch.diff(angle, dim=-1)
-    wrapped = torch.remainder(step + math.pi, 2 * math.pi) - math.pi
+    wrapped = wrap_to_pi(step)
     wrapped = torch.where((wrapped == -math.pi) & (step > 0), math.pi, wrapped)
     correction = torch.where(step.abs() < math.pi, 0.0, wrapped - step)
     return torch.cat([angle[..., :1], angle[..., 1:] + correction.cumsum(-1)], -1)
