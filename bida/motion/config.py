@@ -58,6 +58,9 @@ class LatticeConfig:
     """reject plans with more lateral acceleration [m/s^2]"""
     curve_lateral_accel: float = 3.0
     """the target speed is capped to take curves ahead with this [m/s^2]"""
+    curve_braking: float = 2.0
+    """... after braking to their speed at this before them [m/s^2] (0: the sharpest curve
+    within reach of the horizon caps the speed from the moment it comes into reach)"""
     low_speed: float = 1.0
     """below this [m/s] curvature is not checked, heading follows the path"""
     standstill_speed: float = 0.1
@@ -128,6 +131,11 @@ class LatticeConfig:
             0 < self.curve_lateral_accel <= self.max_lateral_accel,
             "curve_lateral_accel",
             "must lie in (0, max_lateral_accel]",
+        )
+        require(
+            0 <= self.curve_braking <= -self.accel_limits[0],
+            "curve_braking",
+            "must lie in [0, -accel_limits[0]]",
         )
         require(self.low_speed > 0, "low_speed", "must be > 0")
         require(

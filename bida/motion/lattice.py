@@ -640,11 +640,18 @@ class LatticePlanner:
         return max(float(users.speed[k] * np.cos(users.heading[k] - psi)), 0.0)
 
     def curve_speed(self, path: ReferencePath, s0: float, speed: float) -> float:
-        """The speed at which the sharpest curve within reach of the horizon is taken with
-        ``curve_lateral_accel``."""
-        reach = (path.s >= s0) & (path.s <= s0 + max(speed, 1.0) * self.cfg.horizon)
-        kappa = np.abs(path.curvature[reach]).max() if reach.any() else 0.0
-        return float(np.sqrt(self.cfg.curve_lateral_accel / max(kappa, 1e-9)))
+        """The highest speed at `s0` from which every curve within reach of the horizon is
+        taken with ``curve_lateral_accel`` after braking to it at ``curve_braking``: the ego
+        approaches a curve at speed and slows down before it, instead of crawling from the
+        moment it comes into reach."""
+        cfg = self.cfg
+        reach = (path.s >= s0) & (path.s <= s0 + max(speed, 1.0) * cfg.horizon)
+        if not reach.any():
+            return np.inf
+        kappa = np.maximum(np.abs(path.curvature[reach]), 1e-9)
+        ahead = path.s[reach] - s0
+        squared = cfg.curve_lateral_accel / kappa + 2.0 * cfg.curve_braking * ahead
+        return float(np.sqrt(squared.min()))
 
     def _cartesian(self, path, s, s_dot, s_ddot, d, d_dot, d_ddot) -> tuple[np.ndarray, ...]:
         """Pose, heading relative to the path, speed, curvature and tangential acceleration of

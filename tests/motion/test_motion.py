@@ -481,6 +481,27 @@ def test_mpc_tracks_the_left_turn_at_the_t_intersection(cfg):
     assert not trace.column("fallback").any()
 
 
+def test_the_ego_approaches_the_turn_at_speed_and_slows_down_before_it(cfg):
+    """The turn's speed caps the approach only as far as braking to it requires: with
+    ``curve_braking=0`` the ego crawls at the arc's speed from the moment the arc comes into
+    reach, and passes later."""
+    runs = {}
+    for braking in (0.0, cfg.lattice.curve_braking):
+        env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
+        motion = replace(cfg, lattice=replace(cfg.lattice, curve_braking=braking))
+        trace = run_episode(env, RuleDriver(), LowerLevel(motion), seed=0)
+        arc = env.road.network.get_lane(env.junction.ego_route[1])
+        on_arc = np.array([arc.on_lane(np.array([r.x, r.y]), margin=0.0) for r in trace.steps])
+        speed = trace.column("speed")
+        curve_speed = np.sqrt(cfg.lattice.curve_lateral_accel * arc.radius)
+        runs[braking] = trace, speed[: np.argmax(on_arc)].max(), speed[on_arc].max(), curve_speed
+    (crawl, crawl_approach, _, curve_speed), (timely, approach, on_turn, _) = runs.values()
+    assert crawl.outcome == timely.outcome == "success"
+    assert crawl_approach < curve_speed + 0.3 < approach - 1.0
+    assert on_turn**2 / arc.radius < cfg.lattice.max_lateral_accel
+    assert timely.task_time < crawl.task_time - 0.4
+
+
 def test_a_slower_target_speed_is_reached_within_two_seconds(cfg):
     env = empty_highway_at(SPEED * 3.6)
     lower = LowerLevel(cfg)
