@@ -432,6 +432,9 @@ def test_mpc_config_is_validated():
     assert "horizon" in str(error.value)
     with pytest.raises(ConfigError):
         load_motion_config(lattice={"curve_lateral_accel": 9.0})
+    for braking in (-1.0, 7.0):  # braking beyond the acceleration limits' -6 m/s^2 too
+        with pytest.raises(ConfigError, match="curve_braking"):
+            load_motion_config(lattice={"curve_braking": braking})
 
 
 # --- closed loop on highway-env --------------------------------------------------------------
