@@ -59,9 +59,9 @@ class LatticeConfig:
     curve_lateral_accel: float = 3.0
     """the target speed is capped to take curves ahead with this [m/s^2]"""
     curve_braking: float = 2.0
-    """... from no higher than the ego can brake at this to each curve's speed before it
-    [m/s^2] (0: the sharpest curve within reach of the horizon caps the target speed from the
-    moment it comes into reach)"""
+    """and no higher than the ego can still brake at this to each curve's speed before the
+    curve [m/s^2] (0: the sharpest curve within reach of the horizon caps the target speed from
+    the moment it comes into reach)"""
     low_speed: float = 1.0
     """below this [m/s] curvature is not checked, heading follows the path"""
     standstill_speed: float = 0.1

@@ -488,17 +488,20 @@ def test_the_ego_approaches_the_turn_at_speed_and_slows_down_before_it(cfg):
     """The turn's speed caps the approach only as far as braking to it requires: with
     ``curve_braking=0`` the ego crawls at the arc's speed from the moment the arc comes into
     reach, and passes later."""
-    runs = {}
-    for braking in (0.0, cfg.lattice.curve_braking):
+
+    def turn(braking: float):
+        """The episode, the arc, and the fastest speeds before and on it."""
         env = IntersectionScenario(config={"vehicles_count": 0, "pedestrians_per_crosswalk": 0})
         motion = replace(cfg, lattice=replace(cfg.lattice, curve_braking=braking))
         trace = run_episode(env, RuleDriver(), LowerLevel(motion), seed=0)
         arc = env.road.network.get_lane(env.junction.ego_route[1])
         on_arc = np.array([arc.on_lane(np.array([r.x, r.y]), margin=0.0) for r in trace.steps])
         speed = trace.column("speed")
-        curve_speed = np.sqrt(cfg.lattice.curve_lateral_accel * arc.radius)
-        runs[braking] = trace, speed[: np.argmax(on_arc)].max(), speed[on_arc].max(), curve_speed
-    (crawl, crawl_approach, _, curve_speed), (timely, approach, on_turn, _) = runs.values()
+        return trace, arc, speed[: np.argmax(on_arc)].max(), speed[on_arc].max()
+
+    crawl, arc, crawl_approach, _ = turn(0.0)
+    timely, _, approach, on_turn = turn(cfg.lattice.curve_braking)
+    curve_speed = np.sqrt(cfg.lattice.curve_lateral_accel * arc.radius)
     assert crawl.outcome == timely.outcome == "success"
     assert crawl_approach < curve_speed + 0.3 < approach - 1.0
     assert on_turn**2 / arc.radius < cfg.lattice.max_lateral_accel
